@@ -1,0 +1,220 @@
+//! Two-player zero-sum Markov games with simultaneous moves.
+//!
+//! The shape follows PettingZoo's parallel API and OpenSpiel's simultaneous games:
+//!
+//! - a [`GameSpec`] gives, per player, the observation size and the [`ActionSpace`], plus the
+//!   episode limit;
+//! - [`Game::reset`] starts an episode from a seed and returns both observations;
+//! - [`Game::step`] takes the joint action and returns both observations, the rewards
+//!   (`r2 = -r1`), whether the episode is over and, when it is, the [`Outcome`].
+//!
+//! A game is deterministic given its seed and the actions. Continuous actions are clipped into
+//! their box before they are applied; a discrete action out of range, a vector of the wrong
+//! dimension or a NaN is refused with a [`GameError`], never a panic.
+//!
+//! Games know nothing of WASM or learning; the host connects them to policies.
+
+pub mod physics;
+pub mod registry;
+pub mod starcraft;
+pub mod toy;
+
+pub use registry::{Entry, GameInfo, Params, load_game, registered_games};
+
+use serde::{Deserialize, Serialize};
+
+/// The actions a player may take.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ActionSpace {
+    /// `n` actions, numbered `0..n`.
+    Discrete { n: u32 },
+    /// A vector `a` with `low[i] <= a[i] <= high[i]`.
+    Box { low: Vec<f32>, high: Vec<f32> },
+}
+
+impl ActionSpace {
+    /// A box with the same bounds in every dimension.
+    pub fn uniform_box(dim: usize, low: f32, high: f32) -> Self {
+        ActionSpace::Box {
+            low: vec![low; dim],
+            high: vec![high; dim],
+        }
+    }
+
+    /// The number of discrete actions, or the box's dimension.
+    pub fn size(&self) -> usize {
+        match self {
+            ActionSpace::Discrete { n } => *n as usize,
+            ActionSpace::Box { low, .. } => low.len(),
+        }
+    }
+
+    /// Checks an action against this space and returns it ready to apply: a box action is
+    /// clipped into the box, a discrete one is checked for range.
+    pub fn check(&self, player: usize, action: &Action) -> Result<Action, GameError> {
+        match (self, action) {
+            (ActionSpace::Discrete { n }, Action::Discrete(a)) => {
+                if *a < *n {
+                    Ok(Action::Discrete(*a))
+                } else {
+                    Err(GameError::InvalidAction {
+                        player,
+                        reason: format!("discrete action {a} is out of range 0..{n}"),
+                    })
+                }
+            }
+            (ActionSpace::Box { low, high }, Action::Box(v)) => {
+                if v.len() != low.len() {
+                    return Err(GameError::InvalidAction {
+                        player,
+                        reason: format!(
+                            "box action has {} values, the game expects {}",
+                            v.len(),
+                            low.len()
+                        ),
+                    });
+                }
+                if let Some(i) = v.iter().position(|x| x.is_nan()) {
+                    return Err(GameError::InvalidAction {
+                        player,
+                        reason: format!("box action value {i} is NaN"),
+                    });
+                }
+                Ok(Action::Box(
+                    v.iter()
+                        .zip(low.iter().zip(high))
+                        .map(|(x, (lo, hi))| x.clamp(*lo, *hi))
+                        .collect(),
+                ))
+            }
+            (ActionSpace::Discrete { n }, Action::Box(_)) => Err(GameError::InvalidAction {
+                player,
+                reason: format!("got a box action, the game expects a discrete action in 0..{n}"),
+            }),
+            (ActionSpace::Box { low, .. }, Action::Discrete(_)) => {
+                Err(GameError::InvalidAction {
+                    player,
+                    reason: format!(
+                        "got a discrete action, the game expects a box action of {} values",
+                        low.len()
+                    ),
+                })
+            }
+        }
+    }
+}
+
+/// One player's action.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Action {
+    Discrete(u32),
+    Box(Vec<f32>),
+}
+
+/// What one player sees and does.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlayerSpec {
+    /// Length of this player's observation vector.
+    pub obs_size: usize,
+    pub action_space: ActionSpace,
+}
+
+/// The static description of a game.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GameSpec {
+    /// The registry name with its parameters, e.g. `matching-pennies` or `sumo-ants(arena=3)`.
+    pub name: String,
+    /// Player 1 (index 0) and player 2 (index 1).
+    pub players: [PlayerSpec; 2],
+    /// The episode ends after at most this many steps.
+    pub max_steps: u32,
+}
+
+/// How a finished episode ended, from player 1's side.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Outcome {
+    Player1Wins,
+    Player2Wins,
+    Draw,
+}
+
+impl Outcome {
+    /// The outcome for `player` (0 or 1): +1 win, 0 draw, -1 loss.
+    pub fn score(self, player: usize) -> i32 {
+        let s = match self {
+            Outcome::Player1Wins => 1,
+            Outcome::Player2Wins => -1,
+            Outcome::Draw => 0,
+        };
+        if player == 0 { s } else { -s }
+    }
+
+    /// The outcome implied by the sign of player 1's return (for one-shot games).
+    pub fn from_return(r1: f64) -> Self {
+        if r1 > 0.0 {
+            Outcome::Player1Wins
+        } else if r1 < 0.0 {
+            Outcome::Player2Wins
+        } else {
+            Outcome::Draw
+        }
+    }
+}
+
+/// What a step returns.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Step {
+    /// Both players' observations after the step.
+    pub obs: [Vec<f32>; 2],
+    /// Both rewards; always `rewards[1] == -rewards[0]`.
+    pub rewards: [f32; 2],
+    /// Whether the episode is over.
+    pub done: bool,
+    /// Set exactly when `done` is.
+    pub outcome: Option<Outcome>,
+}
+
+/// Errors a game reports instead of panicking.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GameError {
+    #[error("invalid action for player {}: {reason}", player + 1)]
+    InvalidAction { player: usize, reason: String },
+    #[error("step called after the episode ended; call reset first")]
+    EpisodeOver,
+    #[error("step called before reset")]
+    NotReset,
+    #[error("unknown game `{name}`; known games: {known}")]
+    UnknownGame { name: String, known: String },
+    #[error("bad game description `{input}`: {reason}")]
+    BadDescription { input: String, reason: String },
+    #[error("bad game file `{path}`: {reason}")]
+    BadFile { path: String, reason: String },
+}
+
+/// A two-player zero-sum simultaneous-move game.
+///
+/// Implementations are deterministic: the same seed and the same actions give the same
+/// observations, rewards and outcome, bit for bit.
+pub trait Game: Send {
+    /// The static description.
+    fn spec(&self) -> &GameSpec;
+
+    /// Starts an episode and returns both observations.
+    fn reset(&mut self, seed: u64) -> [Vec<f32>; 2];
+
+    /// Applies the joint action. Box actions are clipped to their box; anything else that
+    /// does not fit the action space is an error and leaves the state unchanged.
+    fn step(&mut self, actions: &[Action; 2]) -> Result<Step, GameError>;
+
+    /// A copy in the same state, for parallel workers.
+    fn boxed_clone(&self) -> Box<dyn Game>;
+
+    /// A snapshot of what a viewer needs to draw the current state (bodies, ball, economy),
+    /// for replays. Games with nothing to draw return `None`.
+    fn render_state(&self) -> Option<serde_json::Value> {
+        None
+    }
+}
