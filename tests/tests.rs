@@ -1,0 +1,11 @@
+//! The project's one integration-test binary (like ripgrep's): it drives the real `patrol`
+//! binary and the real guest components. One module per feature.
+
+mod util;
+
+mod bots;
+mod cli_errors;
+mod matches;
+mod parity;
+mod sandbox;
+mod toy;

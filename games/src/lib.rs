@@ -16,8 +16,12 @@
 
 pub mod physics;
 pub mod registry;
+pub mod replay;
 pub mod starcraft;
 pub mod toy;
+
+#[cfg(test)]
+mod tests;
 
 pub use registry::{Entry, GameInfo, Params, load_game, registered_games};
 
@@ -92,15 +96,13 @@ impl ActionSpace {
                 player,
                 reason: format!("got a box action, the game expects a discrete action in 0..{n}"),
             }),
-            (ActionSpace::Box { low, .. }, Action::Discrete(_)) => {
-                Err(GameError::InvalidAction {
-                    player,
-                    reason: format!(
-                        "got a discrete action, the game expects a box action of {} values",
-                        low.len()
-                    ),
-                })
-            }
+            (ActionSpace::Box { low, .. }, Action::Discrete(_)) => Err(GameError::InvalidAction {
+                player,
+                reason: format!(
+                    "got a discrete action, the game expects a box action of {} values",
+                    low.len()
+                ),
+            }),
         }
     }
 }

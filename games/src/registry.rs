@@ -23,7 +23,8 @@ impl Params {
 
     /// A required parameter.
     pub fn require(&self, key: &str) -> Result<&str, GameError> {
-        self.get(key).ok_or_else(|| self.error(format!("missing parameter `{key}`")))
+        self.get(key)
+            .ok_or_else(|| self.error(format!("missing parameter `{key}`")))
     }
 
     /// A number, or `default` when absent.
@@ -122,7 +123,9 @@ pub fn parse_description(input: &str) -> Result<(String, Params), GameError> {
                 continue;
             }
             let Some(eq) = part.find('=') else {
-                return Err(bad(&format!("parameter `{part}` is not of the form key=value")));
+                return Err(bad(&format!(
+                    "parameter `{part}` is not of the form key=value"
+                )));
             };
             let key = part[..eq].trim().to_string();
             let mut value = part[eq + 1..].trim();
@@ -135,7 +138,11 @@ pub fn parse_description(input: &str) -> Result<(String, Params), GameError> {
             if key.is_empty() {
                 return Err(bad("a parameter has an empty key"));
             }
-            if params.values.insert(key.clone(), value.to_string()).is_some() {
+            if params
+                .values
+                .insert(key.clone(), value.to_string())
+                .is_some()
+            {
                 return Err(bad(&format!("parameter `{key}` is given twice")));
             }
         }

@@ -1,0 +1,87 @@
+//! Small statistics: Wilson intervals for rates, normal intervals for means.
+
+use serde::Serialize;
+
+/// A point estimate with a two-sided 95% confidence interval.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Estimate {
+    pub value: f64,
+    pub low: f64,
+    pub high: f64,
+}
+
+/// z for a two-sided 95% interval.
+pub const Z95: f64 = 1.959_963_984_540_054;
+
+/// The Wilson score interval for `successes` out of `n` (95%). For `n = 0` the interval is
+/// the whole of [0, 1].
+pub fn wilson(successes: u64, n: u64) -> Estimate {
+    if n == 0 {
+        return Estimate {
+            value: 0.0,
+            low: 0.0,
+            high: 1.0,
+        };
+    }
+    let n_f = n as f64;
+    let p = successes as f64 / n_f;
+    let z2 = Z95 * Z95;
+    let denom = 1.0 + z2 / n_f;
+    let centre = (p + z2 / (2.0 * n_f)) / denom;
+    let half = Z95 * (p * (1.0 - p) / n_f + z2 / (4.0 * n_f * n_f)).sqrt() / denom;
+    Estimate {
+        value: p,
+        low: (centre - half).max(0.0),
+        high: (centre + half).min(1.0),
+    }
+}
+
+/// The mean of `xs` with a normal-approximation 95% interval (sample standard deviation).
+pub fn mean_interval(xs: &[f64]) -> Estimate {
+    let n = xs.len();
+    if n == 0 {
+        return Estimate {
+            value: 0.0,
+            low: f64::NEG_INFINITY,
+            high: f64::INFINITY,
+        };
+    }
+    let mean = xs.iter().sum::<f64>() / n as f64;
+    if n == 1 {
+        return Estimate {
+            value: mean,
+            low: mean,
+            high: mean,
+        };
+    }
+    let var = xs.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / (n - 1) as f64;
+    let half = Z95 * (var / n as f64).sqrt();
+    Estimate {
+        value: mean,
+        low: mean - half,
+        high: mean + half,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wilson_matches_a_hand_computed_case() {
+        // 50 of 100: p = 0.5, interval ~ [0.4038, 0.5962].
+        let e = wilson(50, 100);
+        assert!((e.low - 0.40383).abs() < 1e-4, "{e:?}");
+        assert!((e.high - 0.59617).abs() < 1e-4, "{e:?}");
+        // 0 of 10 stays inside [0, 1] and is not degenerate.
+        let e = wilson(0, 10);
+        assert_eq!(e.low, 0.0);
+        assert!(e.high > 0.2 && e.high < 0.35, "{e:?}");
+    }
+
+    #[test]
+    fn mean_interval_of_constant_is_a_point() {
+        let e = mean_interval(&[2.0, 2.0, 2.0]);
+        assert_eq!((e.value, e.low, e.high), (2.0, 2.0, 2.0));
+    }
+}

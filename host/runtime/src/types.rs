@@ -1,0 +1,338 @@
+//! Plain host-side mirrors of the WIT types, with serde, so callers never touch the generated
+//! bindings and everything prints as JSON.
+
+use serde::{Deserialize, Serialize};
+
+use crate::bindings::exports::patrol::policy::{agent as wit, trainable as wtr};
+
+/// The actions a guest plays.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ActionSpace {
+    /// `n` actions, numbered `0..n`.
+    Discrete { n: u32 },
+    /// A vector in the box `low[i] <= a[i] <= high[i]`.
+    Box { low: Vec<f32>, high: Vec<f32> },
+}
+
+impl ActionSpace {
+    /// The number of discrete actions, or the box's dimension.
+    pub fn size(&self) -> usize {
+        match self {
+            ActionSpace::Discrete { n } => *n as usize,
+            ActionSpace::Box { low, .. } => low.len(),
+        }
+    }
+
+    /// Why this space is unusable, if it is.
+    pub fn problem(&self, max_len: usize) -> Option<String> {
+        match self {
+            ActionSpace::Discrete { n } if *n == 0 => Some("a discrete space of 0 actions".into()),
+            ActionSpace::Discrete { n } if *n as usize > max_len => Some(format!(
+                "{n} discrete actions, more than the limit of {max_len}"
+            )),
+            ActionSpace::Discrete { .. } => None,
+            ActionSpace::Box { low, high } => {
+                if low.is_empty() {
+                    Some("a box of dimension 0".into())
+                } else if low.len() != high.len() {
+                    Some(format!(
+                        "a box whose low has {} values and high {}",
+                        low.len(),
+                        high.len()
+                    ))
+                } else if low.len() > max_len {
+                    Some(format!(
+                        "a box of dimension {}, more than the limit of {max_len}",
+                        low.len()
+                    ))
+                } else if low
+                    .iter()
+                    .zip(high)
+                    .any(|(l, h)| !l.is_finite() || !h.is_finite() || l > h)
+                {
+                    Some("a box with a bound that is not finite or with low > high".into())
+                } else {
+                    None
+                }
+            }
+        }
+    }
+}
+
+/// A guest's description of itself.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Spec {
+    pub name: String,
+    pub obs_size: u32,
+    pub action_space: ActionSpace,
+}
+
+/// One action as played.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Action {
+    Discrete(u32),
+    Box(Vec<f32>),
+}
+
+/// The distribution a guest plays, as returned by `act`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Distribution {
+    /// Logits over discrete actions.
+    Categorical { logits: Vec<f32> },
+    /// A diagonal Gaussian.
+    Gaussian { mean: Vec<f32>, log_std: Vec<f32> },
+    /// A point mass.
+    Exact { action: Action },
+}
+
+/// The nonlinearity after a layer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Activation {
+    Identity,
+    Tanh,
+    Relu,
+}
+
+/// One fully connected layer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Layer {
+    pub inputs: u32,
+    pub outputs: u32,
+    pub activation: Activation,
+}
+
+/// What the network's last layer means.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Head {
+    Categorical { n: u32 },
+    Gaussian { low: Vec<f32>, high: Vec<f32> },
+}
+
+/// A trainable guest's network, enough to rebuild it exactly (see `wit/policy.wit`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Layout {
+    pub obs_size: u32,
+    pub layers: Vec<Layer>,
+    pub head: Head,
+    pub obs_normalization: bool,
+    pub obs_clip: f32,
+}
+
+impl Layout {
+    /// The action dimension (box) or the number of logits (categorical).
+    pub fn head_size(&self) -> usize {
+        match &self.head {
+            Head::Categorical { n } => *n as usize,
+            Head::Gaussian { low, .. } => low.len(),
+        }
+    }
+
+    /// The length of the flat parameter vector, in the order the WIT documents. With no
+    /// layers the network is a learned bias of `head_size` values.
+    pub fn param_count(&self) -> usize {
+        let norm = if self.obs_normalization {
+            2 * self.obs_size as usize
+        } else {
+            0
+        };
+        let layers: usize = if self.layers.is_empty() {
+            self.head_size()
+        } else {
+            self.layers
+                .iter()
+                .map(|l| (l.inputs as usize + 1) * l.outputs as usize)
+                .sum()
+        };
+        let log_std = match self.head {
+            Head::Gaussian { .. } => self.head_size(),
+            Head::Categorical { .. } => 0,
+        };
+        norm + layers + log_std
+    }
+
+    /// The action space this layout plays.
+    pub fn action_space(&self) -> ActionSpace {
+        match &self.head {
+            Head::Categorical { n } => ActionSpace::Discrete { n: *n },
+            Head::Gaussian { low, high } => ActionSpace::Box {
+                low: low.clone(),
+                high: high.clone(),
+            },
+        }
+    }
+
+    /// A multilayer perceptron: `obs -> hidden... -> head`, with `activation` after each
+    /// hidden layer and identity on the output.
+    pub fn mlp(obs_size: u32, hidden: &[u32], activation: Activation, head: Head) -> Layout {
+        let out = match &head {
+            Head::Categorical { n } => *n,
+            Head::Gaussian { low, .. } => low.len() as u32,
+        };
+        let mut layers = Vec::new();
+        let mut inputs = obs_size;
+        for &h in hidden {
+            layers.push(Layer {
+                inputs,
+                outputs: h,
+                activation,
+            });
+            inputs = h;
+        }
+        layers.push(Layer {
+            inputs,
+            outputs: out,
+            activation: Activation::Identity,
+        });
+        Layout {
+            obs_size,
+            layers,
+            head,
+            obs_normalization: false,
+            obs_clip: 10.0,
+        }
+    }
+}
+
+// ---- conversions from and to the generated bindings ----
+
+impl From<wit::ActionSpace> for ActionSpace {
+    fn from(a: wit::ActionSpace) -> Self {
+        match a {
+            wit::ActionSpace::Discrete(n) => ActionSpace::Discrete { n },
+            wit::ActionSpace::Box(b) => ActionSpace::Box {
+                low: b.low,
+                high: b.high,
+            },
+        }
+    }
+}
+
+impl From<&ActionSpace> for wit::ActionSpace {
+    fn from(a: &ActionSpace) -> Self {
+        match a {
+            ActionSpace::Discrete { n } => wit::ActionSpace::Discrete(*n),
+            ActionSpace::Box { low, high } => wit::ActionSpace::Box(wit::BoxSpace {
+                low: low.clone(),
+                high: high.clone(),
+            }),
+        }
+    }
+}
+
+impl From<wit::Spec> for Spec {
+    fn from(s: wit::Spec) -> Self {
+        Spec {
+            name: s.name,
+            obs_size: s.obs_size,
+            action_space: s.action_space.into(),
+        }
+    }
+}
+
+impl From<wit::Action> for Action {
+    fn from(a: wit::Action) -> Self {
+        match a {
+            wit::Action::Discrete(i) => Action::Discrete(i),
+            wit::Action::Box(v) => Action::Box(v),
+        }
+    }
+}
+
+impl From<&Action> for wit::Action {
+    fn from(a: &Action) -> Self {
+        match a {
+            Action::Discrete(i) => wit::Action::Discrete(*i),
+            Action::Box(v) => wit::Action::Box(v.clone()),
+        }
+    }
+}
+
+impl From<wit::Distribution> for Distribution {
+    fn from(d: wit::Distribution) -> Self {
+        match d {
+            wit::Distribution::Categorical(logits) => Distribution::Categorical { logits },
+            wit::Distribution::Gaussian(g) => Distribution::Gaussian {
+                mean: g.mean,
+                log_std: g.log_std,
+            },
+            wit::Distribution::Exact(a) => Distribution::Exact { action: a.into() },
+        }
+    }
+}
+
+impl From<wtr::Activation> for Activation {
+    fn from(a: wtr::Activation) -> Self {
+        match a {
+            wtr::Activation::Identity => Activation::Identity,
+            wtr::Activation::Tanh => Activation::Tanh,
+            wtr::Activation::Relu => Activation::Relu,
+        }
+    }
+}
+
+impl From<Activation> for wtr::Activation {
+    fn from(a: Activation) -> Self {
+        match a {
+            Activation::Identity => wtr::Activation::Identity,
+            Activation::Tanh => wtr::Activation::Tanh,
+            Activation::Relu => wtr::Activation::Relu,
+        }
+    }
+}
+
+impl From<wtr::Layout> for Layout {
+    fn from(l: wtr::Layout) -> Self {
+        Layout {
+            obs_size: l.obs_size,
+            layers: l
+                .layers
+                .into_iter()
+                .map(|x| Layer {
+                    inputs: x.inputs,
+                    outputs: x.outputs,
+                    activation: x.activation.into(),
+                })
+                .collect(),
+            head: match l.head {
+                wtr::Head::Categorical(n) => Head::Categorical { n },
+                wtr::Head::Gaussian(b) => Head::Gaussian {
+                    low: b.low,
+                    high: b.high,
+                },
+            },
+            obs_normalization: l.obs_normalization,
+            obs_clip: l.obs_clip,
+        }
+    }
+}
+
+impl From<&Layout> for wtr::Layout {
+    fn from(l: &Layout) -> Self {
+        wtr::Layout {
+            obs_size: l.obs_size,
+            layers: l
+                .layers
+                .iter()
+                .map(|x| wtr::Layer {
+                    inputs: x.inputs,
+                    outputs: x.outputs,
+                    activation: x.activation.into(),
+                })
+                .collect(),
+            head: match &l.head {
+                Head::Categorical { n } => wtr::Head::Categorical(*n),
+                Head::Gaussian { low, high } => wtr::Head::Gaussian(wtr::Bounds {
+                    low: low.clone(),
+                    high: high.clone(),
+                }),
+            },
+            obs_normalization: l.obs_normalization,
+            obs_clip: l.obs_clip,
+        }
+    }
+}

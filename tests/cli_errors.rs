@@ -1,0 +1,98 @@
+//! Every command answers bad input with one line and exit code 1, never a panic.
+
+use crate::util::{fails, ok};
+
+#[test]
+fn help_exists_for_every_command() {
+    for cmd in [
+        "inspect",
+        "act",
+        "new-bot",
+        "games",
+        "match",
+        "nash",
+        "exploitability",
+        "demo",
+        "bench",
+    ] {
+        let out = ok(&[cmd, "--help"]);
+        assert!(out.contains("Usage"), "{cmd}: {out}");
+    }
+}
+
+#[test]
+fn games_lists_the_registry() {
+    let out = ok(&["games"]);
+    for name in [
+        "matching-pennies",
+        "rock-paper-scissors",
+        "euclid-2s",
+        "euclid-4c",
+        "matrix",
+    ] {
+        assert!(out.contains(name), "{name} missing from:\n{out}");
+    }
+    let v: serde_json::Value = serde_json::from_str(&ok(&["games", "--json"])).unwrap();
+    assert!(v.as_array().unwrap().len() >= 10);
+}
+
+#[test]
+fn new_bot_argument_errors() {
+    fails(&["new-bot", "--out", "/tmp/x.wasm"]);
+    fails(&[
+        "new-bot",
+        "--obs-size",
+        "2",
+        "--discrete",
+        "2",
+        "--box",
+        "1:-1:1",
+        "--out",
+        "/tmp/x.wasm",
+    ]);
+    let e = fails(&[
+        "new-bot",
+        "--obs-size",
+        "2",
+        "--box",
+        "2:-1",
+        "--out",
+        "/tmp/x.wasm",
+    ]);
+    assert!(e.contains("DIM:LOW:HIGH"), "{e}");
+    let e = fails(&["new-bot", "--game", "nope", "--out", "/tmp/x.wasm"]);
+    assert!(e.contains("unknown game"), "{e}");
+    let e = fails(&[
+        "new-bot",
+        "--obs-size",
+        "2",
+        "--discrete",
+        "2",
+        "--hidden",
+        "8,x",
+        "--out",
+        "/tmp/x.wasm",
+    ]);
+    assert!(e.contains("--hidden"), "{e}");
+    let e = fails(&[
+        "new-bot",
+        "--obs-size",
+        "2",
+        "--discrete",
+        "2",
+        "--out",
+        "/no/such/dir/x.wasm",
+    ]);
+    assert!(e.contains("cannot write"), "{e}");
+}
+
+#[test]
+fn a_bad_limits_file_is_refused() {
+    let dir = crate::util::tempdir();
+    let p = crate::util::write(dir.path(), "limits.json", br#"{"fuel_per_cal": 5}"#);
+    let e = fails(&["inspect", "builtin:mlp", "--limits", p.to_str().unwrap()]);
+    assert!(
+        e.contains("unknown field") && e.contains("limits.json"),
+        "{e}"
+    );
+}

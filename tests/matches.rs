@@ -1,0 +1,176 @@
+//! `patrol match`: expected rates within their intervals, reproducible whatever the thread
+//! count, and clear errors for guests that do not fit or fail mid-match.
+
+use crate::util::{fails, ok, tempdir};
+
+fn match_json(args: &[&str]) -> serde_json::Value {
+    let mut all = vec!["match", "--json"];
+    all.extend_from_slice(args);
+    serde_json::from_str(&ok(&all)).unwrap()
+}
+
+#[test]
+fn constant_against_uniform_on_matching_pennies_wins_half() {
+    let r = match_json(&[
+        "--game",
+        "matching-pennies",
+        "--p1",
+        "builtin:constant",
+        "--p2",
+        "builtin:uniform",
+        "--episodes",
+        "2000",
+        "--seed",
+        "1",
+    ]);
+    let win = &r["players"][0]["win_rate"];
+    let (low, high) = (win["low"].as_f64().unwrap(), win["high"].as_f64().unwrap());
+    // A fixed seed, so this is deterministic; a 95% interval misses the truth for about one
+    // seed in twenty, so also check the estimate within 4 standard errors (0.045).
+    assert!(
+        low < 0.5 && 0.5 < high,
+        "P(win) interval [{low}, {high}] misses 0.5"
+    );
+    let p = win["value"].as_f64().unwrap();
+    assert!((p - 0.5).abs() < 4.0 * (0.25f64 / 2000.0).sqrt(), "{p}");
+    assert!(high - low < 0.06, "interval too wide: [{low}, {high}]");
+    assert_eq!(r["players"][0]["draws"], 0);
+    assert_eq!(r["episodes"], 2000);
+    let wins = r["players"][0]["wins"].as_u64().unwrap();
+    assert_eq!(r["players"][1]["losses"].as_u64().unwrap(), wins);
+}
+
+#[test]
+fn constant_against_constant_always_matches() {
+    // Both play heads: r(H, H) = +1 for player 1, every time.
+    let r = match_json(&[
+        "--game",
+        "matching-pennies",
+        "--p1",
+        "builtin:constant",
+        "--p2",
+        "builtin:constant",
+        "--episodes",
+        "50",
+    ]);
+    assert_eq!(r["players"][0]["wins"], 50);
+    assert_eq!(r["players"][0]["mean_return"]["value"], 1.0);
+    assert_eq!(r["players"][1]["mean_return"]["value"], -1.0);
+}
+
+#[test]
+fn same_seed_same_json_with_one_thread_and_two() {
+    let args = |t: &'static str| {
+        [
+            "--game",
+            "rock-paper-scissors",
+            "--p1",
+            "builtin:uniform",
+            "--p2",
+            "builtin:uniform",
+            "--episodes",
+            "300",
+            "--seed",
+            "11",
+            "--threads",
+            t,
+        ]
+    };
+    let one = ok(&[&["match", "--json"][..], &args("1")[..]].concat());
+    let two = ok(&[&["match", "--json"][..], &args("2")[..]].concat());
+    assert_eq!(one, two);
+    let other = ok(&[
+        "match",
+        "--json",
+        "--game",
+        "rock-paper-scissors",
+        "--p1",
+        "builtin:uniform",
+        "--p2",
+        "builtin:uniform",
+        "--episodes",
+        "300",
+        "--seed",
+        "12",
+    ]);
+    assert_ne!(one, other, "the seed must matter");
+}
+
+#[test]
+fn a_bot_that_does_not_fit_the_game_is_refused_before_playing() {
+    let dir = tempdir();
+    let bot = dir.path().join("three.wasm");
+    let b = bot.to_str().unwrap();
+    ok(&["new-bot", "--obs-size", "3", "--discrete", "2", "--out", b]);
+    let e = fails(&[
+        "match",
+        "--game",
+        "matching-pennies",
+        "--p1",
+        b,
+        "--p2",
+        "builtin:uniform",
+    ]);
+    assert!(
+        e.contains("player 1 of `matching-pennies`") && e.contains("three.wasm"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_guest_that_fails_mid_match_names_itself_and_the_episode() {
+    let e = fails(&[
+        "match",
+        "--game",
+        "matching-pennies",
+        "--p1",
+        "builtin:uniform",
+        "--p2",
+        "builtin:bad-trap",
+        "--episodes",
+        "5",
+    ]);
+    assert!(
+        e.contains("episode 0") && e.contains("bad-trap") && e.contains("trapped"),
+        "{e}"
+    );
+    let e = fails(&[
+        "match",
+        "--game",
+        "matching-pennies",
+        "--p1",
+        "builtin:bad-nan",
+        "--p2",
+        "builtin:uniform",
+        "--episodes",
+        "5",
+    ]);
+    assert!(e.contains("NaN"), "{e}");
+}
+
+#[test]
+fn unknown_game_and_unknown_builtin_are_clear() {
+    let e = fails(&[
+        "match",
+        "--game",
+        "chess",
+        "--p1",
+        "builtin:uniform",
+        "--p2",
+        "builtin:uniform",
+    ]);
+    assert!(
+        e.contains("unknown game `chess`") && e.contains("matching-pennies"),
+        "{e}"
+    );
+    let e = fails(&[
+        "match",
+        "--game",
+        "matching-pennies",
+        "--p1",
+        "builtin:nobody",
+        "--p2",
+        "builtin:uniform",
+    ]);
+    assert!(e.contains("no built-in guest `nobody`"), "{e}");
+}
