@@ -7,5 +7,7 @@ mod bots;
 mod cli_errors;
 mod matches;
 mod parity;
+mod physics;
 mod sandbox;
+mod starcraft;
 mod toy;

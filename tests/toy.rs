@@ -37,7 +37,9 @@ fn close(a: &[f64], b: &[f64]) {
 
 #[test]
 fn nash_of_matrix_games_that_are_not_built_in() {
-    let cases: Vec<(Vec<Vec<f64>>, Vec<f64>, Vec<f64>, f64)> = vec![
+    // (payoff, row strategy, column strategy, value)
+    type Case = (Vec<Vec<f64>>, Vec<f64>, Vec<f64>, f64);
+    let cases: Vec<Case> = vec![
         // 2x2, fully mixed: p = 3/7, q = 2/7, value 1/7.
         (
             vec![vec![3.0, -1.0], vec![-2.0, 1.0]],

@@ -227,7 +227,7 @@ function drawBodies(f) {
     // box: its 12 edges over a translucent fill of its faces
     const corners = [];
     for (const dx of [-1, 1]) for (const dy of [-1, 1]) for (const dz of [-1, 1])
-      corners.push(project(add(b.pos, rotq(b.rot, [dx * s[0], dy * s[1], dz * s[2]])))));
+      corners.push(project(add(b.pos, rotq(b.rot, [dx * s[0], dy * s[1], dz * s[2]]))));
     const faces = [[0, 1, 3, 2], [4, 5, 7, 6], [0, 1, 5, 4], [2, 3, 7, 6], [0, 2, 6, 4], [1, 3, 7, 5]];
     const depth = corners.reduce((t, c) => t + c[2], 0) / 8;
     return {depth, draw() {

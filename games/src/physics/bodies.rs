@@ -54,11 +54,11 @@ pub(crate) struct Placement {
 }
 
 impl Placement {
-    fn rotation(&self) -> Rotation {
+    fn rotation(self) -> Rotation {
         Rotation::from_rotation_z(self.yaw)
     }
     /// A point in the agent's frame (x forward, z up, origin on the ground) to world.
-    fn to_world(&self, p: Vector) -> Vector {
+    fn to_world(self, p: Vector) -> Vector {
         self.rotation() * p + Vector::new(self.x, self.y, 0.0)
     }
 }

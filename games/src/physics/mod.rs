@@ -702,10 +702,10 @@ impl PhysicsGame {
     fn pong_step(&mut self, actions: [&[f32]; 2]) {
         let dt = PONG_DT;
         let w = self.world.as_mut().expect("reset");
-        for p in 0..2 {
+        for (p, a) in actions.iter().enumerate() {
             let h = self.paddles[p];
             let sign = if p == 0 { 1.0 } else { -1.0 };
-            let v = Vector::new(actions[p][0], actions[p][1], 0.0) * (PONG_PADDLE_SPEED * sign);
+            let v = Vector::new(a[0], a[1], 0.0) * (PONG_PADDLE_SPEED * sign);
             let cur = w.bodies[h].translation();
             let (lo, hi) = if p == 0 {
                 (-PONG_HALF_L, -PONG_HALF_L + PONG_ZONE)

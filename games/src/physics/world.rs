@@ -71,10 +71,12 @@ impl World {
     /// constraint-solver passes in each substep (2 keep a humanoid's joint chain from sagging
     /// under its own weight; 1 lets it buckle at 4 substeps).
     pub fn new(dt: f32, solver_iterations: usize, pgs_iterations: usize) -> Self {
-        let mut params = IntegrationParameters::default();
-        params.dt = dt;
-        params.num_solver_iterations = solver_iterations;
-        params.num_internal_pgs_iterations = pgs_iterations;
+        let params = IntegrationParameters {
+            dt,
+            num_solver_iterations: solver_iterations,
+            num_internal_pgs_iterations: pgs_iterations,
+            ..IntegrationParameters::default()
+        };
         World {
             gravity: Vector::new(0.0, 0.0, -9.81),
             params,

@@ -277,7 +277,12 @@ impl Game for StarCraft {
         for p in 0..2 {
             match self.spec.players[p].action_space.check(p, &actions[p])? {
                 Action::Discrete(x) => a[p] = x,
-                Action::Box(_) => unreachable!("a discrete space checks to a discrete action"),
+                Action::Box(_) => {
+                    return Err(GameError::InvalidAction {
+                        player: p,
+                        reason: "the game expects a discrete action".into(),
+                    });
+                }
             }
         }
         let sim = self.sim.as_mut().ok_or(GameError::NotReset)?;

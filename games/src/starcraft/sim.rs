@@ -636,6 +636,8 @@ pub struct Sim {
     events: [Event; MAX_EVENTS],
     n_events: usize,
     was_contact: bool,
+    /// The legal-action masks, refreshed after every step.
+    masks: [u32; 2],
 }
 
 impl Sim {
@@ -657,6 +659,7 @@ impl Sim {
             events: [Event::Battle; MAX_EVENTS],
             n_events: 0,
             was_contact: false,
+            masks: [0; 2],
         };
         for p in 0..2 {
             let q = 1 - p;
@@ -672,6 +675,7 @@ impl Sim {
                 field_visible: false,
             };
         }
+        sim.refresh_masks();
         sim
     }
 
@@ -718,6 +722,9 @@ impl Sim {
                     return Err(format!("player {}: {what} is inconsistent: {s:?}", p + 1));
                 }
             }
+            if self.masks[p] != s.legal_mask() {
+                return Err(format!("player {}: the cached mask is stale", p + 1));
+            }
             for a in 0..N_ACTIONS {
                 if s.legal(a) != (s.legal_mask() >> a & 1 == 1) {
                     return Err(format!(
@@ -747,9 +754,15 @@ impl Sim {
         }
     }
 
-    /// The legal-action bit mask of player `p` (0 or 1).
+    /// The legal-action bit mask of player `p` (0 or 1), as of the last step or reset.
+    /// (Call [`Sim::refresh_masks`] after editing a side by hand.)
     pub fn legal_mask(&self, p: usize) -> u32 {
-        self.sides[p].legal_mask()
+        self.masks[p]
+    }
+
+    /// Recomputes the legal-action masks.
+    pub fn refresh_masks(&mut self) {
+        self.masks = [self.sides[0].legal_mask(), self.sides[1].legal_mask()];
     }
 
     /// Applies one action; an illegal action is a no-op. Returns whether it was applied.
@@ -889,6 +902,7 @@ impl Sim {
         };
         self.done = outcome.is_some();
         self.outcome = outcome;
+        self.refresh_masks();
         let r = outcome.map(|o| o.score(0) as f32).unwrap_or(0.0);
         StepInfo {
             rewards: [r, -r],

@@ -554,11 +554,47 @@ fn print_duels() {
     }
 }
 
+/// CPU seconds of this thread (Linux), to report throughput on a busy machine.
+fn thread_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
+/// `cargo test --release -p patrol-games starcraft::tests::bench -- --ignored --nocapture`
 #[test]
 #[ignore]
 fn bench() {
-    let (n, secs) = bench_random_steps(3_000_000, 7);
-    println!("{n} steps in {secs:.3} s: {:.0} steps/s", n as f64 / secs);
-    let (n, secs) = bench_random_steps_no_obs(3_000_000, 7);
-    println!("without observations: {:.0} steps/s", n as f64 / secs);
+    for (name, f) in [
+        (
+            "with observations",
+            bench_random_steps as fn(u64, u64) -> (u64, f64),
+        ),
+        ("without observations", bench_random_steps_no_obs),
+    ] {
+        let c0 = thread_cpu_seconds();
+        let (n, secs) = f(5_000_000, 7);
+        let cpu = c0.and_then(|c0| Some(thread_cpu_seconds()? - c0));
+        println!(
+            "{name}: {n} steps, {:.0} steps/s wall, {} steps/s per CPU second",
+            n as f64 / secs,
+            cpu.map_or("?".into(), |c| format!("{:.0}", n as f64 / c))
+        );
+    }
+}
+
+#[test]
+fn unit_supply_matches_the_scripted_table() {
+    // The scripted strategies (a `no_std` crate shared with the guests) read the supply per
+    // unit from their own table; it must be the game's.
+    for (u, t) in UNITS.iter().enumerate() {
+        assert_eq!(t.supply, UNIT_SUPPLY[u], "{}", t.name);
+    }
+    assert_eq!(UNITS.len(), NU);
+    assert_eq!(STRUCTS.len(), NS);
+    assert_eq!(RESEARCH.len(), NR);
+    assert_eq!(action_name(A_EXPAND), "expand");
+    assert_eq!(action_name(N_ACTIONS - 1), "scout");
 }

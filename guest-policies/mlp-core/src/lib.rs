@@ -523,14 +523,33 @@ fn tail_dot(mut s: f32, w: &[f32], x: &[f32]) -> f32 {
     s
 }
 
+/// One quarter chunk: inputs `i..i + 4` (the low or the high half of a chunk of [`LANES`]) into
+/// one vector of accumulators per row.
+///
+/// # Safety
+/// `i + 4 <= x.len()` and `i + 4 <= w[r].len()` for every row.
 #[inline(always)]
-fn halves(c: &[f32]) -> (&[f32; 4], &[f32; 4]) {
-    let (lo, hi) = c.split_at(4);
-    (lo.try_into().unwrap(), hi.try_into().unwrap())
+unsafe fn quad<const R: usize>(acc: &mut [v4::V; R], w: &[&[f32]; R], x: &[f32], i: usize) {
+    // SAFETY: the caller's contract.
+    let x4 = v4::load(unsafe { &*x.as_ptr().add(i).cast::<[f32; 4]>() });
+    for r in 0..R {
+        // SAFETY: the caller's contract.
+        let w4 = v4::load(unsafe { &*w[r].as_ptr().add(i).cast::<[f32; 4]>() });
+        acc[r] = v4::add(acc[r], v4::mul(w4, x4));
+    }
 }
 
 /// `R` dot products with one `x`, each exactly as [`dot`] computes it, in one pass over `x`:
 /// lanes `0..4` and `4..8` of each row are two vectors of accumulators.
+///
+/// The loop is shaped for Cranelift (the sandbox's compiler) as much as for LLVM:
+/// - it steps by quarter chunks (4 inputs into the low, then the high accumulators), each
+///   followed by its own exit test. Cranelift computes pure arithmetic just before its first
+///   use, which without the tests is the back edge: every load of the iteration would be live
+///   at once and spill. An exit passes the accumulators on, so each quarter's arithmetic sits
+///   right after its 5 loads (about 14 vector registers live, no spills);
+/// - 8 chunks (64 inputs) per iteration: the fuel and epoch checks (and the spills of the
+///   accumulators around their cold out-of-budget call) come only with each back edge.
 #[inline(always)]
 fn dot_rows<const R: usize>(w: [&[f32]; R], x: &[f32]) -> [f32; R] {
     let n = x.len();
@@ -541,20 +560,41 @@ fn dot_rows<const R: usize>(w: [&[f32]; R], x: &[f32]) -> [f32; R] {
     let whole = chunks * LANES;
     let mut lo = [v4::zero(); R];
     let mut hi = [v4::zero(); R];
-    for c in 0..chunks {
-        let i = c * LANES;
-        // SAFETY: `i + LANES <= whole <= n`, the length of `x` and of every row (asserted
-        // above). Unchecked, so the loop's only branch is its back edge.
-        let x8 = unsafe { x.get_unchecked(i..i + LANES) };
-        let (x_lo, x_hi) = halves(x8);
-        let (x_lo, x_hi) = (v4::load(x_lo), v4::load(x_hi));
-        for r in 0..R {
-            // SAFETY: as for `x8`.
-            let w8 = unsafe { w[r].get_unchecked(i..i + LANES) };
-            let (w_lo, w_hi) = halves(w8);
-            lo[r] = v4::add(lo[r], v4::mul(v4::load(w_lo), x_lo));
-            hi[r] = v4::add(hi[r], v4::mul(v4::load(w_hi), x_hi));
-        }
+    let quads = 2 * chunks;
+    // The same number, but LLVM cannot see that it is even: otherwise it drops the tests
+    // between a chunk's two halves (above). `min` keeps the unchecked loads in bounds whatever
+    // `black_box` returns.
+    let stop = core::hint::black_box(quads).min(quads);
+    let mut q = 0;
+    // One chunk: its low and its high quarter, each after its exit test. Written out (not a
+    // `for` loop, which LLVM folds back into a loop of one chunk per iteration).
+    macro_rules! chunk {
+        () => {
+            if q >= stop {
+                break;
+            }
+            // SAFETY: `q < stop <= quads`, so `4 * q + 4 <= whole <= n`, the length of `x` and
+            // of every row (asserted above).
+            unsafe { quad(&mut lo, &w, x, 4 * q) };
+            q += 1;
+            if q >= stop {
+                break;
+            }
+            // SAFETY: as above.
+            unsafe { quad(&mut hi, &w, x, 4 * q) };
+            q += 1;
+        };
+    }
+    loop {
+        // 8 chunks.
+        chunk!();
+        chunk!();
+        chunk!();
+        chunk!();
+        chunk!();
+        chunk!();
+        chunk!();
+        chunk!();
     }
     let mut out = [0.0; R];
     for r in 0..R {

@@ -15,13 +15,18 @@ use serde_json::json;
 pub enum Suite {
     /// Sandboxed `act` against native, the boundary cost, instantiation.
     Runtime,
+    /// Simulator speed of the physics games and the macro simulator, with random actions.
+    Games,
+    /// PPO update throughput against PyTorch's figures, and rollout speed on 1 and 2 threads.
+    Learn,
 }
 
 #[derive(Args)]
 pub struct BenchArgs {
     #[arg(value_enum, default_value_t = Suite::Runtime)]
     pub suite: Suite,
-    /// Calls per measurement (more is steadier and slower).
+    /// Calls per measurement for `runtime`, steps per game for `games` (more is steadier
+    /// and slower).
     #[arg(long, default_value_t = 20_000)]
     pub iters: u32,
     /// Print JSON only.
@@ -32,7 +37,32 @@ pub struct BenchArgs {
 pub fn run(a: BenchArgs) -> Result<()> {
     match a.suite {
         Suite::Runtime => runtime_suite(a.iters.max(100), a.json),
+        Suite::Games => crate::bench_games::run(u64::from(a.iters.clamp(100, 20_000)), a.json),
+        Suite::Learn => learn_suite(a.json),
     }
+}
+
+fn learn_suite(json_only: bool) -> Result<()> {
+    let rows = patrol_learn::bench::bench_learn();
+    if !json_only {
+        println!("learning benchmark (380-64-64-17 actor, 380-64-64-1 critic)");
+        for r in &rows {
+            println!(
+                "  {:<40} mb {:>5} threads {} {:>11.0}/s {}",
+                r.what,
+                r.minibatch
+                    .map(|m| m.to_string())
+                    .unwrap_or_else(|| "-".into()),
+                r.threads,
+                r.per_sec,
+                r.ratio_to_pytorch
+                    .map(|x| format!("{x:.2}× PyTorch"))
+                    .unwrap_or_default()
+            );
+        }
+    }
+    println!("{}", serde_json::to_string(&rows)?);
+    Ok(())
 }
 
 /// The best of `reps` runs of `f`, per call, in nanoseconds. The minimum is the least

@@ -510,3 +510,73 @@ pub fn exploitability(a: ExploitabilityArgs) -> Result<()> {
     let s2 = toy.parse_strategy(1, &a.p2)?;
     print_json(&toy.exploitability(&s1, &s2)?)
 }
+
+#[derive(Args)]
+pub struct ReplayArgs {
+    /// The game, as a registry description (see `patrol games`).
+    #[arg(long)]
+    pub game: String,
+    /// Player 1: a guest or bot file, or `builtin:NAME`.
+    #[arg(long)]
+    pub p1: String,
+    /// Player 2: a guest or bot file, or `builtin:NAME`.
+    #[arg(long)]
+    pub p2: String,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// The HTML page to write (open it in any browser; it needs no network).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also write the replay as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    #[command(flatten)]
+    pub run: RunOpts,
+}
+
+pub fn replay(a: ReplayArgs) -> Result<()> {
+    let mut game = patrol_games::load_game(&a.game)?;
+    let runtime = a.run.runtime()?;
+    let limits = a.run.limits()?;
+    let g1 = load_guest(&runtime, &a.p1, limits.clone())?;
+    let g2 = load_guest(&runtime, &a.p2, limits)?;
+    let mut i1 = patrol_learn::matches::instantiate_for(&g1, game.as_ref(), 0)?;
+    let mut i2 = patrol_learn::matches::instantiate_for(&g2, game.as_ref(), 1)?;
+    let mut frames = Vec::new();
+    let result =
+        patrol_learn::matches::play_episode(game.as_mut(), [&mut i1, &mut i2], a.seed, &mut |g| {
+            if let Some(f) = g.render_state() {
+                frames.push(f);
+            }
+        })?;
+    if frames.is_empty() {
+        bail!(
+            "`{}` has nothing to draw (a one-shot toy game); replays are for physics games \
+             and the macro simulator",
+            a.game
+        );
+    }
+    let replay = patrol_games::replay::Replay {
+        game: a.game.clone(),
+        seed: a.seed,
+        players: [g1.label().to_string(), g2.label().to_string()],
+        frames,
+        outcome: Some(result.outcome),
+        returns: result.returns,
+        steps: result.steps,
+    };
+    std::fs::write(&a.out, patrol_games::replay::to_html(&replay))
+        .with_context(|| format!("cannot write `{}`", a.out.display()))?;
+    if let Some(j) = &a.json {
+        std::fs::write(j, serde_json::to_string(&replay)?)
+            .with_context(|| format!("cannot write `{}`", j.display()))?;
+    }
+    eprintln!(
+        "wrote {} ({} frames, {} steps, {:?})",
+        a.out.display(),
+        replay.frames.len(),
+        result.steps,
+        result.outcome
+    );
+    Ok(())
+}

@@ -1,6 +1,7 @@
 //! The `patrol` command line. Thin: it parses arguments and calls the libraries.
 
 mod bench;
+mod bench_games;
 mod commands;
 
 use clap::{Parser, Subcommand};
@@ -33,6 +34,9 @@ enum Command {
     /// Play N episodes between two guests or bots, in parallel, and report rates with 95%
     /// confidence intervals.
     Match(commands::MatchArgs),
+    /// Record one episode between two guests to a JSON replay and a self-contained HTML page
+    /// that animates it (3-D bodies for physics games, a timeline for the macro simulator).
+    Replay(commands::ReplayArgs),
     /// The built-in demo: create a bot, inspect it, and play it against a scripted guest.
     Demo(commands::DemoArgs),
     /// Benchmarks, reported as ratios against baselines measured in the same run.
@@ -50,6 +54,7 @@ fn main() {
         Command::Nash(a) => commands::nash(a),
         Command::Exploitability(a) => commands::exploitability(a),
         Command::Demo(a) => commands::demo(a),
+        Command::Replay(a) => commands::replay(a),
         Command::Bench(a) => bench::run(a),
     };
     if let Err(e) = result {

@@ -5,12 +5,15 @@
 //!   `trainable.configure` with any layer sizes, tanh/relu/identity, and a categorical or
 //!   Gaussian head. This is what `patrol new-bot` and training use by default.
 //! - [`SCRIPTED_CONSTANT`], [`SCRIPTED_UNIFORM`]: scripted guests that fit any game side.
+//! - [`STARCRAFT_RUSH`], [`STARCRAFT_ECONOMY`], [`STARCRAFT_TECH`]: the scripted strategies of
+//!   the `starcraft` game (`patrol_games::starcraft::scripted_action`), which fit only it;
+//!   their cross-play is a cycle (rush beats economy, economy beats tech, tech beats rush).
 //! - `BAD_*`: misbehaving guests that the tests use to prove the sandbox holds.
 
 include!(concat!(env!("OUT_DIR"), "/guests.rs"));
 
 /// An embedded guest by file stem (`patrol_mlp`) or short name (`mlp`, `constant`,
-/// `uniform`, `bad-loop`, ...).
+/// `uniform`, `starcraft-rush`, `bad-loop`, ...).
 pub fn by_name(name: &str) -> Option<&'static [u8]> {
     let stem = match name {
         "mlp" => "patrol_mlp".to_string(),
@@ -33,4 +36,21 @@ pub fn names() -> Vec<String> {
             other => other.trim_start_matches("patrol_").replace('_', "-"),
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn starcraft_guests_by_short_name() {
+        for (short, bytes) in [
+            ("starcraft-rush", STARCRAFT_RUSH),
+            ("starcraft-economy", STARCRAFT_ECONOMY),
+            ("starcraft-tech", STARCRAFT_TECH),
+        ] {
+            assert_eq!(by_name(short), Some(bytes), "{short}");
+            assert!(names().iter().any(|n| n == short), "{short}");
+        }
+    }
 }

@@ -26,10 +26,12 @@ pub fn orthogonal(rows: usize, cols: usize, gain: f64, rng: &mut ChaCha8Rng) -> 
         .map(|_| (0..m).map(|_| StandardNormal.sample(rng)).collect())
         .collect();
     for i in 0..k {
-        for j in 0..i {
-            let dot: f64 = (0..m).map(|t| v[i][t] * v[j][t]).sum();
-            for t in 0..m {
-                v[i][t] -= dot * v[j][t];
+        let (done, rest) = v.split_at_mut(i);
+        let vi = &mut rest[0];
+        for vj in done.iter() {
+            let dot: f64 = vi.iter().zip(vj).map(|(a, b)| a * b).sum();
+            for (a, b) in vi.iter_mut().zip(vj) {
+                *a -= dot * b;
             }
         }
         let norm = v[i].iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-12);

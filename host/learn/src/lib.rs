@@ -1,15 +1,40 @@
 //! # patrol-learn
 //!
 //! Everything that plays or trains guests against each other inside games: players (a WASM
-//! guest instance or, later, a native mirror, behind one trait), sampling, parameter
-//! initialisation, matches with confidence intervals, and (as they land) PPO, A2C, the value
-//! function, PATROL and its baselines, attacks and certification.
+//! guest instance or a native policy, behind one trait), sampling, parameter initialisation,
+//! matches with confidence intervals, and the learning core:
+//!
+//! - [`mirror`]: the candle mirror of a trainable guest, parameters both ways, parity check;
+//! - [`net`]: the fused batched forward/backward on the flat parameter vector, Adam, clipping;
+//! - [`rollout`]: seeded parallel rollouts, thread-count independent; [`rollout::NativePolicy`];
+//! - [`ppo`]: PPO with CleanRL's details, GAE, the candle reference loss, JSON-line logs;
+//! - [`a2c`]: synchronous A2C (the self-play-VB baseline);
+//! - [`value`]: the value of a pair with its Hoeffding ε, and `V_η` of Eqn 7;
+//! - [`checkpoint`]: exact save/resume of a training run;
+//! - [`learner`]: [`Learner`], what the solvers call;
+//! - [`bench`]: update and rollout throughput against PyTorch's.
+//!
+//! PATROL and its baselines, attacks and certification build on these.
 
+pub mod a2c;
+pub mod bench;
+pub mod checkpoint;
 pub mod init;
+pub mod learner;
 pub mod matches;
+pub mod mirror;
 pub mod native;
+pub mod net;
 pub mod player;
+pub mod ppo;
+pub mod rollout;
 pub mod stats;
+pub mod value;
 
+pub use a2c::A2cConfig;
+pub use learner::{Learner, TrainStats};
 pub use matches::{MatchConfig, MatchReport, SideReport, play_match};
 pub use player::{Player, sample};
+pub use ppo::{PpoConfig, UpdateLog};
+pub use rollout::{NativePolicy, PlayerFactory};
+pub use value::{PairEvaluator, ValueEstimate, ValueFunction, hoeffding_epsilon};

@@ -228,14 +228,14 @@ impl Runtime {
         } else {
             None
         };
-        if let Some(bot) = &bot {
-            if spec != bot.meta.spec {
-                return Err(err(ErrorKind::SpecMismatch(format!(
-                    "the bot file says {}, the guest says {}",
-                    serde_json::to_string(&bot.meta.spec).unwrap_or_default(),
-                    serde_json::to_string(&spec).unwrap_or_default()
-                ))));
-            }
+        if let Some(bot) = &bot
+            && spec != bot.meta.spec
+        {
+            return Err(err(ErrorKind::SpecMismatch(format!(
+                "the bot file says {}, the guest says {}",
+                serde_json::to_string(&bot.meta.spec).unwrap_or_default(),
+                serde_json::to_string(&spec).unwrap_or_default()
+            ))));
         }
         drop(inst);
         let inner = Arc::get_mut(&mut guest.inner).expect("no other handle yet");

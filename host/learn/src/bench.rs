@@ -1,0 +1,282 @@
+//! Learning benchmarks (wired into `patrol bench learn`): PPO update throughput of a
+//! 380-64-64-17 categorical actor with a 380-64-64-1 critic, fused path and candle autograd
+//! path, and rollout throughput on a toy game, each at a given thread count.
+//!
+//! "Samples per second" counts minibatch rows through one gradient step (forward, loss,
+//! backward, global-norm clip, Adam on actor and critic), as CleanRL's update loop does.
+//! The peer is PyTorch 2.15 CPU running CleanRL's update for the same networks on this
+//! machine ([`PYTORCH_PEER`]).
+
+use std::time::{Duration, Instant};
+
+use candle_core::{DType, Device, Tensor};
+use candle_nn::Optimizer;
+use patrol_runtime::{Activation, Distribution, Head, Layout};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use crate::init::{ACTOR_OUTPUT_GAIN, init_params};
+use crate::learner::default_critic;
+use crate::mirror::Mirror;
+use crate::net::{Adam, NetLayout};
+use crate::ppo::{
+    LossCoefs, Objective, Prepared, UpdateBuffers, UpdateSettings, candle_loss, run_epochs,
+};
+use crate::rollout::{FixedPlayer, RolloutConfig, collect};
+
+/// PyTorch's samples/s measured here: `(minibatch, threads, samples_per_sec)`.
+pub const PYTORCH_PEER: [(usize, usize, f64); 4] = [
+    (512, 1, 88_000.0),
+    (2048, 1, 156_000.0),
+    (512, 2, 134_000.0),
+    (2048, 2, 278_000.0),
+];
+
+/// The benchmark networks: 380-64-64-17 categorical actor, 380-64-64-1 critic.
+pub fn bench_layout() -> Layout {
+    Layout::mlp(
+        380,
+        &[64, 64],
+        Activation::Tanh,
+        Head::Categorical { n: 17 },
+    )
+}
+
+fn batch(rows: usize, seed: u64) -> Prepared {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut normal = |n: usize| -> Vec<f32> {
+        (0..n)
+            .map(|_| rng.sample::<f32, _>(rand_distr::StandardNormal))
+            .collect()
+    };
+    let obs = normal(rows * 380);
+    let advantages = normal(rows);
+    let returns = normal(rows);
+    let values = normal(rows);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed + 1);
+    Prepared {
+        rows,
+        obs_size: 380,
+        action_size: 1,
+        obs,
+        actions: (0..rows).map(|_| rng.random_range(0..17) as f32).collect(),
+        log_probs: (0..rows)
+            .map(|_| -(17.0f32).ln() + rng.random_range(-0.1..0.1))
+            .collect(),
+        advantages,
+        returns,
+        values,
+    }
+}
+
+fn pool(threads: usize) -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.max(1))
+        .build()
+        .expect("worker threads")
+}
+
+const MIN_TIME: Duration = Duration::from_millis(600);
+
+/// Fused PPO update throughput (samples/s) at `minibatch` rows on `threads` threads.
+pub fn bench_ppo_update(minibatch: usize, threads: usize) -> f64 {
+    let layout = bench_layout();
+    let critic_layout = default_critic(&layout);
+    let (an, cn) = (NetLayout::new(&layout), NetLayout::new(&critic_layout));
+    let mut ap = init_params(&layout, 1, ACTOR_OUTPUT_GAIN);
+    let mut cp = init_params(&critic_layout, 2, 1.0);
+    let (mut aa, mut ca) = (Adam::new(an.total, 1e-5), Adam::new(cn.total, 1e-5));
+    let data = batch(minibatch * 4, 3);
+    let settings = UpdateSettings {
+        coefs: LossCoefs {
+            objective: Objective::ClippedSurrogate,
+            clip_coef: 0.2,
+            clip_vloss: true,
+            ent_coef: 0.0,
+            vf_coef: 0.5,
+        },
+        epochs: 1,
+        num_minibatches: 4,
+        norm_adv: true,
+        max_grad_norm: 0.5,
+        target_kl: None,
+        lr: 3e-4,
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let mut buf = UpdateBuffers::default();
+    pool(threads).install(|| {
+        let mut once = || {
+            run_epochs(
+                &an, &mut ap, &mut aa, &cn, &mut cp, &mut ca, &data, &settings, &mut rng, &mut buf,
+            )
+            .rows
+        };
+        once();
+        let t = Instant::now();
+        let mut rows = 0;
+        while t.elapsed() < MIN_TIME {
+            rows += once();
+        }
+        rows as f64 / t.elapsed().as_secs_f64()
+    })
+}
+
+/// The same update through candle's autograd and candle-nn's AdamW (weight decay 0, i.e.
+/// Adam), without gradient clipping: the unfused baseline. Candle's matmul threads follow
+/// `RAYON_NUM_THREADS` (else the physical core count) and run on the current rayon pool.
+pub fn bench_candle_ppo_update(minibatch: usize, threads: usize) -> f64 {
+    let layout = bench_layout();
+    let critic_layout = default_critic(&layout);
+    let actor = Mirror::new(
+        &layout,
+        &init_params(&layout, 1, ACTOR_OUTPUT_GAIN),
+        DType::F32,
+    )
+    .expect("mirror");
+    let critic = Mirror::new(
+        &critic_layout,
+        &init_params(&critic_layout, 2, 1.0),
+        DType::F32,
+    )
+    .expect("mirror");
+    let mut vars = actor.vars();
+    vars.extend(critic.vars());
+    let mut opt = candle_nn::AdamW::new(
+        vars,
+        candle_nn::ParamsAdamW {
+            lr: 3e-4,
+            weight_decay: 0.0,
+            eps: 1e-5,
+            ..Default::default()
+        },
+    )
+    .expect("adamw");
+    let d = batch(minibatch, 3);
+    let obs = Tensor::from_slice(&d.obs, (minibatch, 380), &Device::Cpu).expect("tensor");
+    let coefs = LossCoefs {
+        objective: Objective::ClippedSurrogate,
+        clip_coef: 0.2,
+        clip_vloss: true,
+        ent_coef: 0.0,
+        vf_coef: 0.5,
+    };
+    pool(threads).install(|| {
+        let mut once = || {
+            let loss = candle_loss(
+                &actor,
+                &critic,
+                &obs,
+                &d.actions,
+                &d.log_probs,
+                &d.advantages,
+                &d.returns,
+                &d.values,
+                &coefs,
+            )
+            .expect("loss");
+            opt.backward_step(&loss).expect("step");
+            minibatch
+        };
+        once();
+        let t = Instant::now();
+        let mut rows = 0;
+        while t.elapsed() < MIN_TIME {
+            rows += once();
+        }
+        rows as f64 / t.elapsed().as_secs_f64()
+    })
+}
+
+/// Rollout steps/s on matching pennies: a 1-64-64-2 tanh policy (native, the guest's code)
+/// against a fixed native opponent, 8 environments.
+pub fn bench_rollout(threads: usize) -> f64 {
+    let game = patrol_games::load_game("matching-pennies").expect("matching-pennies");
+    let layout = Layout::mlp(1, &[64, 64], Activation::Tanh, Head::Categorical { n: 2 });
+    let params = init_params(&layout, 1, ACTOR_OUTPUT_GAIN);
+    let opp = || {
+        Ok(Box::new(FixedPlayer {
+            label: "fixed".into(),
+            distribution: Distribution::Categorical {
+                logits: vec![0.0, 0.0],
+            },
+        }) as Box<dyn crate::player::Player>)
+    };
+    let cfg = RolloutConfig {
+        envs: 8,
+        steps_per_env: 4096,
+        seed: 1,
+    };
+    let proto = std::sync::Mutex::new(game);
+    pool(threads).install(|| {
+        let once = || {
+            let g = proto.lock().expect("game");
+            collect(g.as_ref(), 0, &layout, &params, &opp, &cfg)
+                .expect("rollout")
+                .len()
+        };
+        once();
+        let t = Instant::now();
+        let mut steps = 0;
+        while t.elapsed() < MIN_TIME {
+            steps += once();
+        }
+        steps as f64 / t.elapsed().as_secs_f64()
+    })
+}
+
+/// One row of [`bench_learn`].
+#[derive(Clone, Debug, Serialize)]
+pub struct BenchRow {
+    pub what: String,
+    pub minibatch: Option<usize>,
+    pub threads: usize,
+    pub per_sec: f64,
+    /// Against PyTorch's figure for the same minibatch and threads, where there is one.
+    pub ratio_to_pytorch: Option<f64>,
+}
+
+/// Every learning benchmark, at minibatches 512 and 2048 and 1 and 2 threads.
+pub fn bench_learn() -> Vec<BenchRow> {
+    let mut rows = Vec::new();
+    for &(mb, threads, peer) in &PYTORCH_PEER {
+        let fused = bench_ppo_update(mb, threads);
+        rows.push(BenchRow {
+            what: "ppo update (fused), samples/s".into(),
+            minibatch: Some(mb),
+            threads,
+            per_sec: fused,
+            ratio_to_pytorch: Some(fused / peer),
+        });
+        let candle = bench_candle_ppo_update(mb, threads);
+        rows.push(BenchRow {
+            what: "ppo update (candle autograd), samples/s".into(),
+            minibatch: Some(mb),
+            threads,
+            per_sec: candle,
+            ratio_to_pytorch: Some(candle / peer),
+        });
+    }
+    for threads in [1, 2] {
+        rows.push(BenchRow {
+            what: "rollout (matching pennies, 1-64-64-2), steps/s".into(),
+            minibatch: None,
+            threads,
+            per_sec: bench_rollout(threads),
+            ratio_to_pytorch: None,
+        });
+    }
+    rows
+}
+
+#[cfg(test)]
+mod tests {
+    /// `cargo test --release -p patrol-learn -- --ignored bench --nocapture`
+    #[test]
+    #[ignore]
+    fn bench_print() {
+        for r in super::bench_learn() {
+            println!("{}", serde_json::to_string(&r).unwrap());
+        }
+    }
+}

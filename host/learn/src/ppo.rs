@@ -1,0 +1,904 @@
+//! PPO with CleanRL's details (`ppo_continuous_action.py` / `ppo.py`), in the order it runs:
+//!
+//! 1. roll out a batch with the current policy ([`crate::rollout`]), observations normalised by
+//!    the policy's own normaliser (frozen for the batch, so the guest and the update see the
+//!    same inputs);
+//! 2. values of the whole batch with the critic (a separate host-side MLP), then [`gae`];
+//! 3. `update_epochs` passes over shuffled minibatches: per-minibatch advantage normalisation,
+//!    the clipped surrogate, the clipped value loss, the entropy bonus, one global
+//!    gradient-norm clip over actor and critic, one Adam step (eps 1e-5), optional linear LR
+//!    annealing and an optional target-KL early stop;
+//! 4. the running observation mean/var (gym's `RunningMeanStd`) absorbs the batch and is
+//!    written into the policy's normaliser parameters, so the shipped bot sees what it was
+//!    trained on;
+//! 5. one [`UpdateLog`] (approx KL, clip fraction, explained variance, losses, samples/s).
+//!
+//! The gradient is computed by [`crate::net`]'s fused forward/backward (no autograd graph, no
+//! allocation per minibatch), split into fixed shards of [`SHARD_ROWS`] rows that run in
+//! parallel and are summed in order: results do not depend on the number of threads.
+//! [`candle_loss`] is the same loss in candle; the tests check the fused gradient against
+//! candle's autograd, and candle's against finite differences in f64.
+
+use std::io::Write;
+
+use candle_core::{DType, Tensor};
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::mirror::Mirror;
+use crate::net::{Adam, NetLayout, Workspace, clip_global_norm};
+
+/// Every PPO hyperparameter. Defaults are CleanRL's `ppo_continuous_action.py`
+/// (`update_epochs` 10, `num_minibatches` 32, batch 2048, LR annealing on), except that the
+/// 2048-step batch is gathered from 8 environments of 256 steps, so rollouts use both cores.
+/// [`PpoConfig::patrol_toy`] is the official PATROL implementation's toy-game setting.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct PpoConfig {
+    /// Parallel environments per batch (CleanRL: `num_envs`).
+    pub envs: usize,
+    /// Minimum steps per environment per batch (CleanRL: `num_steps`); episodes are finished.
+    pub steps_per_env: usize,
+    /// Adam's learning rate (3e-4).
+    pub learning_rate: f64,
+    /// Linear annealing of the learning rate to 0 over `total_iterations` (on).
+    pub anneal_lr: bool,
+    /// The run length annealing counts against (the learner's global iteration count).
+    pub total_iterations: u64,
+    /// Discount (0.99).
+    pub gamma: f64,
+    /// GAE lambda (0.95).
+    pub gae_lambda: f64,
+    /// Minibatches per epoch (32).
+    pub num_minibatches: usize,
+    /// Passes over the batch (10).
+    pub update_epochs: usize,
+    /// Per-minibatch advantage normalisation (on).
+    pub norm_adv: bool,
+    /// The surrogate clip (0.2).
+    pub clip_coef: f64,
+    /// The clipped value loss (on).
+    pub clip_vloss: bool,
+    /// Entropy bonus (0.0).
+    pub ent_coef: f64,
+    /// Value loss weight (0.5).
+    pub vf_coef: f64,
+    /// Global gradient-norm clip (0.5).
+    pub max_grad_norm: f64,
+    /// Stop an update's epochs once approx KL exceeds this (off).
+    pub target_kl: Option<f64>,
+    /// Adam's epsilon (1e-5, CleanRL's, not PyTorch's 1e-8).
+    pub adam_eps: f64,
+    /// Worker threads for rollouts and updates; `None` uses rayon's current pool.
+    pub threads: Option<usize>,
+}
+
+impl Default for PpoConfig {
+    fn default() -> Self {
+        PpoConfig {
+            envs: 8,
+            steps_per_env: 256,
+            learning_rate: 3e-4,
+            anneal_lr: true,
+            total_iterations: 488, // CleanRL: 1M steps / 2048
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            num_minibatches: 32,
+            update_epochs: 10,
+            norm_adv: true,
+            clip_coef: 0.2,
+            clip_vloss: true,
+            ent_coef: 0.0,
+            vf_coef: 0.5,
+            max_grad_norm: 0.5,
+            target_kl: None,
+            adam_eps: 1e-5,
+            threads: None,
+        }
+    }
+}
+
+impl PpoConfig {
+    /// The official PATROL implementation's matrix/function-game setting: 1024 steps x 8
+    /// games, 4 epochs x 4 minibatches, no annealing; the rest as CleanRL.
+    pub fn patrol_toy() -> Self {
+        PpoConfig {
+            envs: 8,
+            steps_per_env: 1024,
+            anneal_lr: false,
+            num_minibatches: 4,
+            update_epochs: 4,
+            ..PpoConfig::default()
+        }
+    }
+
+    /// The learning rate of global iteration `iteration` (0-based).
+    pub fn lr_at(&self, iteration: u64) -> f64 {
+        if self.anneal_lr && self.total_iterations > 0 {
+            let frac = 1.0 - (iteration as f64 / self.total_iterations as f64);
+            self.learning_rate * frac.max(0.0)
+        } else {
+            self.learning_rate
+        }
+    }
+}
+
+/// Generalised advantage estimation, as CleanRL (in f32): `dones[t]` is whether the episode
+/// ended after step `t`; `last_value` bootstraps a batch whose last step did not end its
+/// episode. Returns `(advantages, returns = advantages + values)`.
+pub fn gae(
+    rewards: &[f32],
+    values: &[f32],
+    dones: &[bool],
+    last_value: f32,
+    gamma: f64,
+    lambda: f64,
+) -> (Vec<f32>, Vec<f32>) {
+    let n = rewards.len();
+    assert!(values.len() == n && dones.len() == n);
+    let (g, l) = (gamma as f32, lambda as f32);
+    let mut adv = vec![0.0f32; n];
+    let mut last = 0.0f32;
+    for t in (0..n).rev() {
+        let nonterminal = if dones[t] { 0.0 } else { 1.0 };
+        let next_value = if t + 1 < n { values[t + 1] } else { last_value };
+        let delta = rewards[t] + g * next_value * nonterminal - values[t];
+        last = delta + g * l * nonterminal * last;
+        adv[t] = last;
+    }
+    let returns = adv.iter().zip(values).map(|(a, v)| a + v).collect();
+    (adv, returns)
+}
+
+/// CleanRL's explained variance `1 - Var(y - ŷ) / Var(y)` (NaN when `Var(y) = 0`).
+pub fn explained_variance(pred: &[f32], target: &[f32]) -> f64 {
+    let var = |x: &mut dyn Iterator<Item = f64>| {
+        let v: Vec<f64> = x.collect();
+        let m = v.iter().sum::<f64>() / v.len().max(1) as f64;
+        v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / v.len().max(1) as f64
+    };
+    let vy = var(&mut target.iter().map(|&x| f64::from(x)));
+    if vy == 0.0 {
+        return f64::NAN;
+    }
+    let vd = var(&mut target
+        .iter()
+        .zip(pred)
+        .map(|(y, p)| f64::from(*y) - f64::from(*p)));
+    1.0 - vd / vy
+}
+
+/// Which policy-gradient loss.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Objective {
+    /// PPO's clipped surrogate `max(-A r, -A clip(r, 1-c, 1+c))`.
+    ClippedSurrogate,
+    /// The vanilla policy gradient `-A log π(a|s)` (A2C).
+    PolicyGradient,
+}
+
+/// The loss `pg - ent_coef * entropy + vf_coef * v_loss`, averaged over the minibatch.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LossCoefs {
+    pub objective: Objective,
+    pub clip_coef: f32,
+    /// Clip the value loss around the old values by `clip_coef`.
+    pub clip_vloss: bool,
+    pub ent_coef: f32,
+    pub vf_coef: f32,
+}
+
+/// One minibatch, contiguous: normalised observations, actions, and the batch's old
+/// log-probabilities, (already normalised) advantages, returns and old values.
+#[derive(Clone, Debug, Default)]
+pub struct Minibatch {
+    pub rows: usize,
+    pub obs: Vec<f32>,
+    pub actions: Vec<f32>,
+    pub old_log_probs: Vec<f32>,
+    pub advantages: Vec<f32>,
+    pub returns: Vec<f32>,
+    pub old_values: Vec<f32>,
+}
+
+/// Sums over a minibatch's rows of the loss terms and diagnostics.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct LossSums {
+    pub pg: f64,
+    pub value: f64,
+    pub entropy: f64,
+    pub old_approx_kl: f64,
+    pub approx_kl: f64,
+    pub clipped: f64,
+}
+
+impl LossSums {
+    fn add(&mut self, o: &LossSums) {
+        self.pg += o.pg;
+        self.value += o.value;
+        self.entropy += o.entropy;
+        self.old_approx_kl += o.old_approx_kl;
+        self.approx_kl += o.approx_kl;
+        self.clipped += o.clipped;
+    }
+}
+
+/// Rows per shard of a minibatch's gradient (fixed, so results do not depend on threads).
+pub const SHARD_ROWS: usize = 256;
+
+/// The buffers of one shard, reused across minibatches.
+#[derive(Clone, Debug, Default)]
+pub struct Shard {
+    actor_ws: Workspace,
+    critic_ws: Workspace,
+    d_out: Vec<f32>,
+    d_value: Vec<f32>,
+    actor_grad: Vec<f32>,
+    critic_grad: Vec<f32>,
+    sums: LossSums,
+}
+
+const LN_2PI: f32 = 1.837_877_1;
+
+/// The fused loss gradient of one minibatch: writes dLoss/dθ into `actor_grad` and
+/// `critic_grad` (full flat lengths, overwritten) and returns the row sums of the terms.
+#[allow(clippy::too_many_arguments)]
+pub fn loss_and_grad(
+    actor: &NetLayout,
+    actor_params: &[f32],
+    critic: &NetLayout,
+    critic_params: &[f32],
+    mb: &Minibatch,
+    coefs: &LossCoefs,
+    shards: &mut Vec<Shard>,
+    actor_grad: &mut [f32],
+    critic_grad: &mut [f32],
+) -> LossSums {
+    let rows = mb.rows;
+    let count = rows.div_ceil(SHARD_ROWS).max(1);
+    if shards.len() < count {
+        shards.resize_with(count, Shard::default);
+    }
+    let inv_b = 1.0 / rows.max(1) as f32;
+    let work = |(s, shard): (usize, &mut Shard)| {
+        let start = s * SHARD_ROWS;
+        let end = (start + SHARD_ROWS).min(rows);
+        shard_grad(
+            actor,
+            actor_params,
+            critic,
+            critic_params,
+            mb,
+            coefs,
+            start..end,
+            inv_b,
+            shard,
+        );
+    };
+    if count > 1 {
+        shards[..count].par_iter_mut().enumerate().for_each(work);
+    } else {
+        shards[..1].iter_mut().enumerate().for_each(work);
+    }
+    let mut sums = LossSums::default();
+    actor_grad.copy_from_slice(&shards[0].actor_grad);
+    critic_grad.copy_from_slice(&shards[0].critic_grad);
+    sums.add(&shards[0].sums);
+    for sh in &shards[1..count] {
+        actor_grad
+            .iter_mut()
+            .zip(&sh.actor_grad)
+            .for_each(|(g, s)| *g += s);
+        critic_grad
+            .iter_mut()
+            .zip(&sh.critic_grad)
+            .for_each(|(g, s)| *g += s);
+        sums.add(&sh.sums);
+    }
+    sums
+}
+
+#[allow(clippy::too_many_arguments)]
+fn shard_grad(
+    actor: &NetLayout,
+    ap: &[f32],
+    critic: &NetLayout,
+    cp: &[f32],
+    mb: &Minibatch,
+    c: &LossCoefs,
+    range: std::ops::Range<usize>,
+    inv_b: f32,
+    sh: &mut Shard,
+) {
+    let rows = range.len();
+    let os = actor.obs_size;
+    let x = &mb.obs[range.start * os..range.end * os];
+    let k = actor.out_size;
+    sh.actor_grad.clear();
+    sh.actor_grad.resize(actor.total, 0.0);
+    sh.critic_grad.clear();
+    sh.critic_grad.resize(critic.total, 0.0);
+    sh.sums = LossSums::default();
+    let out = actor.forward(ap, x, rows, &mut sh.actor_ws);
+    let values = critic.forward(cp, x, rows, &mut sh.critic_ws);
+    sh.d_out.clear();
+    sh.d_out.resize(rows * k, 0.0);
+    sh.d_value.clear();
+    sh.d_value.resize(rows, 0.0);
+    let g_ent = -c.ent_coef * inv_b;
+    let log_std = actor.log_std.as_ref().map(|r| &ap[r.clone()]);
+    let mut d_log_std = vec![0.0f32; if log_std.is_some() { k } else { 0 }];
+    let (lo, hi) = (1.0 - c.clip_coef, 1.0 + c.clip_coef);
+    for r in 0..rows {
+        let i = range.start + r;
+        let o = &out[r * k..(r + 1) * k];
+        let d = &mut sh.d_out[r * k..(r + 1) * k];
+        // log-probability and entropy of the new policy
+        let (logp, ent) = if let Some(ls) = log_std {
+            let a = &mb.actions[i * k..(i + 1) * k];
+            let mut lp = 0.0f32;
+            let mut h = 0.0f32;
+            for j in 0..k {
+                let z = (a[j] - o[j]) / ls[j].exp();
+                lp += -0.5 * z * z - ls[j] - 0.5 * LN_2PI;
+                h += ls[j] + 0.5 + 0.5 * LN_2PI;
+            }
+            (lp, h)
+        } else {
+            let max = o.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            let lse = max + o.iter().map(|z| (z - max).exp()).sum::<f32>().ln();
+            let a = mb.actions[i] as usize;
+            let mut h = 0.0f32;
+            for &z in o {
+                let lpj = z - lse;
+                h -= lpj.exp() * lpj;
+            }
+            (o[a] - lse, h)
+        };
+        let adv = mb.advantages[i];
+        let logratio = logp - mb.old_log_probs[i];
+        let ratio = logratio.exp();
+        let (pg, g_logp) = match c.objective {
+            Objective::ClippedSurrogate => {
+                let pg1 = -adv * ratio;
+                let pg2 = -adv * ratio.clamp(lo, hi);
+                sh.sums.old_approx_kl += f64::from(-logratio);
+                sh.sums.approx_kl += f64::from((ratio - 1.0) - logratio);
+                if (ratio - 1.0).abs() > c.clip_coef {
+                    sh.sums.clipped += 1.0;
+                }
+                if pg2 > pg1 {
+                    (pg2, 0.0)
+                } else {
+                    (pg1, -adv * ratio * inv_b)
+                }
+            }
+            Objective::PolicyGradient => {
+                sh.sums.old_approx_kl += f64::from(-logratio);
+                sh.sums.approx_kl += f64::from((ratio - 1.0) - logratio);
+                (-adv * logp, -adv * inv_b)
+            }
+        };
+        sh.sums.pg += f64::from(pg);
+        sh.sums.entropy += f64::from(ent);
+        // gradients of log-probability and entropy with respect to the outputs
+        if let Some(ls) = log_std {
+            let a = &mb.actions[i * k..(i + 1) * k];
+            for j in 0..k {
+                let inv_var = (-2.0 * ls[j]).exp();
+                let diff = a[j] - o[j];
+                d[j] = g_logp * diff * inv_var;
+                d_log_std[j] += g_logp * (diff * diff * inv_var - 1.0) + g_ent;
+            }
+        } else {
+            let max = o.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            let lse = max + o.iter().map(|z| (z - max).exp()).sum::<f32>().ln();
+            let a = mb.actions[i] as usize;
+            for j in 0..k {
+                let lpj = o[j] - lse;
+                let p = lpj.exp();
+                let onehot = if j == a { 1.0 } else { 0.0 };
+                d[j] = g_logp * (onehot - p) + g_ent * (-p * (lpj + ent));
+            }
+        }
+        // value loss
+        let v = values[r];
+        let ret = mb.returns[i];
+        let unclipped = (v - ret) * (v - ret);
+        let (vl, g_v) = if c.clip_vloss {
+            let vo = mb.old_values[i];
+            let inside = (v - vo).abs() < c.clip_coef;
+            let vc = vo + (v - vo).clamp(-c.clip_coef, c.clip_coef);
+            let clipped = (vc - ret) * (vc - ret);
+            let g_c = if inside { vc - ret } else { 0.0 };
+            if unclipped > clipped {
+                (0.5 * unclipped, v - ret)
+            } else if clipped > unclipped {
+                (0.5 * clipped, g_c)
+            } else {
+                (0.5 * unclipped, 0.5 * ((v - ret) + g_c))
+            }
+        } else {
+            (0.5 * unclipped, v - ret)
+        };
+        sh.sums.value += f64::from(vl);
+        sh.d_value[r] = g_v * c.vf_coef * inv_b;
+    }
+    actor.backward(ap, x, &mut sh.actor_ws, &sh.d_out, &mut sh.actor_grad);
+    if let Some(r) = &actor.log_std {
+        sh.actor_grad[r.clone()]
+            .iter_mut()
+            .zip(&d_log_std)
+            .for_each(|(g, d)| *g += d);
+    }
+    critic.backward(cp, x, &mut sh.critic_ws, &sh.d_value, &mut sh.critic_grad);
+}
+
+/// The same loss in candle (autograd reference): `obs` `[rows, obs_size]` go through the
+/// mirrors (their own normalisers, if any); `advantages` are used as given.
+#[allow(clippy::too_many_arguments)]
+pub fn candle_loss(
+    actor: &Mirror,
+    critic: &Mirror,
+    obs: &Tensor,
+    actions: &[f32],
+    old_log_probs: &[f32],
+    advantages: &[f32],
+    returns: &[f32],
+    old_values: &[f32],
+    c: &LossCoefs,
+) -> candle_core::Result<Tensor> {
+    let dev = actor.device();
+    let dt = actor.dtype();
+    let rows = obs.dim(0)?;
+    let vec = |v: &[f32]| Tensor::from_slice(v, rows, dev)?.to_dtype(dt);
+    let out = actor.forward(obs)?;
+    let k = out.dim(1)?;
+    let (logp, ent) = match actor.log_std() {
+        Some(ls) => {
+            let a = Tensor::from_slice(actions, (rows, k), dev)?.to_dtype(dt)?;
+            let ls = ls.as_tensor().unsqueeze(0)?;
+            let z = a.sub(&out)?.broadcast_div(&ls.exp()?)?;
+            let lp = ((z.sqr()? * -0.5)?.broadcast_sub(&ls)? - 0.5 * f64::from(LN_2PI))?;
+            let h = (ls + (0.5 + 0.5 * f64::from(LN_2PI)))?.sum_all()?;
+            (lp.sum(1)?, h.broadcast_as(rows)?)
+        }
+        None => {
+            let lse = out.log_sum_exp(1)?.unsqueeze(1)?;
+            let logp_all = out.broadcast_sub(&lse)?;
+            let idx: Vec<u32> = actions.iter().map(|&a| a as u32).collect();
+            let idx = Tensor::from_vec(idx, (rows, 1), dev)?;
+            let lp = logp_all.gather(&idx, 1)?.squeeze(1)?;
+            let h = (logp_all.exp()? * &logp_all)?.sum(1)?.neg()?;
+            (lp, h)
+        }
+    };
+    let adv = vec(advantages)?;
+    let ratio = (&logp - vec(old_log_probs)?)?.exp()?;
+    let pg = match c.objective {
+        Objective::ClippedSurrogate => {
+            let cc = f64::from(c.clip_coef);
+            let pg1 = (adv.neg()? * &ratio)?;
+            let pg2 = (adv.neg()? * ratio.clamp(1.0 - cc, 1.0 + cc)?)?;
+            pg1.maximum(&pg2)?.mean_all()?
+        }
+        Objective::PolicyGradient => (adv.neg()? * &logp)?.mean_all()?,
+    };
+    let v = critic.forward(obs)?.squeeze(1)?;
+    let ret = vec(returns)?;
+    let unclipped = v.sub(&ret)?.sqr()?;
+    let vloss = if c.clip_vloss {
+        let vo = vec(old_values)?;
+        let cc = f64::from(c.clip_coef);
+        let vc = (&vo + v.sub(&vo)?.clamp(-cc, cc)?)?;
+        let clipped = vc.sub(&ret)?.sqr()?;
+        (unclipped.maximum(&clipped)?.mean_all()? * 0.5)?
+    } else {
+        (unclipped.mean_all()? * 0.5)?
+    };
+    let ent = ent.mean_all()?;
+    (pg - (ent * f64::from(c.ent_coef))?)? + (vloss * f64::from(c.vf_coef))?
+}
+
+/// What one update logs (one JSON line).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct UpdateLog {
+    pub algorithm: String,
+    /// The learner's global iteration (0-based).
+    pub iteration: u64,
+    pub learning_rate: f64,
+    /// Steps in this batch and in the whole run.
+    pub samples: u64,
+    pub total_samples: u64,
+    pub episodes: u64,
+    pub mean_episode_return: f64,
+    pub policy_loss: f64,
+    pub value_loss: f64,
+    pub entropy: f64,
+    pub old_approx_kl: f64,
+    pub approx_kl: f64,
+    pub clip_fraction: f64,
+    pub explained_variance: f64,
+    /// The global gradient norm before clipping, averaged over minibatches.
+    pub grad_norm: f64,
+    pub epochs_run: usize,
+    /// Rollout steps per second and gradient samples (rows x epochs) per second.
+    pub rollout_steps_per_sec: f64,
+    pub update_samples_per_sec: f64,
+    /// Whole-iteration steps per second (rollout + update).
+    pub samples_per_sec: f64,
+}
+
+/// A log sink that writes each update as a JSON line to `w` (errors are ignored: logs must
+/// not stop training).
+pub fn json_lines<W: Write>(mut w: W) -> impl FnMut(&UpdateLog) {
+    move |log: &UpdateLog| {
+        if let Ok(s) = serde_json::to_string(log) {
+            let _ = writeln!(w, "{s}");
+        }
+    }
+}
+
+/// A prepared batch for the epochs: normalised observations and everything per step.
+#[derive(Clone, Debug, Default)]
+pub struct Prepared {
+    pub rows: usize,
+    pub obs_size: usize,
+    pub action_size: usize,
+    pub obs: Vec<f32>,
+    pub actions: Vec<f32>,
+    pub log_probs: Vec<f32>,
+    pub advantages: Vec<f32>,
+    pub returns: Vec<f32>,
+    pub values: Vec<f32>,
+}
+
+/// What the epochs of one update tell.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct EpochStats {
+    pub sums: LossSums,
+    pub rows: u64,
+    pub grad_norm_sum: f64,
+    pub steps: u64,
+    pub epochs_run: usize,
+    pub last_approx_kl: f64,
+}
+
+/// The optimisation settings shared by PPO and A2C.
+#[derive(Clone, Debug)]
+pub struct UpdateSettings {
+    pub coefs: LossCoefs,
+    pub epochs: usize,
+    pub num_minibatches: usize,
+    pub norm_adv: bool,
+    pub max_grad_norm: f64,
+    pub target_kl: Option<f64>,
+    pub lr: f64,
+}
+
+/// Reusable buffers of an update.
+#[derive(Clone, Debug, Default)]
+pub struct UpdateBuffers {
+    pub mb: Minibatch,
+    pub shards: Vec<Shard>,
+    pub actor_grad: Vec<f32>,
+    pub critic_grad: Vec<f32>,
+    perm: Vec<usize>,
+}
+
+/// The epochs over one batch: shuffles with `rng`, steps both Adams on every minibatch.
+#[allow(clippy::too_many_arguments)]
+pub fn run_epochs(
+    actor: &NetLayout,
+    actor_params: &mut [f32],
+    actor_adam: &mut Adam,
+    critic: &NetLayout,
+    critic_params: &mut [f32],
+    critic_adam: &mut Adam,
+    data: &Prepared,
+    s: &UpdateSettings,
+    rng: &mut ChaCha8Rng,
+    buf: &mut UpdateBuffers,
+) -> EpochStats {
+    let n = data.rows;
+    let mut st = EpochStats::default();
+    if n == 0 {
+        return st;
+    }
+    let mb_size = n.div_ceil(s.num_minibatches.max(1));
+    buf.actor_grad.resize(actor.total, 0.0);
+    buf.critic_grad.resize(critic.total, 0.0);
+    for _ in 0..s.epochs.max(1) {
+        buf.perm.clear();
+        buf.perm.extend(0..n);
+        buf.perm.shuffle(rng);
+        let mut epoch_kl = 0.0;
+        let mut epoch_rows = 0.0;
+        for chunk in buf.perm.chunks(mb_size) {
+            gather(data, chunk, &mut buf.mb);
+            if s.norm_adv && chunk.len() > 1 {
+                normalise_advantages(&mut buf.mb.advantages);
+            }
+            let sums = loss_and_grad(
+                actor,
+                actor_params,
+                critic,
+                critic_params,
+                &buf.mb,
+                &s.coefs,
+                &mut buf.shards,
+                &mut buf.actor_grad,
+                &mut buf.critic_grad,
+            );
+            let norm = clip_global_norm(
+                &mut [&mut buf.actor_grad[..], &mut buf.critic_grad[..]],
+                s.max_grad_norm,
+            );
+            actor_adam.step(actor_params, &buf.actor_grad, actor.trainable.clone(), s.lr);
+            critic_adam.step(
+                critic_params,
+                &buf.critic_grad,
+                critic.trainable.clone(),
+                s.lr,
+            );
+            st.sums.add(&sums);
+            st.rows += chunk.len() as u64;
+            st.grad_norm_sum += norm;
+            st.steps += 1;
+            epoch_kl += sums.approx_kl;
+            epoch_rows += chunk.len() as f64;
+        }
+        st.epochs_run += 1;
+        st.last_approx_kl = epoch_kl / epoch_rows;
+        if let Some(t) = s.target_kl
+            && st.last_approx_kl > t
+        {
+            break;
+        }
+    }
+    st
+}
+
+fn gather(d: &Prepared, idx: &[usize], mb: &mut Minibatch) {
+    let (os, asz) = (d.obs_size, d.action_size);
+    mb.rows = idx.len();
+    mb.obs.clear();
+    mb.actions.clear();
+    mb.old_log_probs.clear();
+    mb.advantages.clear();
+    mb.returns.clear();
+    mb.old_values.clear();
+    for &i in idx {
+        mb.obs.extend_from_slice(&d.obs[i * os..(i + 1) * os]);
+        mb.actions
+            .extend_from_slice(&d.actions[i * asz..(i + 1) * asz]);
+        mb.old_log_probs.push(d.log_probs[i]);
+        mb.advantages.push(d.advantages[i]);
+        mb.returns.push(d.returns[i]);
+        mb.old_values.push(d.values[i]);
+    }
+}
+
+/// `(a - mean) / (std + 1e-8)` with the unbiased std, as `torch.Tensor.std`.
+pub fn normalise_advantages(a: &mut [f32]) {
+    let n = a.len() as f64;
+    let mean = a.iter().map(|&x| f64::from(x)).sum::<f64>() / n;
+    let var = a
+        .iter()
+        .map(|&x| (f64::from(x) - mean).powi(2))
+        .sum::<f64>()
+        / (n - 1.0).max(1.0);
+    let (m, s) = (mean as f32, (var.sqrt() + 1e-8) as f32);
+    a.iter_mut().for_each(|x| *x = (*x - m) / s);
+}
+
+/// Shorthand for the candle reference in f64 or f32.
+pub fn reference_dtype(f64_precision: bool) -> DType {
+    if f64_precision {
+        DType::F64
+    } else {
+        DType::F32
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::init::init_params;
+    use candle_core::Device;
+    use patrol_runtime::{Activation, Head, Layout};
+    use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn gae_matches_a_hand_computed_case() {
+        // Two episodes: [r=1, r=2 (done)], [r=3 (not done, bootstrap 0.5)].
+        let (g, l) = (0.9, 0.8);
+        let rewards = [1.0, 2.0, 3.0];
+        let values = [0.5, 1.0, 2.0];
+        let dones = [false, true, false];
+        let (adv, ret) = gae(&rewards, &values, &dones, 0.5, g, l);
+        let d2 = 3.0 + 0.9 * 0.5 - 2.0; // 1.45
+        let d1 = 2.0 - 1.0; // terminal: 1.0
+        let d0 = 1.0 + 0.9 * 1.0 - 0.5; // 1.4
+        let a1 = d1;
+        let a0 = d0 + 0.9 * 0.8 * a1; // 2.12
+        let want = [a0, a1, d2];
+        for (a, w) in adv.iter().zip(want) {
+            assert!((f64::from(*a) - w).abs() < 1e-6, "{adv:?} vs {want:?}");
+        }
+        for i in 0..3 {
+            assert!((ret[i] - (adv[i] + values[i])).abs() < 1e-7);
+        }
+    }
+
+    struct Case {
+        actor: Layout,
+        critic: Layout,
+        ap: Vec<f32>,
+        cp: Vec<f32>,
+        mb: Minibatch,
+    }
+
+    fn case(gaussian: bool, rows: usize, seed: u64) -> Case {
+        let head = if gaussian {
+            Head::Gaussian {
+                low: vec![-1.0; 2],
+                high: vec![1.0; 2],
+            }
+        } else {
+            Head::Categorical { n: 3 }
+        };
+        let actor = Layout::mlp(4, &[5, 3], Activation::Tanh, head);
+        let critic = Layout::mlp(4, &[6], Activation::Tanh, Head::Categorical { n: 1 });
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut ap = init_params(&actor, seed, 1.0);
+        let cp = init_params(&critic, seed + 1, 1.0);
+        if let Some(r) = NetLayout::new(&actor).log_std {
+            for i in r {
+                ap[i] = rng.random_range(-0.5..0.3);
+            }
+        }
+        let k = if gaussian { 2 } else { 1 };
+        let mut mb = Minibatch {
+            rows,
+            ..Default::default()
+        };
+        let mirror = Mirror::new(&actor, &ap, DType::F32).unwrap();
+        for _ in 0..rows {
+            let o: Vec<f32> = (0..4).map(|_| rng.random_range(-2.0..2.0)).collect();
+            mb.obs.extend(&o);
+            let d = mirror.distribution(&o).unwrap();
+            let (a, lp) = crate::player::sample(&d, &mut rng);
+            match a {
+                patrol_runtime::Action::Discrete(i) => mb.actions.push(i as f32),
+                patrol_runtime::Action::Box(v) => mb.actions.extend(v),
+            }
+            // Old log-probs off by up to ±0.4: some ratios fall outside the clip range.
+            mb.old_log_probs.push(lp + rng.random_range(-0.4..0.4));
+            mb.advantages.push(rng.random_range(-1.5..1.5));
+            mb.returns.push(rng.random_range(-1.0..1.0));
+            mb.old_values.push(rng.random_range(-1.0..1.0));
+        }
+        assert_eq!(mb.actions.len(), rows * k);
+        Case {
+            actor,
+            critic,
+            ap,
+            cp,
+            mb,
+        }
+    }
+
+    fn coefs(objective: Objective) -> LossCoefs {
+        LossCoefs {
+            objective,
+            clip_coef: 0.2,
+            clip_vloss: true,
+            ent_coef: 0.05,
+            vf_coef: 0.5,
+        }
+    }
+
+    fn candle_grad(c: &Case, co: &LossCoefs, dt: DType, ap: &[f64], cp: &[f64]) -> (f64, Vec<f64>) {
+        let a = Mirror::new_f64(&c.actor, ap, dt).unwrap();
+        let cr = Mirror::new_f64(&c.critic, cp, dt).unwrap();
+        let obs = Tensor::from_slice(&c.mb.obs, (c.mb.rows, 4), &Device::Cpu)
+            .unwrap()
+            .to_dtype(dt)
+            .unwrap();
+        let m = &c.mb;
+        let loss = candle_loss(
+            &a,
+            &cr,
+            &obs,
+            &m.actions,
+            &m.old_log_probs,
+            &m.advantages,
+            &m.returns,
+            &m.old_values,
+            co,
+        )
+        .unwrap();
+        let grads = loss.backward().unwrap();
+        let mut g = a.flat_grad(&grads).unwrap();
+        g.extend(cr.flat_grad(&grads).unwrap());
+        let l = loss
+            .to_dtype(DType::F64)
+            .unwrap()
+            .to_scalar::<f64>()
+            .unwrap();
+        (l, g)
+    }
+
+    #[test]
+    fn candle_loss_gradient_matches_finite_differences_in_f64() {
+        for gaussian in [false, true] {
+            for obj in [Objective::ClippedSurrogate, Objective::PolicyGradient] {
+                let c = case(gaussian, 24, 3);
+                let co = coefs(obj);
+                let ap: Vec<f64> = c.ap.iter().map(|&x| f64::from(x)).collect();
+                let cp: Vec<f64> = c.cp.iter().map(|&x| f64::from(x)).collect();
+                let (_, g) = candle_grad(&c, &co, DType::F64, &ap, &cp);
+                let h = 1e-6;
+                let mut all: Vec<f64> = ap.iter().chain(&cp).copied().collect();
+                for i in 0..all.len() {
+                    let x = all[i];
+                    let mut f = |v: f64| {
+                        all[i] = v;
+                        let (a, b) = all.split_at(ap.len());
+                        candle_grad(&c, &co, DType::F64, a, b).0
+                    };
+                    let fd = (f(x + h) - f(x - h)) / (2.0 * h);
+                    all[i] = x;
+                    assert!(
+                        (fd - g[i]).abs() < 1e-6 * (1.0 + g[i].abs()),
+                        "param {i} (gaussian {gaussian}, {obj:?}): fd {fd} vs autograd {}",
+                        g[i]
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn fused_gradient_matches_candle_autograd() {
+        for gaussian in [false, true] {
+            for obj in [Objective::ClippedSurrogate, Objective::PolicyGradient] {
+                // 600 rows: three shards, the last one partial.
+                let c = case(gaussian, 600, 5);
+                let co = coefs(obj);
+                let ap: Vec<f64> = c.ap.iter().map(|&x| f64::from(x)).collect();
+                let cp: Vec<f64> = c.cp.iter().map(|&x| f64::from(x)).collect();
+                let (loss, want) = candle_grad(&c, &co, DType::F64, &ap, &cp);
+                let (an, cn) = (NetLayout::new(&c.actor), NetLayout::new(&c.critic));
+                let mut ga = vec![0.0; an.total];
+                let mut gc = vec![0.0; cn.total];
+                let sums = loss_and_grad(
+                    &an,
+                    &c.ap,
+                    &cn,
+                    &c.cp,
+                    &c.mb,
+                    &co,
+                    &mut Vec::new(),
+                    &mut ga,
+                    &mut gc,
+                );
+                let n = c.mb.rows as f64;
+                let fused_loss = sums.pg / n - 0.05 * sums.entropy / n + 0.5 * sums.value / n;
+                assert!((fused_loss - loss).abs() < 1e-5, "{fused_loss} vs {loss}");
+                let got: Vec<f64> = ga.iter().chain(&gc).map(|&x| f64::from(x)).collect();
+                let scale = want.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+                for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+                    assert!(
+                        (g - w).abs() < 1e-4 * scale,
+                        "param {i} (gaussian {gaussian}, {obj:?}): fused {g} vs candle {w}"
+                    );
+                }
+            }
+        }
+    }
+}

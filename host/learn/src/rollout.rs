@@ -1,0 +1,343 @@
+//! Rollouts: the learner's policy plays one side of a game against any [`Player`] for a batch
+//! of complete episodes, in parallel, and the learner's side of every step is recorded
+//! (observation, action, log-probability, reward, done) for PPO/A2C.
+//!
+//! Determinism: the batch is split into `envs` fixed environments; environment `e` plays
+//! episodes `j = 0, 1, ...` seeded `derive_seed(seed, e << 32 | j)` until it has at least
+//! `steps_per_env` steps, always finishing its last episode (no truncation, so no episode
+//! straddles two iterations and a checkpoint never needs a game's internal state). Each
+//! environment is one rayon task with its own game clone, its own fresh opponent (one Store
+//! per worker) and its own policy copy, and results are concatenated in environment order: the
+//! same seed gives the same batch whatever the number of threads.
+//!
+//! The learner's batch-1 forward is [`NativeMlp`] (the guest's own code, ~5 µs for
+//! 380-64-64-17): candle measured 14.7 µs at one thread and 129 µs at two (thread sync).
+//! Values are not computed here: the learner runs its critic over the whole batch at once.
+
+use std::sync::Mutex;
+
+use anyhow::{Context, Result, anyhow};
+use patrol_games::{Game, PlayerSpec};
+use patrol_runtime::{Action, Distribution, Guest, GuestError, Layout};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::matches::derive_seed;
+use crate::native::NativeMlp;
+use crate::player::{Player, sample, to_game_action, to_runtime_space};
+
+/// Makes a fresh opponent, once per environment per batch. Called from worker threads.
+pub type PlayerFactory<'a> = dyn Fn() -> Result<Box<dyn Player>> + Sync + 'a;
+
+/// A trainable network played natively (the guest's exact arithmetic) as a [`Player`].
+pub struct NativePolicy {
+    mlp: NativeMlp,
+    label: String,
+}
+
+impl NativePolicy {
+    pub fn new(label: impl Into<String>, layout: &Layout, params: &[f32]) -> Result<Self> {
+        Ok(NativePolicy {
+            mlp: NativeMlp::new(layout, params).map_err(|e| anyhow!("{e}"))?,
+            label: label.into(),
+        })
+    }
+}
+
+impl Player for NativePolicy {
+    fn label(&self) -> String {
+        self.label.clone()
+    }
+    fn reset(&mut self, _seed: u64) -> Result<(), GuestError> {
+        Ok(())
+    }
+    fn act(&mut self, obs: &[f32]) -> Result<Distribution, GuestError> {
+        Ok(self.mlp.distribution(obs))
+    }
+    fn observe(&mut self, _: f32, _: Option<&Action>, _: bool) -> Result<(), GuestError> {
+        Ok(())
+    }
+}
+
+/// A player that always returns the same distribution (scripted opponents in tests and
+/// benchmarks: e.g. matching pennies' "heads with probability 0.8").
+#[derive(Clone, Debug)]
+pub struct FixedPlayer {
+    pub label: String,
+    pub distribution: Distribution,
+}
+
+impl Player for FixedPlayer {
+    fn label(&self) -> String {
+        self.label.clone()
+    }
+    fn reset(&mut self, _seed: u64) -> Result<(), GuestError> {
+        Ok(())
+    }
+    fn act(&mut self, _obs: &[f32]) -> Result<Distribution, GuestError> {
+        Ok(self.distribution.clone())
+    }
+    fn observe(&mut self, _: f32, _: Option<&Action>, _: bool) -> Result<(), GuestError> {
+        Ok(())
+    }
+}
+
+/// A factory of fresh instances of `guest` fitted to the side `spec`.
+pub fn guest_factory<'a>(
+    guest: &'a Guest,
+    spec: &PlayerSpec,
+) -> impl Fn() -> Result<Box<dyn Player>> + Sync + 'a {
+    let obs = spec.obs_size as u32;
+    let space = to_runtime_space(&spec.action_space);
+    move || {
+        let mut inst = guest.instantiate()?;
+        inst.fit(obs, &space)?;
+        Ok(Box::new(inst) as Box<dyn Player>)
+    }
+}
+
+/// How much to play per batch.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RolloutConfig {
+    /// Independent environments (parallel tasks).
+    pub envs: usize,
+    /// Minimum steps per environment; its last episode is always finished.
+    pub steps_per_env: usize,
+    pub seed: u64,
+}
+
+/// The learner's side of a batch of complete episodes, environment after environment.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Rollout {
+    pub obs_size: usize,
+    /// Values per action: 1 for a discrete action (its index as f32), else the box dimension.
+    pub action_size: usize,
+    /// Raw (unnormalised) observations, `len() x obs_size`.
+    pub obs: Vec<f32>,
+    /// The sampled actions (unclipped: the game clips into its box).
+    pub actions: Vec<f32>,
+    pub log_probs: Vec<f32>,
+    pub rewards: Vec<f32>,
+    /// Whether the episode ended after this step.
+    pub dones: Vec<bool>,
+    /// The learner's return of each episode, in order.
+    pub episode_returns: Vec<f64>,
+}
+
+impl Rollout {
+    /// The number of steps.
+    pub fn len(&self) -> usize {
+        self.rewards.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.rewards.is_empty()
+    }
+
+    fn append(&mut self, other: Rollout) {
+        self.obs.extend(other.obs);
+        self.actions.extend(other.actions);
+        self.log_probs.extend(other.log_probs);
+        self.rewards.extend(other.rewards);
+        self.dones.extend(other.dones);
+        self.episode_returns.extend(other.episode_returns);
+    }
+}
+
+/// Plays a batch: the policy `layout`/`params` on `side` (0 or 1) against fresh opponents from
+/// `opponent`, as described in the module docs.
+pub fn collect(
+    game: &dyn Game,
+    side: usize,
+    layout: &Layout,
+    params: &[f32],
+    opponent: &PlayerFactory,
+    cfg: &RolloutConfig,
+) -> Result<Rollout> {
+    let spec = &game.spec().players[side];
+    if spec.obs_size != layout.obs_size as usize {
+        return Err(anyhow!(
+            "player {} of `{}` observes {} values but the policy expects {}",
+            side + 1,
+            game.spec().name,
+            spec.obs_size,
+            layout.obs_size
+        ));
+    }
+    let action_size = match &spec.action_space {
+        patrol_games::ActionSpace::Discrete { .. } => 1,
+        patrol_games::ActionSpace::Box { low, .. } => low.len(),
+    };
+    if to_runtime_space(&spec.action_space) != layout.action_space() {
+        return Err(anyhow!(
+            "player {} of `{}` plays {:?} but the policy plays {:?}",
+            side + 1,
+            game.spec().name,
+            spec.action_space,
+            layout.action_space()
+        ));
+    }
+    NativeMlp::new(layout, params).map_err(|e| anyhow!("the policy's parameters: {e}"))?;
+    let prototype = Mutex::new(game.boxed_clone());
+    let parts: Vec<Result<Rollout>> = (0..cfg.envs.max(1))
+        .into_par_iter()
+        .map(|env| {
+            let mut game = prototype
+                .lock()
+                .expect("no panics while cloning")
+                .boxed_clone();
+            let mut me = NativePolicy::new("learner", layout, params)?;
+            let mut them = opponent().context("creating the opponent")?;
+            let mut out = Rollout {
+                obs_size: spec.obs_size,
+                action_size,
+                ..Rollout::default()
+            };
+            let mut j = 0u64;
+            while out.len() < cfg.steps_per_env.max(1) {
+                let seed = derive_seed(cfg.seed, ((env as u64) << 32) | j);
+                play_recorded(game.as_mut(), side, &mut me, them.as_mut(), seed, &mut out)
+                    .with_context(|| format!("environment {env}, episode {j}"))?;
+                j += 1;
+            }
+            Ok(out)
+        })
+        .collect();
+    let mut all = Rollout {
+        obs_size: spec.obs_size,
+        action_size,
+        ..Rollout::default()
+    };
+    for p in parts {
+        all.append(p?);
+    }
+    Ok(all)
+}
+
+/// One episode with the same seeding and sampling order as [`crate::matches::play_episode`]
+/// (so its outcome is the match's), recording the learner's side.
+fn play_recorded(
+    game: &mut dyn Game,
+    side: usize,
+    me: &mut dyn Player,
+    them: &mut dyn Player,
+    seed: u64,
+    out: &mut Rollout,
+) -> Result<()> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut obs = game.reset(seed);
+    let (mine, theirs) = if side == 0 { (1, 2) } else { (2, 1) };
+    me.reset(derive_seed(seed, mine))?;
+    them.reset(derive_seed(seed, theirs))?;
+    let mut ret = 0.0f64;
+    let max_steps = game.spec().max_steps.max(1);
+    for _ in 0..max_steps {
+        let dm = me.act(&obs[side])?;
+        let dt = them.act(&obs[1 - side])?;
+        // Player 1 samples first, as in play_episode.
+        let ((am, lp), (at, _)) = if side == 0 {
+            let a = sample(&dm, &mut rng);
+            (a, sample(&dt, &mut rng))
+        } else {
+            let b = sample(&dt, &mut rng);
+            (sample(&dm, &mut rng), b)
+        };
+        let joint = if side == 0 {
+            [to_game_action(&am), to_game_action(&at)]
+        } else {
+            [to_game_action(&at), to_game_action(&am)]
+        };
+        let step = game
+            .step(&joint)
+            .map_err(|e| anyhow!("the game refused a move: {e}"))?;
+        out.obs.extend_from_slice(&obs[side]);
+        match &am {
+            Action::Discrete(i) => out.actions.push(*i as f32),
+            Action::Box(v) => out.actions.extend_from_slice(v),
+        }
+        out.log_probs.push(lp);
+        out.rewards.push(step.rewards[side]);
+        out.dones.push(step.done);
+        ret += f64::from(step.rewards[side]);
+        me.observe(step.rewards[side], Some(&at), step.done)?;
+        them.observe(step.rewards[1 - side], Some(&am), step.done)?;
+        obs = step.obs;
+        if step.done {
+            out.episode_returns.push(ret);
+            return Ok(());
+        }
+    }
+    Err(anyhow!(
+        "the game did not end within its own limit of {max_steps} steps (a bug in the game)"
+    ))
+}
+
+/// Runs `f` on a pool of `threads` workers, or on the current pool for `None`.
+pub fn with_threads<T: Send>(threads: Option<usize>, f: impl FnOnce() -> T + Send) -> Result<T> {
+    match threads {
+        Some(n) => Ok(rayon::ThreadPoolBuilder::new()
+            .num_threads(n.max(1))
+            .build()
+            .context("cannot start the worker threads")?
+            .install(f)),
+        None => Ok(f()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::init::init_params;
+    use patrol_runtime::{Activation, Head};
+
+    fn pennies() -> Box<dyn Game> {
+        patrol_games::load_game("matching-pennies").unwrap()
+    }
+
+    #[test]
+    fn same_seed_same_rollout_whatever_the_threads() {
+        let game = std::sync::Mutex::new(pennies());
+        let layout = Layout::mlp(1, &[4], Activation::Tanh, Head::Categorical { n: 2 });
+        let params = init_params(&layout, 1, 1.0);
+        let opp = || {
+            Ok(Box::new(FixedPlayer {
+                label: "p".into(),
+                distribution: Distribution::Categorical {
+                    logits: vec![0.3, -0.2],
+                },
+            }) as Box<dyn Player>)
+        };
+        let cfg = RolloutConfig {
+            envs: 5,
+            steps_per_env: 37,
+            seed: 11,
+        };
+        let run = |t| {
+            with_threads(Some(t), || {
+                let g = game.lock().unwrap();
+                collect(g.as_ref(), 1, &layout, &params, &opp, &cfg)
+            })
+            .unwrap()
+            .unwrap()
+        };
+        let a = run(1);
+        let b = run(2);
+        let c = run(3);
+        assert_eq!(a, b);
+        assert_eq!(a, c);
+        assert_eq!(a.len(), 5 * 37);
+        assert!(a.dones.iter().all(|d| *d));
+        let other = collect(
+            game.lock().unwrap().as_ref(),
+            1,
+            &layout,
+            &params,
+            &opp,
+            &RolloutConfig { seed: 12, ..cfg },
+        )
+        .unwrap();
+        assert_ne!(a.actions, other.actions);
+    }
+}

@@ -1,0 +1,111 @@
+//! Physics games through the real binary: `patrol match` on every physics game with the
+//! built-in guests, and `patrol replay` writing a self-contained page.
+
+use crate::util::{fails, ok, tempdir};
+
+const PHYSICS: [&str; 5] = [
+    "sumo-ants(max_steps=60)",
+    "sumo-humans(max_steps=60)",
+    "you-shall-not-pass(max_steps=60)",
+    "kick-and-defend(max_steps=60)",
+    "pong(max_steps=120)",
+];
+
+#[test]
+fn match_runs_on_every_physics_game() {
+    for game in PHYSICS {
+        let r: serde_json::Value = serde_json::from_str(&ok(&[
+            "match",
+            "--json",
+            "--game",
+            game,
+            "--p1",
+            "builtin:uniform",
+            "--p2",
+            "builtin:constant",
+            "--episodes",
+            "4",
+            "--seed",
+            "2",
+        ]))
+        .unwrap();
+        assert_eq!(r["episodes"], 4, "{game}");
+        let p1 = &r["players"][0];
+        let total = p1["wins"].as_u64().unwrap()
+            + p1["draws"].as_u64().unwrap()
+            + p1["losses"].as_u64().unwrap();
+        assert_eq!(total, 4, "{game}");
+        assert!(r["mean_steps"].as_f64().unwrap() >= 1.0, "{game}");
+    }
+}
+
+#[test]
+fn a_discrete_guest_does_not_fit_a_physics_game() {
+    let dir = tempdir();
+    let bot = dir.path().join("mp.wasm");
+    ok(&[
+        "new-bot",
+        "--game",
+        "matching-pennies",
+        "--out",
+        bot.to_str().unwrap(),
+    ]);
+    let e = fails(&[
+        "match",
+        "--game",
+        "sumo-ants",
+        "--p1",
+        bot.to_str().unwrap(),
+        "--p2",
+        "builtin:uniform",
+    ]);
+    assert!(
+        e.contains("player 1 of `sumo-ants") && e.contains("mp.wasm"),
+        "{e}"
+    );
+}
+
+#[test]
+fn replay_writes_a_self_contained_page() {
+    let dir = tempdir();
+    let html = dir.path().join("sumo.html");
+    let json = dir.path().join("sumo.json");
+    ok(&[
+        "replay",
+        "--game",
+        "sumo-ants(max_steps=40)",
+        "--p1",
+        "builtin:uniform",
+        "--p2",
+        "builtin:uniform",
+        "--seed",
+        "4",
+        "--out",
+        html.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    let page = std::fs::read_to_string(&html).unwrap();
+    assert!(page.contains("<canvas"), "no canvas in the page");
+    assert!(
+        !page.contains("src=\"http"),
+        "the page must not load anything from the network"
+    );
+    let replay: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let frames = replay["frames"].as_array().unwrap();
+    assert_eq!(frames.len() as u64, replay["steps"].as_u64().unwrap() + 1);
+    assert_eq!(frames[0]["kind"], "bodies");
+    // A toy game has nothing to draw, and says so.
+    let e = fails(&[
+        "replay",
+        "--game",
+        "matching-pennies",
+        "--p1",
+        "builtin:uniform",
+        "--p2",
+        "builtin:uniform",
+        "--out",
+        html.to_str().unwrap(),
+    ]);
+    assert!(e.contains("nothing to draw"), "{e}");
+}
