@@ -96,3 +96,17 @@ fn a_bad_limits_file_is_refused() {
         "{e}"
     );
 }
+
+#[test]
+fn the_demo_runs_end_to_end() {
+    let dir = crate::util::tempdir();
+    let out = ok(&["demo", "--out", dir.path().to_str().unwrap()]);
+    assert!(out.contains("builtin:uniform"), "{out}");
+    assert!(dir.path().join("demo-bot.wasm").exists());
+    let summary: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(dir.path().join("patrol-euclid-2s/summary.json")).unwrap(),
+    )
+    .unwrap();
+    assert!(summary.is_object());
+    assert!(dir.path().join("patrol-euclid-2s/p1.wasm").exists());
+}

@@ -9,5 +9,6 @@ mod matches;
 mod parity;
 mod physics;
 mod sandbox;
+mod solvers;
 mod starcraft;
 mod toy;

@@ -475,7 +475,21 @@ pub fn demo(a: DemoArgs) -> Result<()> {
     let json_path = a.out.join("demo-match.json");
     std::fs::write(&json_path, serde_json::to_string_pretty(&report)?)?;
     println!("wrote {}", json_path.display());
-    Ok(())
+    let train_out = a.out.join("patrol-euclid-2s");
+    println!(
+        "4. trains both sides of euclid-2s (f = x^2 - y^2 - 2x, NE (1, 0)) with PATROL into {}:",
+        train_out.display()
+    );
+    crate::train::train(crate::train::TrainArgs {
+        game: "euclid-2s".into(),
+        method: "patrol".into(),
+        seed: a.seed,
+        out: train_out,
+        policy: None,
+        config: None,
+        iterations: None,
+        hidden: "64,64".into(),
+    })
 }
 
 #[derive(Args)]

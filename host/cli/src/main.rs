@@ -3,6 +3,7 @@
 mod bench;
 mod bench_games;
 mod commands;
+mod train;
 
 use clap::{Parser, Subcommand};
 
@@ -37,10 +38,16 @@ enum Command {
     /// Record one episode between two guests to a JSON replay and a self-contained HTML page
     /// that animates it (3-D bodies for physics games, a timeline for the macro simulator).
     Replay(commands::ReplayArgs),
-    /// The built-in demo: create a bot, inspect it, and play it against a scripted guest.
+    /// The built-in demo: create a bot, inspect it, play it against a scripted guest, then
+    /// train both sides of a toy game with PATROL (about 5 s).
     Demo(commands::DemoArgs),
     /// Benchmarks, reported as ratios against baselines measured in the same run.
     Bench(bench::BenchArgs),
+    /// Train both sides of a game with PATROL or a baseline; writes the bots, the training
+    /// curve (JSON lines) and a summary.
+    Train(train::TrainArgs),
+    /// Re-run an experiment of the paper (`toy`: Experiment I on the toy games).
+    Experiment(train::ExperimentArgs),
 }
 
 fn main() {
@@ -56,6 +63,8 @@ fn main() {
         Command::Demo(a) => commands::demo(a),
         Command::Replay(a) => commands::replay(a),
         Command::Bench(a) => bench::run(a),
+        Command::Train(a) => train::train(a),
+        Command::Experiment(a) => train::experiment(a),
     };
     if let Err(e) = result {
         // One line: the chain of causes, outermost first.

@@ -28,6 +28,7 @@ pub mod net;
 pub mod player;
 pub mod ppo;
 pub mod rollout;
+pub mod solvers;
 pub mod stats;
 pub mod value;
 

@@ -227,6 +227,9 @@ impl LossSums {
 }
 
 /// Rows per shard of a minibatch's gradient (fixed, so results do not depend on threads).
+/// Measured at one thread, minibatch 2048: shards of 512 or 1024 rows are no faster than 256
+/// (gemm runs at the same rate from 256 rows up), and 256 still gives a 512-row minibatch two
+/// shards for two cores.
 pub const SHARD_ROWS: usize = 256;
 
 /// The buffers of one shard, reused across minibatches.
@@ -238,6 +241,10 @@ pub struct Shard {
     d_value: Vec<f32>,
     actor_grad: Vec<f32>,
     critic_grad: Vec<f32>,
+    /// One row's categorical log-probabilities and probabilities.
+    logp: Vec<f32>,
+    probs: Vec<f32>,
+    d_log_std: Vec<f32>,
     sums: LossSums,
 }
 
@@ -330,12 +337,24 @@ fn shard_grad(
     sh.d_value.resize(rows, 0.0);
     let g_ent = -c.ent_coef * inv_b;
     let log_std = actor.log_std.as_ref().map(|r| &ap[r.clone()]);
-    let mut d_log_std = vec![0.0f32; if log_std.is_some() { k } else { 0 }];
+    let Shard {
+        d_out,
+        d_value,
+        logp: logp_all,
+        probs,
+        d_log_std,
+        sums,
+        ..
+    } = sh;
+    d_log_std.clear();
+    d_log_std.resize(if log_std.is_some() { k } else { 0 }, 0.0);
+    logp_all.resize(k, 0.0);
+    probs.resize(k, 0.0);
     let (lo, hi) = (1.0 - c.clip_coef, 1.0 + c.clip_coef);
     for r in 0..rows {
         let i = range.start + r;
         let o = &out[r * k..(r + 1) * k];
-        let d = &mut sh.d_out[r * k..(r + 1) * k];
+        let d = &mut d_out[r * k..(r + 1) * k];
         // log-probability and entropy of the new policy
         let (logp, ent) = if let Some(ls) = log_std {
             let a = &mb.actions[i * k..(i + 1) * k];
@@ -348,13 +367,15 @@ fn shard_grad(
             }
             (lp, h)
         } else {
+            // Each row's log-softmax and softmax once, kept for the gradient below.
             let max = o.iter().copied().fold(f32::NEG_INFINITY, f32::max);
             let lse = max + o.iter().map(|z| (z - max).exp()).sum::<f32>().ln();
             let a = mb.actions[i] as usize;
             let mut h = 0.0f32;
-            for &z in o {
-                let lpj = z - lse;
-                h -= lpj.exp() * lpj;
+            for ((lp, p), &z) in logp_all.iter_mut().zip(probs.iter_mut()).zip(o) {
+                *lp = z - lse;
+                *p = lp.exp();
+                h -= *p * *lp;
             }
             (o[a] - lse, h)
         };
@@ -365,10 +386,10 @@ fn shard_grad(
             Objective::ClippedSurrogate => {
                 let pg1 = -adv * ratio;
                 let pg2 = -adv * ratio.clamp(lo, hi);
-                sh.sums.old_approx_kl += f64::from(-logratio);
-                sh.sums.approx_kl += f64::from((ratio - 1.0) - logratio);
+                sums.old_approx_kl += f64::from(-logratio);
+                sums.approx_kl += f64::from((ratio - 1.0) - logratio);
                 if (ratio - 1.0).abs() > c.clip_coef {
-                    sh.sums.clipped += 1.0;
+                    sums.clipped += 1.0;
                 }
                 if pg2 > pg1 {
                     (pg2, 0.0)
@@ -377,13 +398,13 @@ fn shard_grad(
                 }
             }
             Objective::PolicyGradient => {
-                sh.sums.old_approx_kl += f64::from(-logratio);
-                sh.sums.approx_kl += f64::from((ratio - 1.0) - logratio);
+                sums.old_approx_kl += f64::from(-logratio);
+                sums.approx_kl += f64::from((ratio - 1.0) - logratio);
                 (-adv * logp, -adv * inv_b)
             }
         };
-        sh.sums.pg += f64::from(pg);
-        sh.sums.entropy += f64::from(ent);
+        sums.pg += f64::from(pg);
+        sums.entropy += f64::from(ent);
         // gradients of log-probability and entropy with respect to the outputs
         if let Some(ls) = log_std {
             let a = &mb.actions[i * k..(i + 1) * k];
@@ -394,12 +415,9 @@ fn shard_grad(
                 d_log_std[j] += g_logp * (diff * diff * inv_var - 1.0) + g_ent;
             }
         } else {
-            let max = o.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-            let lse = max + o.iter().map(|z| (z - max).exp()).sum::<f32>().ln();
             let a = mb.actions[i] as usize;
             for j in 0..k {
-                let lpj = o[j] - lse;
-                let p = lpj.exp();
+                let (lpj, p) = (logp_all[j], probs[j]);
                 let onehot = if j == a { 1.0 } else { 0.0 };
                 d[j] = g_logp * (onehot - p) + g_ent * (-p * (lpj + ent));
             }
@@ -424,14 +442,14 @@ fn shard_grad(
         } else {
             (0.5 * unclipped, v - ret)
         };
-        sh.sums.value += f64::from(vl);
-        sh.d_value[r] = g_v * c.vf_coef * inv_b;
+        sums.value += f64::from(vl);
+        d_value[r] = g_v * c.vf_coef * inv_b;
     }
     actor.backward(ap, x, &mut sh.actor_ws, &sh.d_out, &mut sh.actor_grad);
     if let Some(r) = &actor.log_std {
         sh.actor_grad[r.clone()]
             .iter_mut()
-            .zip(&d_log_std)
+            .zip(&sh.d_log_std)
             .for_each(|(g, d)| *g += d);
     }
     critic.backward(cp, x, &mut sh.critic_ws, &sh.d_value, &mut sh.critic_grad);
@@ -861,6 +879,38 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn fused_gradient_is_bit_identical_whatever_the_threads() {
+        let c = case(false, 1100, 7); // five shards, the last one partial
+        let co = coefs(Objective::ClippedSurrogate);
+        let (an, cn) = (NetLayout::new(&c.actor), NetLayout::new(&c.critic));
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let (mut ga, mut gc) = (vec![0.0; an.total], vec![0.0; cn.total]);
+                let sums = loss_and_grad(
+                    &an,
+                    &c.ap,
+                    &cn,
+                    &c.cp,
+                    &c.mb,
+                    &co,
+                    &mut Vec::new(),
+                    &mut ga,
+                    &mut gc,
+                );
+                let bits: Vec<u32> = ga.iter().chain(&gc).map(|x| x.to_bits()).collect();
+                (bits, sums.pg.to_bits(), sums.value.to_bits())
+            })
+        };
+        let one = run(1);
+        assert_eq!(one, run(2));
+        assert_eq!(one, run(3));
     }
 
     #[test]

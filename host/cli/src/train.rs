@@ -1,0 +1,509 @@
+//! `patrol train` (one run of PATROL or a baseline, saved as bots) and `patrol experiment toy`
+//! (the paper's Experiment I).
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::time::Instant;
+
+use anyhow::{Context, Result, anyhow, bail};
+use clap::{Args, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use patrol_games::toy::{Toy, load_toy, paper_toy_games};
+use patrol_learn::Learner;
+use patrol_learn::init::{ACTOR_OUTPUT_GAIN, init_params};
+use patrol_learn::matches::{derive_seed, instantiate_for};
+use patrol_learn::solvers::toy::{self, ToyRecord, experiment_config, strategy, toy_layout};
+use patrol_learn::solvers::{IterationLog, Method, Populations, Problem, SolverConfig, solve};
+use patrol_runtime::{Activation, BotMeta, Head, Layout, Limits, Runtime, RuntimeConfig, bot};
+use serde_json::json;
+
+use crate::commands::{load_guest, make_bot};
+
+/// PATROL iterations of a toy-game run when neither --iterations nor --config says.
+const TOY_ITERATIONS: usize = 1000;
+
+#[derive(Args)]
+pub struct TrainArgs {
+    /// The game, as a registry description (see `patrol games`).
+    #[arg(long)]
+    pub game: String,
+    /// patrol, self-play, self-play-past, self-play-va, self-play-vb, fictitious-play or
+    /// iterated-adversarial.
+    #[arg(long, default_value = "patrol")]
+    pub method: String,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// The folder to write p1.wasm, p2.wasm, curve.jsonl and summary.json into.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// A trainable guest (component or bot file) to train instead of the built-in MLP; its
+    /// layout is read from it and the bots are saved from its bytes.
+    #[arg(long, value_name = "FILE")]
+    pub policy: Option<PathBuf>,
+    /// Every solver setting as JSON (a `SolverConfig`; missing fields take their defaults).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// PATROL iterations I (the baselines get the same training budget).
+    #[arg(long)]
+    pub iterations: Option<usize>,
+    /// Hidden layers of the built-in MLP for games that are not toy games.
+    #[arg(long, default_value = "64,64")]
+    pub hidden: String,
+}
+
+fn read_config(path: Option<&Path>, toy: bool, iterations: Option<usize>) -> Result<SolverConfig> {
+    let mut cfg = match path {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read the config `{}`", p.display()))?;
+            serde_json::from_str(&text)
+                .with_context(|| format!("`{}` is not a solver config", p.display()))?
+        }
+        None if toy => experiment_config(TOY_ITERATIONS),
+        None => SolverConfig::default(),
+    };
+    if let Some(i) = iterations {
+        cfg.iterations = i;
+    }
+    cfg.check()?;
+    Ok(cfg)
+}
+
+fn head_of(space: &patrol_games::ActionSpace) -> Head {
+    match space {
+        patrol_games::ActionSpace::Discrete { n } => Head::Categorical { n: *n },
+        patrol_games::ActionSpace::Box { low, high } => Head::Gaussian {
+            low: low.clone(),
+            high: high.clone(),
+        },
+    }
+}
+
+/// Where the policies come from: the built-in MLP, or a user's trainable guest.
+struct PolicySource {
+    /// The component the bots are saved from (`None`: the built-in MLP via `make_bot`).
+    bytes: Option<Vec<u8>>,
+    layouts: [Layout; 2],
+    starts: [Vec<Vec<f32>>; 2],
+}
+
+fn policy_source(
+    a: &TrainArgs,
+    runtime: &Runtime,
+    game: &dyn patrol_games::Game,
+    toy: Option<&Toy>,
+    cfg: &SolverConfig,
+) -> Result<PolicySource> {
+    let spec = game.spec();
+    let toy_starts = |layouts: &[Layout; 2]| -> Result<Option<[Vec<Vec<f32>>; 2]>> {
+        match toy {
+            Some(t) if (0..2).all(|s| layouts[s] == toy_layout(spec, s)) => {
+                Ok(Some(toy::toy_starts(t, cfg.pairs, a.seed)?))
+            }
+            _ => Ok(None),
+        }
+    };
+    let fresh = |layout: &Layout, side: usize, k: usize| {
+        init_params(
+            layout,
+            derive_seed(a.seed, ((side as u64) << 16) | k as u64),
+            ACTOR_OUTPUT_GAIN,
+        )
+    };
+    if let Some(path) = &a.policy {
+        let bytes = std::fs::read(path)
+            .with_context(|| format!("cannot read the policy `{}`", path.display()))?;
+        let guest = load_guest(runtime, &path.display().to_string(), Limits::default())?;
+        if !guest.is_trainable() {
+            bail!(
+                "`{}` is not trainable (world `{}`): --policy needs a guest that exports the \
+                 trainable interface",
+                path.display(),
+                guest.world()
+            );
+        }
+        let mut layouts = Vec::new();
+        let mut own = Vec::new();
+        for side in 0..2 {
+            let mut inst = instantiate_for(&guest, game, side)?;
+            // Parity-checked mirror: the learner trains exactly what the guest runs.
+            let learner = Learner::from_guest(&mut inst, a.seed).with_context(|| {
+                format!("mirroring `{}` for player {}", path.display(), side + 1)
+            })?;
+            layouts.push(learner.layout().clone());
+            own.push(learner.params());
+        }
+        let layouts: [Layout; 2] = [layouts[0].clone(), layouts[1].clone()];
+        let starts = match toy_starts(&layouts)? {
+            Some(s) => s,
+            None => {
+                let mut s: [Vec<Vec<f32>>; 2] = [Vec::new(), Vec::new()];
+                for side in 0..2 {
+                    s[side].push(own[side].clone());
+                    for k in 1..cfg.pairs {
+                        s[side].push(fresh(&layouts[side], side, k));
+                    }
+                }
+                s
+            }
+        };
+        return Ok(PolicySource {
+            bytes: Some(bytes),
+            layouts,
+            starts,
+        });
+    }
+    let layouts: [Layout; 2] = if toy.is_some() {
+        [toy_layout(spec, 0), toy_layout(spec, 1)]
+    } else {
+        let hidden: Vec<u32> = a
+            .hidden
+            .split(',')
+            .filter(|h| !h.trim().is_empty())
+            .map(|h| {
+                h.trim()
+                    .parse::<u32>()
+                    .ok()
+                    .filter(|&n| n > 0)
+                    .ok_or_else(|| anyhow!("--hidden: `{h}` is not a positive layer size"))
+            })
+            .collect::<Result<_>>()?;
+        let one = |side: usize| {
+            let p = &spec.players[side];
+            Layout::mlp(
+                p.obs_size as u32,
+                &hidden,
+                Activation::Tanh,
+                head_of(&p.action_space),
+            )
+        };
+        [one(0), one(1)]
+    };
+    let starts = match toy_starts(&layouts)? {
+        Some(s) => s,
+        None => [0, 1].map(|side| {
+            (0..cfg.pairs)
+                .map(|k| fresh(&layouts[side], side, k))
+                .collect()
+        }),
+    };
+    Ok(PolicySource {
+        bytes: None,
+        layouts,
+        starts,
+    })
+}
+
+/// A bot file of `params` for `side`, from the built-in MLP or the user's guest bytes; loaded
+/// back to prove it plays with exactly these parameters.
+fn save_bot(
+    runtime: &Runtime,
+    src: &PolicySource,
+    side: usize,
+    params: &[f32],
+    meta: (String, String, u64),
+    path: &Path,
+) -> Result<String> {
+    let (game, method, seed) = meta;
+    let layout = &src.layouts[side];
+    let name = format!("{method}-p{}", side + 1);
+    let bytes = match &src.bytes {
+        None => make_bot(
+            runtime,
+            &name,
+            layout,
+            (game, side as u8 + 1, method, seed),
+            Some(params.to_vec()),
+        )?,
+        Some(component) => {
+            let guest = runtime.load_bytes("policy", component, Limits::default())?;
+            let mut inst = guest.instantiate()?;
+            if inst.layout()? != *layout {
+                inst.configure(&name, layout)?;
+            }
+            inst.set_params(params)?;
+            let meta = BotMeta {
+                game,
+                player: side as u8 + 1,
+                method,
+                seed,
+                created: bot::now_rfc3339(),
+                spec: inst.describe()?,
+                layout: layout.clone(),
+                extra: serde_json::Value::Null,
+            };
+            bot::write_bot(component, &meta, params).map_err(|e| anyhow!(e))?
+        }
+    };
+    std::fs::write(path, &bytes)
+        .with_context(|| format!("cannot write the bot `{}`", path.display()))?;
+    let guest = runtime.load_file(path, Limits::default())?;
+    let mut inst = guest.instantiate()?;
+    if inst.params()? != params {
+        bail!(
+            "the bot `{}` did not load back with its trained parameters",
+            path.display()
+        );
+    }
+    Ok(guest.sha256().to_string())
+}
+
+fn bar(len: u64, what: &str) -> ProgressBar {
+    let pb = ProgressBar::new(len);
+    pb.set_style(
+        ProgressStyle::with_template(&format!(
+            "{what} {{bar:30}} {{pos}}/{{len}} [{{elapsed_precise}} < {{eta_precise}}] {{msg}}"
+        ))
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    pb
+}
+
+pub fn train(a: TrainArgs) -> Result<()> {
+    let method = Method::parse(&a.method)?;
+    let game = patrol_games::load_game(&a.game)?;
+    let toy = load_toy(&a.game).ok();
+    let cfg = read_config(a.config.as_deref(), toy.is_some(), a.iterations)?;
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("cannot create `{}`", a.out.display()))?;
+    let runtime = Runtime::new(RuntimeConfig::default()).map_err(|e| anyhow!(e))?;
+    let src = policy_source(&a, &runtime, game.as_ref(), toy.as_ref(), &cfg)?;
+    let problem = Problem {
+        game: game.as_ref(),
+        layouts: src.layouts.clone(),
+        starts: src.starts.clone(),
+    };
+    let curve_path = a.out.join("curve.jsonl");
+    let mut curve = std::io::BufWriter::new(
+        std::fs::File::create(&curve_path)
+            .with_context(|| format!("cannot create `{}`", curve_path.display()))?,
+    );
+    let pb = bar(cfg.iterations as u64, &format!("{method} on {}", a.game));
+    let mut write_err = None;
+    let mut on_iteration = |log: &IterationLog, pops: &Populations| {
+        let mut line = serde_json::to_value(log).unwrap_or_default();
+        if let Some(t) = &toy {
+            // Toy games: each policy's strategy, so the curve shows where the pairs went.
+            line["strategies"] = json!([0, 1].map(|side| {
+                pops[side]
+                    .iter()
+                    .map(|p| strategy(t, &src.layouts[side], side, p))
+                    .collect::<Vec<_>>()
+            }));
+        }
+        if let Err(e) = writeln!(curve, "{line}") {
+            write_err.get_or_insert(e);
+        }
+        pb.set_position(log.iteration as u64);
+        if let (Some(lo), Some(hi)) = (log.maximin, log.minimax) {
+            pb.set_message(format!(
+                "maximin {lo:.4} minimax {hi:.4} gap {:.4}",
+                hi - lo
+            ));
+        }
+    };
+    let sol = solve(method, &problem, &cfg, a.seed, &mut on_iteration)?;
+    pb.finish_and_clear();
+    if let Some(e) = write_err {
+        return Err(anyhow!(e).context(format!("cannot write `{}`", curve_path.display())));
+    }
+    curve.flush()?;
+    drop(curve);
+    let mut bots = Vec::new();
+    for side in 0..2 {
+        let path = a.out.join(format!("p{}.wasm", side + 1));
+        let sha = save_bot(
+            &runtime,
+            &src,
+            side,
+            &sol.policies[side],
+            (a.game.clone(), method.name().into(), a.seed),
+            &path,
+        )?;
+        bots.push(json!({"player": side + 1, "file": path, "sha256": sha}));
+    }
+    let analysis = match &toy {
+        Some(t) => {
+            let s = [
+                strategy(t, &src.layouts[0], 0, &sol.policies[0]),
+                strategy(t, &src.layouts[1], 1, &sol.policies[1]),
+            ];
+            let nash = t.nash().ok().map(|n| n.strategies);
+            let dist = nash.as_ref().map(|n| toy::distance_to_nash(t, &s, n));
+            json!({
+                "policies": s,
+                "nash": nash,
+                "distance": dist.map(|d| d.0),
+                "tolerance": dist.map(|d| d.1),
+                "converged": dist.map(|(d, tol)| d[0] <= tol[0] && d[1] <= tol[1]),
+                "exploitability": t.exploitability(&s[0], &s[1])?,
+            })
+        }
+        None => serde_json::Value::Null,
+    };
+    let summary = json!({
+        "game": a.game,
+        "method": method,
+        "seed": a.seed,
+        "policy": a.policy.as_ref().map(|p| p.display().to_string()).unwrap_or("builtin:mlp".into()),
+        "config": cfg,
+        "samples": sol.samples,
+        "train_samples": sol.train_samples,
+        "eval_samples": sol.eval_samples,
+        "side_iterations": sol.side_iterations,
+        "seconds": sol.seconds,
+        "picked": sol.picked,
+        "final_table": sol.final_table,
+        "final_log": sol.log.last(),
+        "bots": bots,
+        "toy": analysis,
+    });
+    let summary_path = a.out.join("summary.json");
+    std::fs::write(&summary_path, serde_json::to_string_pretty(&summary)?)
+        .with_context(|| format!("cannot write `{}`", summary_path.display()))?;
+    eprintln!(
+        "{method} on {}: {} samples in {:.1} s; wrote {}",
+        a.game,
+        sol.samples,
+        sol.seconds,
+        a.out.display()
+    );
+    if let Some(conv) = analysis.get("converged") {
+        eprintln!(
+            "final policies {} (NE {}), at the NE: {conv}",
+            analysis["policies"], analysis["nash"]
+        );
+    }
+    Ok(())
+}
+
+#[derive(Args)]
+pub struct ExperimentArgs {
+    #[command(subcommand)]
+    pub which: ExperimentKind,
+}
+
+#[derive(Subcommand)]
+pub enum ExperimentKind {
+    /// Experiment I: every method x the seven toy games of the paper (plus --game-file
+    /// games) x seeds; writes results.json, results.md and fig2.svg.
+    Toy(ToyExperimentArgs),
+}
+
+#[derive(Args)]
+pub struct ToyExperimentArgs {
+    /// The folder to write results.json, results.md and fig2.svg into.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// A user-defined toy game file (JSON or TOML, matrix or Euclidean); repeatable.
+    #[arg(long = "game-file", value_name = "FILE")]
+    pub game_files: Vec<PathBuf>,
+    /// Replace the paper's seven games by these registry descriptions (repeatable).
+    #[arg(long = "game", value_name = "GAME")]
+    pub games: Vec<String>,
+    /// Comma-separated methods (default: all).
+    #[arg(long)]
+    pub methods: Option<String>,
+    /// Seeds 0..N.
+    #[arg(long, default_value_t = 4)]
+    pub seeds: u64,
+    /// PATROL iterations I per run (the baselines get the same training budget).
+    #[arg(long)]
+    pub iterations: Option<usize>,
+    /// Every solver setting as JSON (a `SolverConfig`).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Runs in parallel (each run is single-threaded).
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+}
+
+pub fn experiment(a: ExperimentArgs) -> Result<()> {
+    match a.which {
+        ExperimentKind::Toy(t) => toy_experiment(t),
+    }
+}
+
+fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
+    let cfg = read_config(a.config.as_deref(), true, a.iterations)?;
+    let mut games: Vec<String> = if a.games.is_empty() {
+        paper_toy_games().iter().map(|g| g.to_string()).collect()
+    } else {
+        a.games.clone()
+    };
+    for f in &a.game_files {
+        let text = f.display().to_string();
+        if text.contains('"') {
+            bail!("--game-file `{text}`: a path with a double quote is not supported");
+        }
+        games.push(format!("toy(file=\"{text}\")"));
+    }
+    for g in &games {
+        let t = load_toy(g).with_context(|| format!("game `{g}`"))?;
+        t.nash()
+            .with_context(|| format!("`{g}` lists no equilibrium to compare the runs with"))?;
+    }
+    let methods: Vec<Method> = match &a.methods {
+        None => Method::ALL.to_vec(),
+        Some(m) => m.split(',').map(Method::parse).collect::<Result<_>>()?,
+    };
+    let mut runs = Vec::new();
+    for g in &games {
+        for m in &methods {
+            for s in 0..a.seeds {
+                runs.push((g.clone(), *m, s));
+            }
+        }
+    }
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("cannot create `{}`", a.out.display()))?;
+    let t0 = Instant::now();
+    let pb = bar(runs.len() as u64, "experiment I");
+    let pb_ref = Mutex::new(&pb);
+    let records = toy::experiment(&runs, &cfg, a.threads, &|r: &ToyRecord| {
+        let pb = pb_ref.lock().expect("no panics while holding the bar");
+        pb.inc(1);
+        pb.set_message(format!(
+            "{} {} seed {}: {}",
+            r.title,
+            r.method,
+            r.seed,
+            if r.converged { "at NE" } else { "not at NE" }
+        ));
+    })?;
+    pb.finish_and_clear();
+    let wall = t0.elapsed().as_secs_f64();
+    let samples: u64 = records.iter().map(|r| r.samples).sum();
+    let results = json!({
+        "experiment": "toy",
+        "games": games,
+        "methods": methods,
+        "seeds": a.seeds,
+        "threads": a.threads,
+        "config": cfg,
+        "wall_seconds": wall,
+        "total_samples": samples,
+        "runs": records,
+    });
+    let write = |name: &str, text: String| -> Result<()> {
+        let p = a.out.join(name);
+        std::fs::write(&p, text).with_context(|| format!("cannot write `{}`", p.display()))
+    };
+    write("results.json", serde_json::to_string_pretty(&results)?)?;
+    let mut md = toy::markdown(&records);
+    md.push_str(&format!(
+        "\n{} runs, {samples} samples, {wall:.1} s wall time on {} threads.\n",
+        records.len(),
+        a.threads
+    ));
+    write("results.md", md)?;
+    write("fig2.svg", toy::svg(&records))?;
+    let ok = records.iter().filter(|r| r.converged).count();
+    eprintln!(
+        "{} runs ({ok} at the NE) in {wall:.1} s; wrote {}",
+        records.len(),
+        a.out.display()
+    );
+    Ok(())
+}

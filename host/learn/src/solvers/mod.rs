@@ -1,0 +1,333 @@
+//! PATROL (the paper's Algorithm 1) and the baselines it is compared with, all on the same
+//! PPO machinery ([`crate::Learner`]) and the same budgets.
+//!
+//! | [`Method`] | what it trains each round |
+//! |---|---|
+//! | `patrol` | K pairs; each `π1_k` against its strongest opponent among all `π2_j` (by the value table), each `π2_k` likewise; `l` PPO iterations; then the table is refitted |
+//! | `self-play` | `π1` against the latest `π2` and `π2` against the latest `π1` |
+//! | `self-play-past` | as self-play, against a uniformly drawn past snapshot |
+//! | `self-play-va` | against the strongest of the recent past snapshots, by estimated value |
+//! | `self-play-vb` | self-play with A2C in place of PPO |
+//! | `fictitious-play` | against the average of all past snapshots: every episode the opponent is a uniformly drawn snapshot, which plays the average strategy |
+//! | `iterated-adversarial` | alternately trains one side to a best response against the frozen other (the paper's Appendix A.1) |
+//!
+//! **Budgets.** A PATROL run of `I` iterations trains each side for `I · K · l` PPO
+//! iterations (K learners, `l` each per iteration). Every baseline trains its single policy
+//! per side for the same `I · K · l` iterations of the same batch size, so all methods see the
+//! same number of training samples; evaluation episodes (PATROL's value table, self-play-VA's
+//! opponent search) are counted on top, in [`Solution::samples`].
+//!
+//! Everything is seeded: a run is a function of its [`Problem`], [`SolverConfig`] and seed.
+//! Run a solver inside a one-thread rayon pool to run several solvers side by side (the
+//! rollouts use the current pool).
+
+pub mod baselines;
+pub mod patrol;
+pub mod population;
+pub mod toy;
+
+use std::time::Instant;
+
+use anyhow::{Result, anyhow};
+use patrol_games::Game;
+use patrol_runtime::Layout;
+use serde::{Deserialize, Serialize};
+
+use crate::a2c::A2cConfig;
+use crate::ppo::PpoConfig;
+
+pub use population::{
+    FinalPick, ValueTable, estimate_table, strongest_opponent, strongest_past_opponent,
+};
+
+/// A training method, named as in the paper.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    Patrol,
+    SelfPlay,
+    SelfPlayPast,
+    SelfPlayVa,
+    SelfPlayVb,
+    FictitiousPlay,
+    IteratedAdversarial,
+}
+
+impl Method {
+    /// Every method, PATROL first.
+    pub const ALL: [Method; 7] = [
+        Method::Patrol,
+        Method::SelfPlay,
+        Method::SelfPlayPast,
+        Method::SelfPlayVa,
+        Method::SelfPlayVb,
+        Method::FictitiousPlay,
+        Method::IteratedAdversarial,
+    ];
+
+    /// The method's name on the command line and in results.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Patrol => "patrol",
+            Method::SelfPlay => "self-play",
+            Method::SelfPlayPast => "self-play-past",
+            Method::SelfPlayVa => "self-play-va",
+            Method::SelfPlayVb => "self-play-vb",
+            Method::FictitiousPlay => "fictitious-play",
+            Method::IteratedAdversarial => "iterated-adversarial",
+        }
+    }
+
+    /// Parses a method name (as [`Method::name`]).
+    pub fn parse(text: &str) -> Result<Method> {
+        Method::ALL
+            .iter()
+            .copied()
+            .find(|m| m.name() == text.trim())
+            .ok_or_else(|| {
+                anyhow!(
+                    "unknown method `{text}`; methods: {}",
+                    Method::ALL.map(Method::name).join(", ")
+                )
+            })
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Every setting of every solver, with the official toy-game values as defaults
+/// (Henrygwb/rl_robust_minimax): K = 2, l = 2, PPO as [`PpoConfig::patrol_toy`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SolverConfig {
+    /// `K`: policy pairs PATROL keeps (2).
+    pub pairs: usize,
+    /// `I`: PATROL iterations; the baselines get the same training budget (see the module
+    /// docs).
+    pub iterations: usize,
+    /// `l`: PPO iterations per learner per PATROL iteration (the official `inneriter`, 2);
+    /// also the baselines' PPO iterations per round.
+    pub inner_iterations: u32,
+    /// `M`: episodes behind every value estimate (a pair's value in PATROL's table,
+    /// self-play-VA's value of a past opponent).
+    pub eval_episodes: u64,
+    /// The width of the range player 1's return lies in, for the Hoeffding ε reported with
+    /// the value table (2 for ±1 payoffs); `None` reports no ε.
+    pub reward_range: Option<f64>,
+    /// The Hoeffding bound's failure probability `p`.
+    pub confidence_p: f64,
+    /// How PATROL picks its output among the K policies of each side at the end.
+    pub final_pick: FinalPick,
+    /// PPO for every method but self-play-VB.
+    pub ppo: PpoConfig,
+    /// A2C for self-play-VB (its batch is set to PPO's so budgets match).
+    pub a2c: A2cConfig,
+    /// self-play-VA: how many past snapshots of the opponent are candidates (the most recent).
+    pub va_pool: usize,
+    /// self-play-VA: a snapshot of each side is kept every this many rounds.
+    pub va_snapshot_every: usize,
+    /// iterated-adversarial: PPO iterations per best-response phase.
+    pub adversarial_phase: u32,
+    /// Whether the game is symmetric (both sides interchangeable): self-play methods then
+    /// train one policy and play it on both sides, as the paper describes.
+    pub symmetric: bool,
+}
+
+impl Default for SolverConfig {
+    fn default() -> Self {
+        SolverConfig {
+            pairs: 2,
+            iterations: 100,
+            inner_iterations: 2,
+            eval_episodes: 1000,
+            reward_range: None,
+            confidence_p: 0.05,
+            final_pick: FinalPick::BestMean,
+            ppo: PpoConfig::patrol_toy(),
+            a2c: A2cConfig::default(),
+            va_pool: 4,
+            va_snapshot_every: 10,
+            adversarial_phase: 40,
+            symmetric: false,
+        }
+    }
+}
+
+impl SolverConfig {
+    /// PPO iterations each side trains in a run: `I · K · l`.
+    pub fn side_budget(&self) -> u64 {
+        self.iterations as u64 * self.pairs.max(1) as u64 * u64::from(self.inner_iterations)
+    }
+
+    /// Refuses settings no solver can run with.
+    pub fn check(&self) -> Result<()> {
+        if self.pairs == 0 {
+            return Err(anyhow!("pairs (K) must be at least 1"));
+        }
+        if self.inner_iterations == 0 {
+            return Err(anyhow!("inner_iterations (l) must be at least 1"));
+        }
+        if self.eval_episodes == 0 {
+            return Err(anyhow!("eval_episodes (M) must be at least 1"));
+        }
+        if self.ppo.envs == 0 || self.ppo.steps_per_env == 0 {
+            return Err(anyhow!(
+                "the PPO batch (envs x steps_per_env) must not be empty"
+            ));
+        }
+        if self.va_pool == 0 || self.va_snapshot_every == 0 || self.adversarial_phase == 0 {
+            return Err(anyhow!(
+                "va_pool, va_snapshot_every and adversarial_phase must be at least 1"
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// What to solve: a game, each side's network layout, and the starting parameters of each
+/// side's policies (`starts[side][k]` for PATROL's pair k; the baselines start from
+/// `starts[side][0]`).
+pub struct Problem<'a> {
+    pub game: &'a dyn Game,
+    pub layouts: [Layout; 2],
+    pub starts: [Vec<Vec<f32>>; 2],
+}
+
+impl Problem<'_> {
+    fn check(&self, pairs: usize) -> Result<()> {
+        for side in 0..2 {
+            if self.starts[side].len() < pairs {
+                return Err(anyhow!(
+                    "player {} has {} starting policies but {pairs} are needed",
+                    side + 1,
+                    self.starts[side].len()
+                ));
+            }
+            for p in &self.starts[side] {
+                if p.len() != self.layouts[side].param_count() {
+                    return Err(anyhow!(
+                        "a starting policy of player {} has {} parameters, its layout needs {}",
+                        side + 1,
+                        p.len(),
+                        self.layouts[side].param_count()
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One line of the training curve.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct IterationLog {
+    pub method: String,
+    /// 0 is the state before training; PATROL logs after each iteration's refit, the
+    /// baselines after each round.
+    pub iteration: usize,
+    /// Samples so far: training steps plus evaluation episodes' steps.
+    pub samples: u64,
+    pub train_samples: u64,
+    pub eval_samples: u64,
+    pub seconds: f64,
+    /// PATROL: `max_i min_j V(π1_i, π2_j)`, the estimated maximin value.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub maximin: Option<f64>,
+    /// PATROL: `min_j max_i V(π1_i, π2_j)`, the estimated minimax value.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub minimax: Option<f64>,
+    /// PATROL: `minimax - maximin` (Eqn 8's gap; it shrinks as the pairs approach the NE).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gap: Option<f64>,
+    /// PATROL: the value table `V[i][j]` behind those numbers.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub values: Option<Vec<Vec<f64>>>,
+    /// The opponents trained against this iteration: PATROL `[j*, i*]` per pair k (indices
+    /// into the other side's population); self-play-VA/-past the snapshot indices.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub opponents: Vec<[usize; 2]>,
+    /// The mean training return of each side's last batch (player 1, player 2).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub train_return: Option<[f64; 2]>,
+}
+
+/// The current policies of both sides (`[side][k]`), passed to progress callbacks.
+pub type Populations = [Vec<Vec<f32>>; 2];
+
+/// Called after every logged iteration.
+pub type Progress<'a> = dyn FnMut(&IterationLog, &Populations) + 'a;
+
+/// A solver's result.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Solution {
+    pub method: Method,
+    pub seed: u64,
+    /// The output policy of each side (its flat parameters).
+    pub policies: [Vec<f32>; 2],
+    /// PATROL: which of the K policies of each side was output.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub picked: Option<[usize; 2]>,
+    /// PATROL: the final table (every `π1_j` against every `π2_j`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub final_table: Option<ValueTable>,
+    pub samples: u64,
+    pub train_samples: u64,
+    pub eval_samples: u64,
+    /// PPO (or A2C) iterations each side was trained for.
+    pub side_iterations: u64,
+    pub seconds: f64,
+    pub log: Vec<IterationLog>,
+}
+
+/// Runs `method` on `problem`.
+pub fn solve(
+    method: Method,
+    problem: &Problem,
+    cfg: &SolverConfig,
+    seed: u64,
+    progress: &mut Progress,
+) -> Result<Solution> {
+    cfg.check()?;
+    match method {
+        Method::Patrol => patrol::patrol(problem, cfg, seed, progress),
+        _ => baselines::baseline(method, problem, cfg, seed, progress),
+    }
+}
+
+/// Sample and time accounting shared by the solvers.
+#[derive(Clone, Debug)]
+pub(crate) struct Meter {
+    start: Instant,
+    pub train: u64,
+    pub eval: u64,
+}
+
+impl Meter {
+    pub fn new() -> Self {
+        Meter {
+            start: Instant::now(),
+            train: 0,
+            eval: 0,
+        }
+    }
+
+    pub fn seconds(&self) -> f64 {
+        self.start.elapsed().as_secs_f64()
+    }
+
+    pub fn log(&self, method: Method, iteration: usize) -> IterationLog {
+        IterationLog {
+            method: method.name().into(),
+            iteration,
+            samples: self.train + self.eval,
+            train_samples: self.train,
+            eval_samples: self.eval,
+            seconds: self.seconds(),
+            ..IterationLog::default()
+        }
+    }
+}

@@ -1,0 +1,141 @@
+//! PATROL, the paper's Algorithm 1, in the order it runs:
+//!
+//! 1. start K pairs `(π1_k, π2_k)` from the problem's starting parameters and estimate the
+//!    value table `V[i][j]` (every `π1_i` against every `π2_j`, `M` episodes each);
+//! 2. each iteration, for each k: `π1_k`'s strongest opponent is `argmin_j V[k][j]`, `π2_k`'s
+//!    is `argmax_i V[i][k]`; each trains `l` PPO iterations against a frozen copy of its
+//!    strongest opponent (all 2K learners train against the iteration's starting policies,
+//!    so the order of k does not matter);
+//! 3. refit the value table (Eqn 7, see [`super::population`]) and log the estimated maximin
+//!    and minimax values and their gap (Eqn 8);
+//! 4. after `I` iterations the last table has played every `π1_j` against every `π2_j`; the
+//!    output is the strongest policy of each side ([`super::FinalPick`]).
+
+use anyhow::Result;
+
+use super::population::estimate_table;
+use super::{IterationLog, Meter, Method, Populations, Problem, Progress, Solution, SolverConfig};
+use crate::learner::Learner;
+use crate::matches::derive_seed;
+use crate::player::Player;
+use crate::rollout::NativePolicy;
+
+/// Seed streams of a run.
+const LEARNER_STREAM: u64 = 0x5041_5452;
+const EVAL_STREAM: u64 = 0x4556_414c;
+
+/// Runs Algorithm 1 (see the module docs).
+pub fn patrol(
+    problem: &Problem,
+    cfg: &SolverConfig,
+    seed: u64,
+    progress: &mut Progress,
+) -> Result<Solution> {
+    let k_pairs = cfg.pairs;
+    problem.check(k_pairs)?;
+    let game = problem.game;
+    let mut meter = Meter::new();
+    let mut learners: [Vec<Learner>; 2] = [Vec::new(), Vec::new()];
+    #[allow(clippy::needless_range_loop)] // side and k also derive the seed
+    for side in 0..2 {
+        for k in 0..k_pairs {
+            learners[side].push(Learner::from_params(
+                problem.layouts[side].clone(),
+                problem.starts[side][k].clone(),
+                derive_seed(seed ^ LEARNER_STREAM, (side * k_pairs + k) as u64),
+            )?);
+        }
+    }
+    let current = |l: &[Vec<Learner>; 2]| -> Populations {
+        [
+            l[0].iter().map(Learner::params).collect(),
+            l[1].iter().map(Learner::params).collect(),
+        ]
+    };
+    let eval_seed = |t: usize| derive_seed(seed ^ EVAL_STREAM, t as u64);
+    let refit = |pops: &Populations, t: usize, meter: &mut Meter| {
+        let (table, steps) = estimate_table(
+            game,
+            &problem.layouts,
+            &pops[0],
+            &pops[1],
+            cfg.eval_episodes,
+            cfg.reward_range,
+            cfg.confidence_p,
+            eval_seed(t),
+        )?;
+        meter.eval += steps;
+        Ok::<_, anyhow::Error>(table)
+    };
+    let table_log = |meter: &Meter, t: usize, table: &super::ValueTable| IterationLog {
+        maximin: Some(table.maximin().1),
+        minimax: Some(table.minimax().1),
+        gap: Some(table.gap()),
+        values: Some(table.values.clone()),
+        ..meter.log(Method::Patrol, t)
+    };
+
+    let mut log = Vec::with_capacity(cfg.iterations + 1);
+    let mut pops = current(&learners);
+    let mut table = refit(&pops, 0, &mut meter)?;
+    log.push(table_log(&meter, 0, &table));
+    progress(&log[0], &pops);
+    for t in 0..cfg.iterations {
+        let mut opponents = Vec::with_capacity(k_pairs);
+        let mut returns = [0.0f64; 2];
+        #[allow(clippy::needless_range_loop)] // k indexes both sides' learners and the table
+        for k in 0..k_pairs {
+            // (1) the strongest opponents, by the current estimates.
+            let j_star = table.strongest_opponent_of_p1(k);
+            let i_star = table.strongest_opponent_of_p2(k);
+            opponents.push([j_star, i_star]);
+            // (2) l PPO iterations of each side against a frozen copy of it.
+            for (side, opp) in [(0usize, j_star), (1, i_star)] {
+                let (layout, params) = (&problem.layouts[1 - side], &pops[1 - side][opp]);
+                let factory = || {
+                    Ok(
+                        Box::new(NativePolicy::new("strongest opponent", layout, params)?)
+                            as Box<dyn Player>,
+                    )
+                };
+                let learner = &mut learners[side][k];
+                let stats = learner.train_against(
+                    game,
+                    side,
+                    &factory,
+                    cfg.inner_iterations,
+                    &cfg.ppo,
+                    derive_seed(seed ^ LEARNER_STREAM, (side * k_pairs + k) as u64),
+                    &mut |_| {},
+                )?;
+                meter.train += stats.samples;
+                returns[side] += stats.last_mean_return / k_pairs as f64;
+            }
+        }
+        // (3) refit the value estimates of every pair.
+        pops = current(&learners);
+        table = refit(&pops, t + 1, &mut meter)?;
+        let entry = IterationLog {
+            opponents,
+            train_return: Some(returns),
+            ..table_log(&meter, t + 1, &table)
+        };
+        progress(&entry, &pops);
+        log.push(entry);
+    }
+    // (4) the last table played every π1_j against every π2_j: output the strongest.
+    let picked = table.pick(cfg.final_pick);
+    Ok(Solution {
+        method: Method::Patrol,
+        seed,
+        policies: [pops[0][picked[0]].clone(), pops[1][picked[1]].clone()],
+        picked: Some(picked),
+        final_table: Some(table),
+        samples: meter.train + meter.eval,
+        train_samples: meter.train,
+        eval_samples: meter.eval,
+        side_iterations: cfg.side_budget(),
+        seconds: meter.seconds(),
+        log,
+    })
+}

@@ -1,0 +1,297 @@
+//! Populations of policies and their value table: `V[i][j]`, player 1's estimated value of
+//! `π1_i` against `π2_j`, and the selections made from it.
+//!
+//! **The value estimate (Eqn 7).** `V_η` is fitted to Monte-Carlo returns by least squares,
+//! `min Σ (V_η(s) - G)^2`. For the value of a pair at the game's start state — all that
+//! PATROL's selections compare — the minimiser over the `M` episodes of that pair is their
+//! mean return, so the table holds exactly that minimiser (no optimiser error). Each entry is
+//! within `ε = range · sqrt(ln(2/p) / 2M)` of the true value with probability `1 - p`
+//! (Hoeffding, [`crate::value::hoeffding_epsilon`]).
+
+use std::sync::Mutex;
+
+use anyhow::{Context, Result};
+use patrol_games::Game;
+use patrol_runtime::Layout;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::matches::{derive_seed, play_episode};
+use crate::player::Player;
+use crate::rollout::NativePolicy;
+use crate::value::hoeffding_epsilon;
+
+/// Which policy of each side PATROL outputs at the end.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FinalPick {
+    /// The row (column) with the best mean value against all opponents: the official
+    /// implementation's pick.
+    BestMean,
+    /// The row with the best worst case (`argmax_i min_j V[i][j]`; columns likewise).
+    BestWorstCase,
+}
+
+/// `V[i][j] = V1(π1_i, π2_j)`, player 1's estimated value.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ValueTable {
+    pub values: Vec<Vec<f64>>,
+    /// `M`, episodes behind each entry.
+    pub episodes: u64,
+    /// Hoeffding's ε of each entry, when the reward range is known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub epsilon: Option<f64>,
+    /// The confidence `1 - p` that goes with ε.
+    pub confidence: f64,
+}
+
+impl ValueTable {
+    /// A table from values (tests, hand-made tables).
+    pub fn from_values(values: Vec<Vec<f64>>) -> Self {
+        ValueTable {
+            values,
+            episodes: 0,
+            epsilon: None,
+            confidence: 0.0,
+        }
+    }
+
+    pub fn rows(&self) -> usize {
+        self.values.len()
+    }
+
+    pub fn cols(&self) -> usize {
+        self.values.first().map_or(0, Vec::len)
+    }
+
+    /// The strongest opponent of `π1_i` among all `π2_j`: the one that holds player 1's
+    /// value lowest.
+    pub fn strongest_opponent_of_p1(&self, i: usize) -> usize {
+        strongest_opponent(&self.values[i], 0)
+    }
+
+    /// The strongest opponent of `π2_j` among all `π1_i`: the one with the highest value.
+    pub fn strongest_opponent_of_p2(&self, j: usize) -> usize {
+        let col: Vec<f64> = self.values.iter().map(|r| r[j]).collect();
+        strongest_opponent(&col, 1)
+    }
+
+    /// `(argmax_i, max_i min_j V[i][j])`: the estimated maximin value.
+    pub fn maximin(&self) -> (usize, f64) {
+        let worst: Vec<f64> = self
+            .values
+            .iter()
+            .map(|r| r.iter().cloned().fold(f64::INFINITY, f64::min))
+            .collect();
+        let i = argbest(&worst, true);
+        (i, worst[i])
+    }
+
+    /// `(argmin_j, min_j max_i V[i][j])`: the estimated minimax value.
+    pub fn minimax(&self) -> (usize, f64) {
+        let worst: Vec<f64> = (0..self.cols())
+            .map(|j| {
+                self.values
+                    .iter()
+                    .map(|r| r[j])
+                    .fold(f64::NEG_INFINITY, f64::max)
+            })
+            .collect();
+        let j = argbest(&worst, false);
+        (j, worst[j])
+    }
+
+    /// `minimax - maximin`, the gap PATROL shrinks (never negative).
+    pub fn gap(&self) -> f64 {
+        self.minimax().1 - self.maximin().1
+    }
+
+    /// The policy of each side to output: `[row, column]`.
+    pub fn pick(&self, how: FinalPick) -> [usize; 2] {
+        match how {
+            FinalPick::BestMean => {
+                let n = self.cols().max(1) as f64;
+                let rows: Vec<f64> = self
+                    .values
+                    .iter()
+                    .map(|r| r.iter().sum::<f64>() / n)
+                    .collect();
+                let m = self.rows().max(1) as f64;
+                let cols: Vec<f64> = (0..self.cols())
+                    .map(|j| self.values.iter().map(|r| r[j]).sum::<f64>() / m)
+                    .collect();
+                [argbest(&rows, true), argbest(&cols, false)]
+            }
+            FinalPick::BestWorstCase => [self.maximin().0, self.minimax().0],
+        }
+    }
+}
+
+/// The index of the largest (`max`) or smallest value; ties go to the lowest index.
+fn argbest(v: &[f64], max: bool) -> usize {
+    let mut best = 0;
+    for (i, &x) in v.iter().enumerate() {
+        if (max && x > v[best]) || (!max && x < v[best]) {
+            best = i;
+        }
+    }
+    best
+}
+
+/// The strongest opponent of a player of `side` (0 or 1), given player 1's value against
+/// each candidate opponent: player 1's strongest opponent minimises it, player 2's maximises
+/// it. Ties go to the lowest index.
+pub fn strongest_opponent(values: &[f64], side: usize) -> usize {
+    argbest(values, side == 1)
+}
+
+/// self-play-VA's choice: the strongest of the past opponents, as [`strongest_opponent`]
+/// (kept as its own name so the baseline's selection is tested on its own).
+pub fn strongest_past_opponent(values_against_past: &[f64], side: usize) -> usize {
+    strongest_opponent(values_against_past, side)
+}
+
+/// Player 1's mean return of `p1` against `p2` over `episodes` episodes (episode `e` seeded
+/// `derive_seed(seed, e)`), and the steps played. Runs on the current rayon pool in fixed
+/// chunks, so the result does not depend on the number of threads.
+pub fn estimate_pair(
+    game: &dyn Game,
+    p1: (&Layout, &[f32]),
+    p2: (&Layout, &[f32]),
+    episodes: u64,
+    seed: u64,
+) -> Result<(f64, u64)> {
+    const CHUNK: u64 = 256;
+    let proto = Mutex::new(game.boxed_clone());
+    let chunks: Vec<u64> = (0..episodes.div_ceil(CHUNK)).collect();
+    let parts: Vec<Result<(f64, u64)>> = chunks
+        .par_iter()
+        .map(|&c| {
+            let mut g = proto.lock().expect("no panics while cloning").boxed_clone();
+            let mut x = NativePolicy::new("player 1", p1.0, p1.1)?;
+            let mut y = NativePolicy::new("player 2", p2.0, p2.1)?;
+            let (mut sum, mut steps) = (0.0f64, 0u64);
+            for e in c * CHUNK..((c + 1) * CHUNK).min(episodes) {
+                let r = play_episode(
+                    g.as_mut(),
+                    [&mut x as &mut dyn Player, &mut y],
+                    derive_seed(seed, e),
+                    &mut |_| {},
+                )
+                .with_context(|| format!("evaluation episode {e}"))?;
+                sum += r.returns[0];
+                steps += u64::from(r.steps);
+            }
+            Ok((sum, steps))
+        })
+        .collect();
+    let (mut sum, mut steps) = (0.0, 0);
+    for p in parts {
+        let (s, n) = p?;
+        sum += s;
+        steps += n;
+    }
+    Ok((sum / episodes.max(1) as f64, steps))
+}
+
+/// Plays every `π1_i` against every `π2_j` for `episodes` episodes each and returns the
+/// table and the steps played. Pair `(i, j)` is seeded `derive_seed(seed, i << 32 | j)`.
+#[allow(clippy::too_many_arguments)]
+pub fn estimate_table(
+    game: &dyn Game,
+    layouts: &[Layout; 2],
+    p1s: &[Vec<f32>],
+    p2s: &[Vec<f32>],
+    episodes: u64,
+    reward_range: Option<f64>,
+    p: f64,
+    seed: u64,
+) -> Result<(ValueTable, u64)> {
+    let mut values = vec![vec![0.0; p2s.len()]; p1s.len()];
+    let mut steps = 0;
+    for (i, a) in p1s.iter().enumerate() {
+        for (j, b) in p2s.iter().enumerate() {
+            let (v, n) = estimate_pair(
+                game,
+                (&layouts[0], a),
+                (&layouts[1], b),
+                episodes,
+                derive_seed(seed, ((i as u64) << 32) | j as u64),
+            )?;
+            values[i][j] = v;
+            steps += n;
+        }
+    }
+    Ok((
+        ValueTable {
+            values,
+            episodes,
+            epsilon: reward_range.map(|r| hoeffding_epsilon(episodes, r, p)),
+            confidence: 1.0 - p,
+        },
+        steps,
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn strongest_opponents_on_a_hand_made_table() {
+        // Rows: player 1's policies; columns: player 2's. Player 1 wants high values.
+        let t = ValueTable::from_values(vec![vec![0.3, -0.2, 0.1], vec![-0.5, 0.4, 0.0]]);
+        // π1_0's strongest opponent holds it to -0.2 (column 1); π1_1's to -0.5 (column 0).
+        assert_eq!(t.strongest_opponent_of_p1(0), 1);
+        assert_eq!(t.strongest_opponent_of_p1(1), 0);
+        // π2_j's strongest opponent is the row with the highest value in column j.
+        assert_eq!(t.strongest_opponent_of_p2(0), 0);
+        assert_eq!(t.strongest_opponent_of_p2(1), 1);
+        assert_eq!(t.strongest_opponent_of_p2(2), 0);
+        // maximin = max(-0.2, -0.5) at row 0; minimax = min(0.3, 0.4, 0.1) at column 2.
+        assert_eq!(t.maximin(), (0, -0.2));
+        assert_eq!(t.minimax(), (2, 0.1));
+        assert!((t.gap() - 0.3).abs() < 1e-12);
+        assert_eq!(t.pick(FinalPick::BestWorstCase), [0, 2]);
+        // Row means 0.0667 / -0.0333; column means -0.1, 0.1, 0.05: the lowest is column 0.
+        assert_eq!(t.pick(FinalPick::BestMean), [0, 0]);
+    }
+
+    #[test]
+    fn ties_and_past_opponents() {
+        assert_eq!(strongest_opponent(&[0.1, 0.1, 0.5], 0), 0);
+        assert_eq!(strongest_opponent(&[0.1, 0.5, 0.5], 1), 1);
+        // self-play-VA: player 1 trains against the past player 2 that beats it most.
+        let vs_past = [0.2, -0.7, 0.4, -0.1];
+        assert_eq!(strongest_past_opponent(&vs_past, 0), 1);
+        assert_eq!(strongest_past_opponent(&vs_past, 1), 2);
+    }
+
+    #[test]
+    fn the_table_of_matching_pennies_policies() {
+        let game = patrol_games::load_game("matching-pennies").unwrap();
+        let layout = super::super::toy::toy_layout(game.spec(), 0);
+        let layouts = [layout.clone(), layout];
+        // Logits [ln 0.8, ln 0.2] (heads 0.8) and [0, 0] (uniform).
+        let heads = vec![0.8f32.ln(), 0.2f32.ln()];
+        let uniform = vec![0.0, 0.0];
+        let (t, steps) = estimate_table(
+            game.as_ref(),
+            &layouts,
+            &[heads.clone(), uniform.clone()],
+            &[heads, uniform],
+            4000,
+            Some(2.0),
+            0.05,
+            1,
+        )
+        .unwrap();
+        assert_eq!(steps, 4 * 4000);
+        // V(0.8, 0.8) = 0.36; everything against uniform is 0.
+        assert!((t.values[0][0] - 0.36).abs() < 0.05, "{t:?}");
+        for (i, j) in [(0, 1), (1, 0), (1, 1)] {
+            assert!(t.values[i][j].abs() < 0.05, "{t:?}");
+        }
+        assert!(t.epsilon.unwrap() < 0.05);
+    }
+}

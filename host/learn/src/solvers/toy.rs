@@ -1,0 +1,761 @@
+//! Experiment I: the solvers on the toy games (matching pennies, the six Euclidean games of
+//! Table 1, and user-defined toy games), judged exactly by the games' own analysis.
+//!
+//! Fidelity to the official implementation (Henrygwb/rl_robust_minimax):
+//! - a policy is a zero-layer network ([`toy_layout`]): a matrix player's parameters are its
+//!   logits; a Euclidean player's are `[mean, log_std]` of a Gaussian whose sample, clipped
+//!   into the box by the game, is the action; the critic is one learned scalar;
+//! - every Euclidean policy starts at mean 3.5, log-std 0 (④-C's listed NE `(6, 0)` is a
+//!   local saddle whose basin that start lies in);
+//! - matrix policies start from seeded random logits ([`toy_starts`]), drawn again until the
+//!   start is at least 0.15 from the equilibrium in some action, so no run starts at the NE;
+//!   they depend only on the game, the seed, the side and k, so every method starts from
+//!   the same policies;
+//! - PPO as [`crate::PpoConfig::patrol_toy`], K = 2, l = 2; see [`experiment_config`] for the
+//!   batch and budget this experiment uses and why.
+//!
+//! A run has converged when every action's probability is within 0.05 of the equilibrium's
+//! (matrix games), or `x` and `y` are each within 2% of that player's interval of the listed
+//! equilibrium (Euclidean games).
+
+use anyhow::{Context, Result, anyhow};
+use patrol_games::toy::{Strategy, Toy, ToyKind, load_toy};
+use patrol_games::{ActionSpace, GameSpec};
+use patrol_runtime::{Head, Layout};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::{Method, Problem, Solution, SolverConfig, solve};
+use crate::matches::derive_seed;
+use crate::ppo::PpoConfig;
+
+/// Where every Euclidean policy's mean starts (the official code's initial point).
+pub const EUCLID_START: f32 = 3.5;
+/// Matrix games: the largest `|P - P*|` of a converged policy.
+pub const MATRIX_TOLERANCE: f64 = 0.05;
+/// Euclidean games: the largest `|x - x*|` of a converged policy, as a fraction of the
+/// player's interval.
+pub const EUCLID_TOLERANCE: f64 = 0.02;
+
+/// The zero-layer policy of a toy game's side: logits, or `[mean, log_std]`.
+pub fn toy_layout(spec: &GameSpec, side: usize) -> Layout {
+    let p = &spec.players[side];
+    let head = match &p.action_space {
+        ActionSpace::Discrete { n } => Head::Categorical { n: *n },
+        ActionSpace::Box { low, high } => Head::Gaussian {
+            low: low.clone(),
+            high: high.clone(),
+        },
+    };
+    Layout {
+        obs_size: p.obs_size as u32,
+        layers: Vec::new(),
+        head,
+        obs_normalization: false,
+        obs_clip: 10.0,
+    }
+}
+
+fn softmax(logits: &[f32]) -> Vec<f64> {
+    let m = logits.iter().cloned().fold(f32::NEG_INFINITY, f32::max);
+    let e: Vec<f64> = logits.iter().map(|z| f64::from(z - m).exp()).collect();
+    let s: f64 = e.iter().sum();
+    e.iter().map(|x| x / s).collect()
+}
+
+/// The starting parameters of `pairs` policies per side (see the module docs).
+pub fn toy_starts(toy: &Toy, pairs: usize, seed: u64) -> Result<[Vec<Vec<f32>>; 2]> {
+    let nash = toy.nash().ok();
+    let mut out: [Vec<Vec<f32>>; 2] = [Vec::new(), Vec::new()];
+    for (side, starts) in out.iter_mut().enumerate() {
+        for k in 0..pairs.max(1) {
+            let p = match toy {
+                Toy::Euclid(_) => vec![EUCLID_START, 0.0],
+                Toy::Matrix(g) => {
+                    let n = g.action_names(side).len();
+                    let star = match nash.as_ref().map(|r| &r.strategies[side]) {
+                        Some(Strategy::Mixed(v)) => v.clone(),
+                        _ => vec![1.0 / n as f64; n],
+                    };
+                    let mut rng = ChaCha8Rng::seed_from_u64(derive_seed(
+                        seed,
+                        0x5354_4152_0000 | ((side as u64) << 8) | k as u64,
+                    ));
+                    let mut logits = vec![0.0f32; n];
+                    for _ in 0..1000 {
+                        logits = (0..n).map(|_| rng.random_range(-1.5f32..1.5)).collect();
+                        let p = softmax(&logits);
+                        let far = p
+                            .iter()
+                            .zip(&star)
+                            .map(|(a, b)| (a - b).abs())
+                            .fold(0.0, f64::max);
+                        if far >= 0.15 {
+                            break;
+                        }
+                    }
+                    logits
+                }
+            };
+            starts.push(p);
+        }
+    }
+    Ok(out)
+}
+
+/// The strategy a toy policy of `layout` plays at the game's constant observation: the
+/// softmax of its logits, or its mean clipped into the box (the action it plays once its
+/// standard deviation has shrunk).
+pub fn strategy(toy: &Toy, layout: &Layout, side: usize, params: &[f32]) -> Strategy {
+    let out = match crate::native::NativeMlp::new(layout, params) {
+        Ok(mut mlp) => mlp.forward(&vec![0.0; layout.obs_size as usize]).to_vec(),
+        Err(_) => params.to_vec(),
+    };
+    match toy {
+        Toy::Matrix(_) => Strategy::Mixed(softmax(&out)),
+        Toy::Euclid(g) => {
+            let b = if side == 0 {
+                g.x_bounds()
+            } else {
+                g.y_bounds()
+            };
+            Strategy::Point(f64::from(out[0]).clamp(b[0], b[1]))
+        }
+    }
+}
+
+/// The settings of Experiment I.
+///
+/// The official PPO settings (lr 3e-4, 4 epochs x 4 minibatches, no entropy bonus, clip 0.2,
+/// Adam eps 1e-5, K = 2, l = 2) with a smaller batch: 8 games x 64 steps (512) instead of
+/// 8 x 1024. Adam moves a parameter by about `lr` per minibatch step whatever the batch, so
+/// the distance travelled per iteration is the same; a one-step game's gradient is clean
+/// enough at 128 samples per minibatch. `iterations` is the number of PATROL iterations; it
+/// must let a mean travel from 3.5 to the furthest listed NE (7.5 away in ②-C and ③-C) at
+/// ~16 · 3e-4 per PPO iteration.
+pub fn experiment_config(iterations: usize) -> SolverConfig {
+    SolverConfig {
+        iterations,
+        eval_episodes: 500,
+        ppo: PpoConfig {
+            envs: 8,
+            steps_per_env: 64,
+            threads: None,
+            ..PpoConfig::patrol_toy()
+        },
+        ..SolverConfig::default()
+    }
+}
+
+/// One run of Experiment I.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ToyRecord {
+    /// The game's registry description.
+    pub game: String,
+    /// Its human name (②-S, a file's name...).
+    pub title: String,
+    pub kind: ToyKind,
+    pub method: Method,
+    pub seed: u64,
+    /// The final policy of each player: a probability vector, or the mean action.
+    pub policies: [Strategy; 2],
+    /// Two-action matrix games: each player's probability of its first action (P(H)).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub p_first: Option<[f64; 2]>,
+    /// The listed (Euclidean) or linear-programming (matrix) equilibrium.
+    pub nash: [Strategy; 2],
+    /// Each player's distance to it: `max |P - P*|` over actions, or `|x - x*|`.
+    pub distance: [f64; 2],
+    /// The distance each player must be within to count as converged.
+    pub tolerance: [f64; 2],
+    pub converged: bool,
+    /// The exact NashConv of the final pair (the sum of both best-response gains).
+    pub exploitability: f64,
+    pub samples: u64,
+    pub train_samples: u64,
+    pub eval_samples: u64,
+    pub seconds: f64,
+}
+
+/// Each player's distance to the equilibrium and its tolerance.
+pub fn distance_to_nash(
+    toy: &Toy,
+    s: &[Strategy; 2],
+    nash: &[Strategy; 2],
+) -> ([f64; 2], [f64; 2]) {
+    let mut d = [0.0; 2];
+    let mut tol = [0.0; 2];
+    for side in 0..2 {
+        match (&s[side], &nash[side]) {
+            (Strategy::Mixed(p), Strategy::Mixed(q)) => {
+                d[side] = p
+                    .iter()
+                    .zip(q)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                tol[side] = MATRIX_TOLERANCE;
+            }
+            (Strategy::Point(x), Strategy::Point(y)) => {
+                d[side] = (x - y).abs();
+                let b = match toy {
+                    Toy::Euclid(g) if side == 0 => g.x_bounds(),
+                    Toy::Euclid(g) => g.y_bounds(),
+                    Toy::Matrix(_) => [0.0, 1.0],
+                };
+                tol[side] = EUCLID_TOLERANCE * (b[1] - b[0]);
+            }
+            _ => d[side] = f64::INFINITY,
+        }
+    }
+    (d, tol)
+}
+
+/// Runs `method` on the toy game `game` (a registry description) with `seed`, on the
+/// current rayon pool.
+pub fn run_toy(
+    game: &str,
+    method: Method,
+    seed: u64,
+    cfg: &SolverConfig,
+    progress: &mut super::Progress,
+) -> Result<(ToyRecord, Solution)> {
+    let toy = load_toy(game)?;
+    let nash_report = toy
+        .nash()
+        .with_context(|| format!("`{game}` has no listed equilibrium to compare with"))?;
+    let g = toy.clone().into_game();
+    let spec = g.spec().clone();
+    let problem = Problem {
+        game: g.as_ref(),
+        layouts: [toy_layout(&spec, 0), toy_layout(&spec, 1)],
+        starts: toy_starts(&toy, cfg.pairs, seed)?,
+    };
+    let sol = solve(method, &problem, cfg, seed, progress)?;
+    let policies = [
+        strategy(&toy, &problem.layouts[0], 0, &sol.policies[0]),
+        strategy(&toy, &problem.layouts[1], 1, &sol.policies[1]),
+    ];
+    let nash = nash_report.strategies.clone();
+    let (distance, tolerance) = distance_to_nash(&toy, &policies, &nash);
+    let exploitability = toy
+        .exploitability(&policies[0], &policies[1])
+        .map_err(|e| anyhow!("{e}"))?
+        .nash_conv;
+    let p_first = match &policies {
+        [Strategy::Mixed(p), Strategy::Mixed(q)] if p.len() == 2 && q.len() == 2 => {
+            Some([p[0], q[0]])
+        }
+        _ => None,
+    };
+    let record = ToyRecord {
+        game: game.to_string(),
+        title: toy.title().to_string(),
+        kind: toy.kind(),
+        method,
+        seed,
+        policies,
+        p_first,
+        nash,
+        distance,
+        tolerance,
+        converged: distance[0] <= tolerance[0] && distance[1] <= tolerance[1],
+        exploitability,
+        samples: sol.samples,
+        train_samples: sol.train_samples,
+        eval_samples: sol.eval_samples,
+        seconds: sol.seconds,
+    };
+    Ok((record, sol))
+}
+
+/// Runs every `(game, method, seed)` on `threads` workers, one run per worker at a time, each
+/// run single-threaded (no nested parallelism); `done` sees each record as it finishes.
+/// Records come back in the order of `runs`.
+pub fn experiment(
+    runs: &[(String, Method, u64)],
+    cfg: &SolverConfig,
+    threads: usize,
+    done: &(dyn Fn(&ToyRecord) + Sync),
+) -> Result<Vec<ToyRecord>> {
+    // `threads` plain workers pull runs from a counter; each runs them on its own one-thread
+    // rayon pool (a rayon-parallel outer loop would let a waiting worker start more runs).
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let slots: Vec<std::sync::Mutex<Option<Result<ToyRecord>>>> =
+        runs.iter().map(|_| std::sync::Mutex::new(None)).collect();
+    std::thread::scope(|scope| {
+        for _ in 0..threads.clamp(1, runs.len().max(1)) {
+            scope.spawn(|| {
+                let one = match rayon::ThreadPoolBuilder::new().num_threads(1).build() {
+                    Ok(p) => p,
+                    Err(e) => {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                        if let Some(slot) = slots.get(i) {
+                            *slot.lock().expect("no panics") =
+                                Some(Err(anyhow!("cannot start a worker thread: {e}")));
+                        }
+                        return;
+                    }
+                };
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                    let Some((game, method, seed)) = runs.get(i) else {
+                        break;
+                    };
+                    let result = one
+                        .install(|| run_toy(game, *method, *seed, cfg, &mut |_, _| {}))
+                        .map(|(rec, _)| rec)
+                        .with_context(|| format!("{method} on `{game}` with seed {seed}"));
+                    if let Ok(rec) = &result {
+                        done(rec);
+                    }
+                    *slots[i].lock().expect("no panics") = Some(result);
+                }
+            });
+        }
+    });
+    slots
+        .into_iter()
+        .map(|s| {
+            s.into_inner()
+                .expect("no panics")
+                .unwrap_or_else(|| Err(anyhow!("a run was not started")))
+        })
+        .collect()
+}
+
+fn fmt_strategy(s: &Strategy) -> String {
+    match s {
+        Strategy::Point(x) => format!("{x:.3}"),
+        Strategy::Mixed(p) if p.len() == 2 => format!("{:.3}", p[0]),
+        Strategy::Mixed(p) => format!(
+            "[{}]",
+            p.iter()
+                .map(|x| format!("{x:.2}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    }
+}
+
+/// Games in the order they first appear.
+fn games_of(records: &[ToyRecord]) -> Vec<(String, String)> {
+    let mut out: Vec<(String, String)> = Vec::new();
+    for r in records {
+        if !out.iter().any(|(g, _)| *g == r.game) {
+            out.push((r.game.clone(), r.title.clone()));
+        }
+    }
+    out
+}
+
+fn methods_of(records: &[ToyRecord]) -> Vec<Method> {
+    let mut out: Vec<Method> = Vec::new();
+    for r in records {
+        if !out.contains(&r.method) {
+            out.push(r.method);
+        }
+    }
+    out
+}
+
+/// A Markdown report: runs at the NE per method and game, then every run.
+pub fn markdown(records: &[ToyRecord]) -> String {
+    let games = games_of(records);
+    let methods = methods_of(records);
+    let mut s = String::from("# Experiment I: toy games\n\n");
+    s.push_str(
+        "Runs that ended within tolerance of the listed NE (matrix: |P − P*| ≤ 0.05 for every \
+         action of both players; Euclidean: |x − x*| and |y − y*| each within 2% of the \
+         player's interval), and the mean exact NashConv of the final pairs.\n\n",
+    );
+    s.push_str("| method |");
+    for (g, t) in &games {
+        s.push_str(&format!(" {t} (`{g}`) |"));
+    }
+    s.push_str("\n|---|");
+    s.push_str(&"---|".repeat(games.len()));
+    s.push('\n');
+    for m in &methods {
+        s.push_str(&format!("| {m} |"));
+        for (g, _) in &games {
+            let rs: Vec<&ToyRecord> = records
+                .iter()
+                .filter(|r| r.method == *m && r.game == *g)
+                .collect();
+            let ok = rs.iter().filter(|r| r.converged).count();
+            let conv = rs.iter().map(|r| r.exploitability).sum::<f64>() / rs.len().max(1) as f64;
+            s.push_str(&format!(" {ok}/{} (NashConv {conv:.3}) |", rs.len()));
+        }
+        s.push('\n');
+    }
+    s.push_str(
+        "\n## Every run\n\nPolicies: P(first action) for 2-action matrix games, the \
+         probability vector for larger ones, the mean action for Euclidean games.\n\n\
+         | game | method | seed | player 1 | player 2 | NE | distance | at NE | NashConv | \
+         samples | seconds |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in records {
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {} | ({}, {}) | ({:.3}, {:.3}) | {} | {:.4} | {} | {:.1} |\n",
+            r.title,
+            r.method,
+            r.seed,
+            fmt_strategy(&r.policies[0]),
+            fmt_strategy(&r.policies[1]),
+            fmt_strategy(&r.nash[0]),
+            fmt_strategy(&r.nash[1]),
+            r.distance[0],
+            r.distance[1],
+            if r.converged { "yes" } else { "no" },
+            r.exploitability,
+            r.samples,
+            r.seconds
+        ));
+    }
+    s
+}
+
+/// A scalar view of a strategy for plotting: P(first action), or the point.
+fn coordinate(s: &Strategy) -> f64 {
+    match s {
+        Strategy::Point(x) => *x,
+        Strategy::Mixed(p) => p.first().copied().unwrap_or(0.0),
+    }
+}
+
+const COLORS: [&str; 8] = [
+    "#d62728", "#1f77b4", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf",
+];
+
+/// An SVG figure in the spirit of the paper's Fig. 2: one panel per game, player 1's final
+/// policy on the horizontal axis and player 2's on the vertical (P(first action) for matrix
+/// games, x and y for Euclidean games), one dot per run coloured by method, the NE as a
+/// black cross and the convergence tolerance as a dashed box around it. Euclidean panels are
+/// zoomed around the NE to fit every run.
+pub fn svg(records: &[ToyRecord]) -> String {
+    let games = games_of(records);
+    let methods = methods_of(records);
+    let (pw, ph, pad) = (220.0f64, 220.0f64, 40.0f64);
+    let cols = games.len().clamp(1, 4);
+    let rows = games.len().div_ceil(cols).max(1);
+    let legend_h = 24.0 * methods.len() as f64 + 20.0;
+    let width = cols as f64 * (pw + 2.0 * pad);
+    let height = rows as f64 * (ph + 2.0 * pad) + legend_h;
+    let mut s = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{width}\" height=\"{height}\" \
+         font-family=\"sans-serif\" font-size=\"11\">\n<rect width=\"100%\" height=\"100%\" \
+         fill=\"white\"/>\n"
+    );
+    for (gi, (g, title)) in games.iter().enumerate() {
+        let rs: Vec<&ToyRecord> = records.iter().filter(|r| r.game == *g).collect();
+        let Some(first) = rs.first() else { continue };
+        let ne = [coordinate(&first.nash[0]), coordinate(&first.nash[1])];
+        let (x0, y0) = (
+            (gi % cols) as f64 * (pw + 2.0 * pad) + pad,
+            (gi / cols) as f64 * (ph + 2.0 * pad) + pad,
+        );
+        // Axis ranges: [0, 1] for matrix games; around the NE for Euclidean ones.
+        let mut range = [[0.0, 1.0], [0.0, 1.0]];
+        if first.kind == ToyKind::Euclidean {
+            for (side, r) in range.iter_mut().enumerate() {
+                let mut half = 4.0 * first.tolerance[side];
+                for rec in &rs {
+                    half = half.max(1.1 * (coordinate(&rec.policies[side]) - ne[side]).abs());
+                }
+                *r = [ne[side] - half, ne[side] + half];
+            }
+        }
+        let px = |v: f64| x0 + (v - range[0][0]) / (range[0][1] - range[0][0]) * pw;
+        let py = |v: f64| y0 + ph - (v - range[1][0]) / (range[1][1] - range[1][0]) * ph;
+        s.push_str(&format!(
+            "<rect x=\"{x0}\" y=\"{y0}\" width=\"{pw}\" height=\"{ph}\" fill=\"none\" \
+             stroke=\"#444\"/>\n<text x=\"{}\" y=\"{}\" text-anchor=\"middle\" \
+             font-size=\"13\">{}</text>\n",
+            x0 + pw / 2.0,
+            y0 - 8.0,
+            xml_escape(title)
+        ));
+        let (xl, yl) = if first.kind == ToyKind::Euclidean {
+            ("x (player 1)", "y (player 2)")
+        } else {
+            ("P1: P(first action)", "P2: P(first action)")
+        };
+        s.push_str(&format!(
+            "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{xl}</text>\n<text x=\"{}\" \
+             y=\"{}\" text-anchor=\"middle\" transform=\"rotate(-90 {} {})\">{yl}</text>\n",
+            x0 + pw / 2.0,
+            y0 + ph + 28.0,
+            x0 - 26.0,
+            y0 + ph / 2.0,
+            x0 - 26.0,
+            y0 + ph / 2.0
+        ));
+        for (v, anchor) in [(range[0][0], "start"), (range[0][1], "end")] {
+            s.push_str(&format!(
+                "<text x=\"{}\" y=\"{}\" text-anchor=\"{anchor}\" fill=\"#666\">{v:.2}</text>\n",
+                px(v),
+                y0 + ph + 13.0
+            ));
+        }
+        for v in [range[1][0], range[1][1]] {
+            s.push_str(&format!(
+                "<text x=\"{}\" y=\"{}\" text-anchor=\"end\" fill=\"#666\">{v:.2}</text>\n",
+                x0 - 3.0,
+                py(v) + 4.0
+            ));
+        }
+        let (tx, ty) = (first.tolerance[0], first.tolerance[1]);
+        s.push_str(&format!(
+            "<rect x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\" fill=\"none\" stroke=\"#999\" \
+             stroke-dasharray=\"3,3\"/>\n",
+            px(ne[0] - tx),
+            py(ne[1] + ty),
+            px(ne[0] + tx) - px(ne[0] - tx),
+            py(ne[1] - ty) - py(ne[1] + ty)
+        ));
+        for rec in &rs {
+            let mi = methods.iter().position(|m| *m == rec.method).unwrap_or(0);
+            let (cx, cy) = (
+                px(coordinate(&rec.policies[0])),
+                py(coordinate(&rec.policies[1])),
+            );
+            s.push_str(&format!(
+                "<circle cx=\"{cx:.2}\" cy=\"{cy:.2}\" r=\"4\" fill=\"{}\" fill-opacity=\"0.7\">\
+                 <title>{} seed {}</title></circle>\n",
+                COLORS[mi % COLORS.len()],
+                rec.method,
+                rec.seed
+            ));
+        }
+        let (nx, ny) = (px(ne[0]), py(ne[1]));
+        s.push_str(&format!(
+            "<path d=\"M{} {} L{} {} M{} {} L{} {}\" stroke=\"black\" stroke-width=\"2\"/>\n",
+            nx - 6.0,
+            ny - 6.0,
+            nx + 6.0,
+            ny + 6.0,
+            nx - 6.0,
+            ny + 6.0,
+            nx + 6.0,
+            ny - 6.0
+        ));
+    }
+    let ly = rows as f64 * (ph + 2.0 * pad) + 10.0;
+    for (mi, m) in methods.iter().enumerate() {
+        let y = ly + 24.0 * mi as f64;
+        s.push_str(&format!(
+            "<circle cx=\"{}\" cy=\"{}\" r=\"5\" fill=\"{}\"/><text x=\"{}\" y=\"{}\">{m}</text>\n",
+            pad + 6.0,
+            y + 6.0,
+            COLORS[mi % COLORS.len()],
+            pad + 18.0,
+            y + 10.0
+        ));
+    }
+    s.push_str(&format!(
+        "<text x=\"{}\" y=\"{}\">× the NE; dashed: the convergence tolerance</text>\n</svg>\n",
+        pad + 200.0,
+        ly + 10.0
+    ));
+    s
+}
+
+fn xml_escape(t: &str) -> String {
+    t.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::solvers::baselines::MixturePlayer;
+    use crate::solvers::{IterationLog, Populations};
+    use std::sync::Arc;
+
+    /// A small, fast configuration for tests: batch 256, a larger learning rate.
+    fn quick(iterations: usize, lr: f64) -> SolverConfig {
+        SolverConfig {
+            iterations,
+            eval_episodes: 400,
+            ppo: PpoConfig {
+                envs: 4,
+                steps_per_env: 64,
+                learning_rate: lr,
+                threads: Some(1),
+                ..PpoConfig::patrol_toy()
+            },
+            ..SolverConfig::default()
+        }
+    }
+
+    #[test]
+    fn patrol_converges_on_euclid_2s() {
+        let (rec, sol) = run_toy(
+            "euclid-2s",
+            Method::Patrol,
+            1,
+            &quick(150, 1e-3),
+            &mut |_, _| {},
+        )
+        .unwrap();
+        assert!(rec.converged, "{rec:?}");
+        assert!(rec.exploitability < 0.01, "{rec:?}");
+        // The log records the estimated maximin/minimax and their gap every iteration.
+        assert_eq!(sol.log.len(), 151);
+        let first = sol.log[0].gap.unwrap();
+        let last = sol.log[150].gap.unwrap();
+        assert!(last <= first, "gap {first} -> {last}");
+        assert_eq!(sol.train_samples, 150 * 2 * 2 * 2 * 256);
+    }
+
+    // Known failure (see the report of issue 5): with a finite population the side whose
+    // opponents reach the NE first stops receiving a signal, so its K policies keep their
+    // spread instead of meeting at 1/2.
+    #[test]
+    #[ignore = "PATROL does not yet converge on matching pennies from off-NE starts"]
+    fn patrol_converges_on_matching_pennies() {
+        let (rec, _) = run_toy(
+            "matching-pennies",
+            Method::Patrol,
+            1,
+            &quick(150, 2e-3),
+            &mut |_, _| {},
+        )
+        .unwrap();
+        assert!(rec.converged, "{rec:?}");
+    }
+
+    #[test]
+    fn matrix_starts_are_seeded_off_the_equilibrium_and_shared_by_methods() {
+        let toy = load_toy("matching-pennies").unwrap();
+        let a = toy_starts(&toy, 2, 7).unwrap();
+        assert_eq!(a, toy_starts(&toy, 2, 7).unwrap());
+        assert_ne!(a, toy_starts(&toy, 2, 8).unwrap());
+        for side in &a {
+            for p in side {
+                let s = softmax(p);
+                assert!((s[0] - 0.5).abs() >= 0.15, "{s:?}");
+            }
+        }
+        let e = load_toy("euclid-4c").unwrap();
+        assert_eq!(toy_starts(&e, 2, 3).unwrap()[1][1], vec![3.5, 0.0]);
+    }
+
+    #[test]
+    fn every_method_gets_the_same_training_budget() {
+        let cfg = quick(3, 3e-4);
+        let mut budgets = Vec::new();
+        for m in Method::ALL {
+            let (rec, sol) = run_toy("euclid-3s", m, 2, &cfg, &mut |_, _| {}).unwrap();
+            assert_eq!(sol.side_iterations, 3 * 2 * 2, "{m}");
+            budgets.push((m, rec.train_samples));
+        }
+        assert!(budgets.iter().all(|b| b.1 == budgets[0].1), "{budgets:?}");
+    }
+
+    #[test]
+    fn iterated_adversarial_retraining_moves_one_side_at_a_time() {
+        let cfg = SolverConfig {
+            pairs: 1,
+            inner_iterations: 1,
+            adversarial_phase: 2,
+            ..quick(6, 1e-3)
+        };
+        let mut seen: Vec<Populations> = Vec::new();
+        run_toy(
+            "euclid-2s",
+            Method::IteratedAdversarial,
+            3,
+            &cfg,
+            &mut |_: &IterationLog, p: &Populations| seen.push(p.clone()),
+        )
+        .unwrap();
+        // One log per two chunks of one iteration; phases of two chunks: player 2 first.
+        assert_eq!(seen.len(), 7);
+        for (t, w) in seen.windows(2).enumerate() {
+            let moved = [w[0][0] != w[1][0], w[0][1] != w[1][1]];
+            let expect = if t % 2 == 0 {
+                [false, true]
+            } else {
+                [true, false]
+            };
+            assert_eq!(moved, expect, "log {t}");
+        }
+    }
+
+    #[test]
+    fn symmetric_self_play_trains_one_policy_for_both_sides() {
+        let cfg = SolverConfig {
+            symmetric: true,
+            ..quick(2, 1e-3)
+        };
+        let (rec, sol) = run_toy("euclid-2s", Method::SelfPlay, 1, &cfg, &mut |_, _| {}).unwrap();
+        assert_eq!(sol.policies[0], sol.policies[1]);
+        assert_eq!(rec.policies[0], rec.policies[1]);
+    }
+
+    #[test]
+    fn self_play_va_trains_against_candidates_of_its_pool() {
+        let cfg = SolverConfig {
+            va_pool: 2,
+            va_snapshot_every: 1,
+            ..quick(3, 1e-3)
+        };
+        let (_, sol) = run_toy(
+            "matching-pennies",
+            Method::SelfPlayVa,
+            1,
+            &cfg,
+            &mut |_, _| {},
+        )
+        .unwrap();
+        // Round r (0-based) has r + 1 snapshots; candidates are the last 2 and the latest.
+        let mut r = 0;
+        for entry in &sol.log[1..] {
+            for o in &entry.opponents {
+                let from = (r + 1usize).saturating_sub(2);
+                assert!(o[0] >= from && o[0] <= r + 1, "round {r}: {o:?}");
+                r += 1;
+            }
+        }
+        assert_eq!(r, 6);
+        assert!(sol.eval_samples > 0);
+    }
+
+    #[test]
+    fn the_mixture_plays_every_past_policy_equally_often() {
+        let spec = load_toy("matching-pennies").unwrap().spec().clone();
+        let pool = Arc::new(
+            (0..4)
+                .map(|i| Arc::new(vec![i as f32, 0.0]))
+                .collect::<Vec<_>>(),
+        );
+        let m = MixturePlayer::new(toy_layout(&spec, 0), pool).unwrap();
+        let mut counts = [0usize; 4];
+        for s in 0..4000u64 {
+            counts[m.member_for(derive_seed(9, s))] += 1;
+        }
+        assert!(
+            counts.iter().all(|&c| (900..1100).contains(&c)),
+            "{counts:?}"
+        );
+    }
+
+    #[test]
+    fn reports_render() {
+        let (rec, _) = run_toy(
+            "euclid-2s",
+            Method::SelfPlay,
+            0,
+            &quick(2, 1e-3),
+            &mut |_, _| {},
+        )
+        .unwrap();
+        let md = markdown(std::slice::from_ref(&rec));
+        assert!(md.contains("| self-play |") && md.contains("②-S"), "{md}");
+        let svg = svg(&[rec]);
+        assert!(svg.starts_with("<svg") && svg.contains("<circle"), "{svg}");
+    }
+}
