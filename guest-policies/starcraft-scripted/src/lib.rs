@@ -356,3 +356,60 @@ mod tests {
         }
     }
 }
+
+/// The whole of a scripted StarCraft guest (world `adversary`): `scripted_guest!(Rush,
+/// "starcraft-rush")` in a `cdylib` that depends on `wit-bindgen` and this crate. It plays
+/// either seat of `starcraft` (obs [`OBS_SIZE`], discrete([`N_ACTIONS`])) and refuses any
+/// other side. Expanded in the guest, so the bindings are the guest's own.
+#[macro_export]
+macro_rules! scripted_guest {
+    ($strategy:ident, $name:literal) => {
+        use exports::patrol::policy::agent::{Action, ActionSpace, Distribution, Guest, Spec};
+        use $crate::{N_ACTIONS, OBS_SIZE, Strategy, scripted_action};
+
+        wit_bindgen::generate!({ path: "../../wit", world: "adversary" });
+
+        const NAME: &str = $name;
+
+        struct Bot;
+
+        impl Guest for Bot {
+            fn describe() -> Spec {
+                Spec {
+                    name: NAME.into(),
+                    obs_size: OBS_SIZE as u32,
+                    action_space: ActionSpace::Discrete(N_ACTIONS),
+                }
+            }
+
+            fn fit(obs_size: u32, space: ActionSpace) -> Result<(), String> {
+                match space {
+                    ActionSpace::Discrete(n) if obs_size == OBS_SIZE as u32 && n == N_ACTIONS => {
+                        Ok(())
+                    }
+                    _ => Err(format!(
+                        "{NAME}: plays only the `starcraft` game (obs {OBS_SIZE}, \
+                         discrete({N_ACTIONS})), not obs {obs_size}, {}",
+                        match space {
+                            ActionSpace::Discrete(n) => format!("discrete({n})"),
+                            ActionSpace::Box(b) => format!("a box of {} dimensions", b.low.len()),
+                        }
+                    )),
+                }
+            }
+
+            fn reset(_seed: u64) {}
+
+            fn act(observation: Vec<f32>) -> Distribution {
+                Distribution::Exact(Action::Discrete(scripted_action(
+                    Strategy::$strategy,
+                    &observation,
+                )))
+            }
+
+            fn observe(_reward: f32, _opponent_action: Option<Action>, _done: bool) {}
+        }
+
+        export!(Bot);
+    };
+}
