@@ -195,7 +195,16 @@ pub fn estimate_pair(
 }
 
 /// Plays every `π1_i` against every `π2_j` for `episodes` episodes each and returns the
-/// table and the steps played. Pair `(i, j)` is seeded `derive_seed(seed, i << 32 | j)`.
+/// table and the steps played.
+///
+/// Every pair plays the same episode seeds (common random numbers): episode `e` of each pair
+/// is seeded `derive_seed(seed, e)`, so the game's chance and both players' sampling draw the
+/// same random numbers in every cell. What the solvers do with the table is compare cells
+/// (the strongest opponent is an argmin or argmax over a row or a column), and with shared
+/// random numbers a difference between two cells comes from the policies, not from the
+/// draws: between two matching-pennies policies 0.01 apart, independent seeds at M = 500 give
+/// each cell a noise of ~0.045 and make the comparison a coin flip; shared seeds leave only
+/// the episodes where the two policies' sampled actions differ.
 #[allow(clippy::too_many_arguments)]
 pub fn estimate_table(
     game: &dyn Game,
@@ -211,13 +220,7 @@ pub fn estimate_table(
     let mut steps = 0;
     for (i, a) in p1s.iter().enumerate() {
         for (j, b) in p2s.iter().enumerate() {
-            let (v, n) = estimate_pair(
-                game,
-                (&layouts[0], a),
-                (&layouts[1], b),
-                episodes,
-                derive_seed(seed, ((i as u64) << 32) | j as u64),
-            )?;
+            let (v, n) = estimate_pair(game, (&layouts[0], a), (&layouts[1], b), episodes, seed)?;
             values[i][j] = v;
             steps += n;
         }

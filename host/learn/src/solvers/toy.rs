@@ -6,7 +6,10 @@
 //!   logits; a Euclidean player's are `[mean, log_std]` of a Gaussian whose sample, clipped
 //!   into the box by the game, is the action; the critic is one learned scalar;
 //! - every Euclidean policy starts at mean 3.5, log-std 0 (④-C's listed NE `(6, 0)` is a
-//!   local saddle whose basin that start lies in);
+//!   local saddle whose basin that start lies in), clamped into the player's box: the
+//!   official games evaluate `f` at the raw sample, ours clip the action into the box (as
+//!   CleanRL does), so a mean of 3.5 in ④-S's `[-2, 2]` would see almost only the clipped
+//!   action 2 and no gradient at all;
 //! - matrix policies start from seeded random logits ([`toy_starts`]), drawn again until the
 //!   start is at least 0.15 from the equilibrium in some action, so no run starts at the NE;
 //!   they depend only on the game, the seed, the side and k, so every method starts from
@@ -30,7 +33,8 @@ use super::{Method, Problem, Solution, SolverConfig, solve};
 use crate::matches::derive_seed;
 use crate::ppo::PpoConfig;
 
-/// Where every Euclidean policy's mean starts (the official code's initial point).
+/// Where every Euclidean policy's mean starts (the official code's initial point), clamped
+/// into the player's box.
 pub const EUCLID_START: f32 = 3.5;
 /// Matrix games: the largest `|P - P*|` of a converged policy.
 pub const MATRIX_TOLERANCE: f64 = 0.05;
@@ -71,7 +75,14 @@ pub fn toy_starts(toy: &Toy, pairs: usize, seed: u64) -> Result<[Vec<Vec<f32>>; 
     for (side, starts) in out.iter_mut().enumerate() {
         for k in 0..pairs.max(1) {
             let p = match toy {
-                Toy::Euclid(_) => vec![EUCLID_START, 0.0],
+                Toy::Euclid(g) => {
+                    let [lo, hi] = if side == 0 {
+                        g.x_bounds()
+                    } else {
+                        g.y_bounds()
+                    };
+                    vec![(f64::from(EUCLID_START).clamp(lo, hi)) as f32, 0.0]
+                }
                 Toy::Matrix(g) => {
                     let n = g.action_names(side).len();
                     let star = match nash.as_ref().map(|r| &r.strategies[side]) {
@@ -610,9 +621,15 @@ mod tests {
         assert_eq!(sol.train_samples, 150 * 2 * 2 * 2 * 256);
     }
 
-    // Known failure (see the report of issue 5): with a finite population the side whose
-    // opponents reach the NE first stops receiving a signal, so its K policies keep their
-    // spread instead of meeting at 1/2.
+    // Known failure (see the README's Experiment I): Algorithm 1 with K = 2 has a continuum
+    // of stationary states in matching pennies that are not the NE. Once one side's two
+    // policies straddle 1/2 (say P = 0.1 and 0.8), the other side's policies, each training
+    // against whichever of them exploits it, are pulled to exactly 1/2 and chatter there; a
+    // policy facing an opponent at 1/2 has a zero expected gradient, so the straddling pair
+    // keeps its spread. Only the chatter's tiny asymmetry drives it inwards, a signal far
+    // below PPO's gradient noise at these batch sizes. The estimated maximin and minimax
+    // values meet (the gap of Eqn 8 closes at the game value, 0) while the straddling
+    // policies stay exploitable. A numerical model with exact gradients shows the same.
     #[test]
     #[ignore = "PATROL does not yet converge on matching pennies from off-NE starts"]
     fn patrol_converges_on_matching_pennies() {
@@ -625,6 +642,67 @@ mod tests {
         )
         .unwrap();
         assert!(rec.converged, "{rec:?}");
+    }
+
+    /// A user-defined toy game written to a file, as `patrol experiment toy --game-file`
+    /// passes it.
+    fn user_game(name: &str, text: &str) -> String {
+        let dir = std::env::temp_dir().join(format!("patrol-toy-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join(name);
+        std::fs::write(&path, text).unwrap();
+        format!("toy(file=\"{}\")", path.display())
+    }
+
+    #[test]
+    fn patrol_converges_on_a_matrix_game_from_a_file() {
+        // Not in the paper: column 2 strictly dominates for player 2 (who minimises), row 1
+        // is player 1's strict best response to it, so (row 1, column 2) is the unique NE.
+        let game = user_game(
+            "dominance.json",
+            r#"{ "kind": "matrix", "name": "dominance", "payoff": [[2, 1, 3], [0, -1, 4]] }"#,
+        );
+        for seed in [0, 1] {
+            let (rec, _) = run_toy(
+                &game,
+                Method::Patrol,
+                seed,
+                &quick(60, 1e-3),
+                &mut |_, _| {},
+            )
+            .unwrap();
+            assert_eq!(
+                rec.nash,
+                [
+                    Strategy::Mixed(vec![1.0, 0.0]),
+                    Strategy::Mixed(vec![0.0, 1.0, 0.0])
+                ],
+                "{rec:?}"
+            );
+            assert!(rec.converged, "{rec:?}");
+        }
+    }
+
+    #[test]
+    fn patrol_converges_on_a_euclidean_expression_not_in_the_paper() {
+        // Convex in x, concave in y, with a coupling term: the first-order conditions
+        // 2(x - 1) + y/2 = 0 and -2(y + 0.5) + x/2 = 0 give the unique NE (18/17, -4/17).
+        // Both players start at the clamped 3.5, i.e. on the box's edge at 2.
+        let game = user_game(
+            "saddle.toml",
+            "kind = \"euclidean\"\nf = \"(x-1)^2 - (y+0.5)^2 + 0.5*x*y\"\nx = [-2, 2]\ny = [-2, 2]\nnash = [1.0588235, -0.2352941]\n",
+        );
+        for seed in [0, 1] {
+            let (rec, _) = run_toy(
+                &game,
+                Method::Patrol,
+                seed,
+                &quick(150, 1e-3),
+                &mut |_, _| {},
+            )
+            .unwrap();
+            assert!(rec.converged, "{rec:?}");
+        }
     }
 
     #[test]
