@@ -523,18 +523,18 @@ fn tail_dot(mut s: f32, w: &[f32], x: &[f32]) -> f32 {
     s
 }
 
-/// One quarter chunk: inputs `i..i + 4` (the low or the high half of a chunk of [`LANES`]) into
-/// one vector of accumulators per row.
+/// One quarter chunk: the 4 inputs at `x + k` into one vector of accumulators per row, the
+/// weights at `w[r] + k`.
 ///
 /// # Safety
-/// `i + 4 <= x.len()` and `i + 4 <= w[r].len()` for every row.
+/// The 4 values from `x + k` and from every `w[r] + k` are in bounds.
 #[inline(always)]
-unsafe fn quad<const R: usize>(acc: &mut [v4::V; R], w: &[&[f32]; R], x: &[f32], i: usize) {
+unsafe fn quad<const R: usize>(acc: &mut [v4::V; R], w: &[*const f32; R], x: *const f32, k: usize) {
     // SAFETY: the caller's contract.
-    let x4 = v4::load(unsafe { &*x.as_ptr().add(i).cast::<[f32; 4]>() });
+    let x4 = v4::load(unsafe { &*x.add(k).cast::<[f32; 4]>() });
     for r in 0..R {
         // SAFETY: the caller's contract.
-        let w4 = v4::load(unsafe { &*w[r].as_ptr().add(i).cast::<[f32; 4]>() });
+        let w4 = v4::load(unsafe { &*w[r].add(k).cast::<[f32; 4]>() });
         acc[r] = v4::add(acc[r], v4::mul(w4, x4));
     }
 }
@@ -548,7 +548,15 @@ unsafe fn quad<const R: usize>(acc: &mut [v4::V; R], w: &[&[f32]; R], x: &[f32],
 ///   use, which without the tests is the back edge: every load of the iteration would be live
 ///   at once and spill. An exit passes the accumulators on, so each quarter's arithmetic sits
 ///   right after its 5 loads (about 14 vector registers live, no spills);
-/// - 8 chunks (64 inputs) per iteration: the fuel and epoch checks (and the spills of the
+/// - the row and input pointers move once per iteration and each quarter loads at a constant
+///   offset from them, which the wasm build (with LLVM's loop strength reduction off, see
+///   `guest-policies/.cargo/config.toml`) puts in the load itself: Cranelift folds it into the
+///   x86 address. An offset added by wasm code instead wraps at 2^32, so Cranelift computes
+///   each such address apart, one more instruction per load;
+/// - each exit test compares the count of quarters left with a constant. Tests of a running
+///   index plus a constant cost Cranelift two more instructions each (it recomputes the sum
+///   at every use rather than keep it live);
+/// - 16 chunks (128 inputs) per iteration: the fuel and epoch checks (and the spills of the
 ///   accumulators around their cold out-of-budget call) come only with each back edge.
 #[inline(always)]
 fn dot_rows<const R: usize>(w: [&[f32]; R], x: &[f32]) -> [f32; R] {
@@ -565,36 +573,55 @@ fn dot_rows<const R: usize>(w: [&[f32]; R], x: &[f32]) -> [f32; R] {
     // between a chunk's two halves (above). `min` keeps the unchecked loads in bounds whatever
     // `black_box` returns.
     let stop = core::hint::black_box(quads).min(quads);
-    let mut q = 0;
-    // One chunk: its low and its high quarter, each after its exit test. Written out (not a
-    // `for` loop, which LLVM folds back into a loop of one chunk per iteration).
+    let mut px = x.as_ptr();
+    let mut pw = w.map(|row| row.as_ptr());
+    // The quarters left from the pointers on: each exit test compares it with a constant.
+    let mut left = stop;
+    // The quarter `j` of this iteration (inputs `4 * j..4 * j + 4` from the pointers), after
+    // its exit test. Written out (not a `for` loop, which LLVM folds back into a loop of one
+    // quarter per iteration).
+    macro_rules! quarter {
+        ($acc:ident, $j:expr) => {
+            if left <= $j {
+                break;
+            }
+            // SAFETY: the pointers are at input `4 * (stop - left)` and `j < left`, so the
+            // quarter ends at most at input `4 * stop <= 4 * quads = whole <= n`, the length
+            // of `x` and of every row (asserted above).
+            unsafe { quad(&mut $acc, &pw, px, 4 * $j) };
+        };
+    }
     macro_rules! chunk {
-        () => {
-            if q >= stop {
-                break;
-            }
-            // SAFETY: `q < stop <= quads`, so `4 * q + 4 <= whole <= n`, the length of `x` and
-            // of every row (asserted above).
-            unsafe { quad(&mut lo, &w, x, 4 * q) };
-            q += 1;
-            if q >= stop {
-                break;
-            }
-            // SAFETY: as above.
-            unsafe { quad(&mut hi, &w, x, 4 * q) };
-            q += 1;
+        ($c:expr) => {
+            quarter!(lo, 2 * $c);
+            quarter!(hi, 2 * $c + 1);
         };
     }
     loop {
-        // 8 chunks.
-        chunk!();
-        chunk!();
-        chunk!();
-        chunk!();
-        chunk!();
-        chunk!();
-        chunk!();
-        chunk!();
+        chunk!(0);
+        chunk!(1);
+        chunk!(2);
+        chunk!(3);
+        chunk!(4);
+        chunk!(5);
+        chunk!(6);
+        chunk!(7);
+        chunk!(8);
+        chunk!(9);
+        chunk!(10);
+        chunk!(11);
+        chunk!(12);
+        chunk!(13);
+        chunk!(14);
+        chunk!(15);
+        left -= 32;
+        // SAFETY: all 32 quarters were in bounds (`left` was > 31), so the pointers move to
+        // input `4 * (stop - left) <= whole`: in bounds or one past the end.
+        px = unsafe { px.add(4 * 32) };
+        for p in &mut pw {
+            // SAFETY: as above.
+            *p = unsafe { p.add(4 * 32) };
+        }
     }
     let mut out = [0.0; R];
     for r in 0..R {
