@@ -10,12 +10,23 @@
 //! minibatch and one fused Adam loop; [`crate::mirror::Mirror`] is the candle reference its
 //! gradients are tested against (`ppo::tests`).
 //!
+//! Where the time goes (380-64-64-17 actor + 380-64-64-1 critic, minibatch 2048, one
+//! thread, measured on this machine's 2-core EPYC, whose AVX2+FMA peak is ~47 GFLOP/s per
+//! core): ~75% in gemm's kernels, which run at ~45 GFLOP/s on these shapes (near peak; the
+//! orientation of the operands makes no difference, gemm normalises it); ~8% in `tanh`,
+//! ~5% copying (gathering the minibatch's rows, mostly), ~4% in gemm's packing, the rest
+//! in the loss, Adam and the shard sums. So what is left to win is outside the kernels:
+//! [`FusedFirst`] runs the actor's and critic's first layers (three quarters of the flops)
+//! as one gemm each way; the tanh backward and the bias gradient are one pass
+//! (`derive_and_sum`); the first layer's input gradient is never computed.
+//!
 //! Working on the flat vector means the trained parameters *are* the guest's parameters:
 //! no conversion between a training layout and the shipped one.
 
 use std::ops::Range;
 
 use patrol_runtime::{Activation, Head, Layout};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// One layer's place in the flat vector.
@@ -135,10 +146,29 @@ impl NetLayout {
             }
             return &ws.out;
         }
+        self.forward_from(params, 0, x, self.obs_size, rows, ws)
+    }
+
+    /// Layers `from..` on `input` (`rows` rows of `layers[from].inputs`, row stride
+    /// `input_rs`); the outputs of the last layer, kept in `ws`.
+    fn forward_from<'w>(
+        &self,
+        params: &[f32],
+        from: usize,
+        input: &[f32],
+        input_rs: usize,
+        rows: usize,
+        ws: &'w mut Workspace,
+    ) -> &'w [f32] {
+        ws.rows = rows;
         ws.acts.resize_with(self.layers.len(), Vec::new);
-        for (li, l) in self.layers.iter().enumerate() {
+        for (li, l) in self.layers.iter().enumerate().skip(from) {
             let (before, rest) = ws.acts.split_at_mut(li);
-            let input: &[f32] = if li == 0 { x } else { &before[li - 1] };
+            let (inp, rs): (&[f32], usize) = if li == from {
+                (input, input_rs)
+            } else {
+                (&before[li - 1], l.inputs)
+            };
             let y = &mut rest[0];
             y.resize(rows * l.outputs, 0.0);
             // Y[rows x out] = X[rows x in] . W^T, W row-major [out x in].
@@ -149,7 +179,7 @@ impl NetLayout {
                 y,
                 l.outputs,
                 false,
-                (input, l.inputs, 1),
+                (inp, rs, 1),
                 (&params[l.weights.clone()], 1, l.inputs),
             );
             bias_activate(l.activation, &params[l.bias.clone()], y);
@@ -180,6 +210,28 @@ impl NetLayout {
             }
             return;
         }
+        self.backward_from(params, 0, x, self.obs_size, ws, d_out, grad, true, None);
+    }
+
+    /// Backpropagates `d_out` through layers `from..` of the last forward kept in `ws`
+    /// (`input`, row stride `input_rs`, is what layer `from` read): adds (`accumulate`) or
+    /// writes the gradients of those layers' parameters into `grad`, and, with `d_input`
+    /// (a buffer and its row stride), writes dLoss/d`input` there. Without it, layer
+    /// `from`'s input gradient is never computed.
+    #[allow(clippy::too_many_arguments)]
+    fn backward_from(
+        &self,
+        params: &[f32],
+        from: usize,
+        input: &[f32],
+        input_rs: usize,
+        ws: &mut Workspace,
+        d_out: &[f32],
+        grad: &mut [f32],
+        accumulate: bool,
+        mut d_input: Option<(&mut [f32], usize)>,
+    ) {
+        let rows = ws.rows;
         let n = self.layers.len();
         let Workspace {
             acts,
@@ -190,30 +242,34 @@ impl NetLayout {
         // delta = dLoss/d(pre-activation) of the current layer.
         delta.clear();
         delta.extend_from_slice(d_out);
-        for li in (0..n).rev() {
+        for li in (from..n).rev() {
             let l = &self.layers[li];
-            let y = &acts[li];
-            derive(l.activation, y, delta);
-            let input: &[f32] = if li == 0 { x } else { &acts[li - 1] };
-            // dW[out x in] += D^T[out x rows] . X[rows x in].
+            let (inp, rs): (&[f32], usize) = if li == from {
+                (input, input_rs)
+            } else {
+                (&acts[li - 1], l.inputs)
+            };
+            derive_and_sum(
+                l.activation,
+                &acts[li],
+                delta,
+                &mut grad[l.bias.clone()],
+                accumulate,
+            );
+            // dW[out x in] (+)= D^T[out x rows] . X[rows x in].
             mm(
                 l.outputs,
                 l.inputs,
                 rows,
                 &mut grad[l.weights.clone()],
                 l.inputs,
-                true,
+                accumulate,
                 (delta, 1, l.outputs),
-                (input, l.inputs, 1),
+                (inp, rs, 1),
             );
-            let gb = &mut grad[l.bias.clone()];
-            for row in delta.chunks_exact(l.outputs) {
-                for (g, d) in gb.iter_mut().zip(row) {
-                    *g += d;
-                }
-            }
-            if li > 0 {
-                // dX[rows x in] = D[rows x out] . W[out x in].
+            // dX[rows x in] = D[rows x out] . W[out x in].
+            let w = (&params[l.weights.clone()], l.inputs, 1);
+            if li > from {
                 delta2.resize(rows * l.inputs, 0.0);
                 mm(
                     rows,
@@ -223,12 +279,164 @@ impl NetLayout {
                     l.inputs,
                     false,
                     (delta, l.outputs, 1),
-                    (&params[l.weights.clone()], l.inputs, 1),
+                    w,
                 );
                 std::mem::swap(delta, delta2);
+            } else if let Some((dx, dx_rs)) = d_input.as_mut() {
+                mm(
+                    rows,
+                    l.inputs,
+                    l.outputs,
+                    dx,
+                    *dx_rs,
+                    false,
+                    (delta, l.outputs, 1),
+                    w,
+                );
             }
         }
     }
+}
+
+/// The first layers of two networks that read the same input (PPO's actor and critic) run
+/// as one: one gemm of both layers' outputs side by side forward (`rows x (a + b)`), one for
+/// both weight gradients backward. A 380-64-64 actor and critic spend most of their flops in
+/// these two layers; one gemm of width 128 reads and packs the input once instead of twice,
+/// and gemm runs a 128-row weight gradient slightly faster than two of 64.
+#[derive(Clone, Debug, Default)]
+pub struct FusedFirst {
+    /// Both first layers' weights stacked (`[a.outputs + b.outputs] x inputs`, row-major:
+    /// the two layouts' own `[out x in]` blocks one after the other) and their biases.
+    w: Vec<f32>,
+    b: Vec<f32>,
+    a_out: usize,
+    inputs: usize,
+    activation: Option<Activation>,
+}
+
+impl FusedFirst {
+    /// Whether the first layers of `a` and `b` can be fused: both nets have a hidden layer
+    /// (so neither first layer is an output layer) and their first layers read the same
+    /// input through the same activation.
+    pub fn applies(a: &NetLayout, b: &NetLayout) -> bool {
+        a.layers.len() >= 2
+            && b.layers.len() >= 2
+            && a.obs_size == b.obs_size
+            && a.layers[0].activation == b.layers[0].activation
+    }
+
+    /// Copies both first layers' current parameters in (once per minibatch: every shard
+    /// reads the same copy).
+    pub fn load(&mut self, a: &NetLayout, ap: &[f32], b: &NetLayout, bp: &[f32]) {
+        assert!(Self::applies(a, b), "first layers cannot be fused");
+        let (la, lb) = (&a.layers[0], &b.layers[0]);
+        self.w.clear();
+        self.w.extend_from_slice(&ap[la.weights.clone()]);
+        self.w.extend_from_slice(&bp[lb.weights.clone()]);
+        self.b.clear();
+        self.b.extend_from_slice(&ap[la.bias.clone()]);
+        self.b.extend_from_slice(&bp[lb.bias.clone()]);
+        self.a_out = la.outputs;
+        self.inputs = la.inputs;
+        self.activation = Some(la.activation);
+    }
+
+    fn width(&self) -> usize {
+        self.b.len()
+    }
+
+    /// Both nets' outputs for `rows` inputs `x` (`rows x inputs`), kept in `ws`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn forward<'w>(
+        &self,
+        a: &NetLayout,
+        ap: &[f32],
+        b: &NetLayout,
+        bp: &[f32],
+        x: &[f32],
+        rows: usize,
+        ws: &'w mut PairWorkspace,
+    ) -> (&'w [f32], &'w [f32]) {
+        let (w, i) = (self.width(), self.inputs);
+        assert_eq!(x.len(), rows * i, "input rows");
+        let act = self.activation.expect("FusedFirst::load first");
+        ws.h.resize(rows * w, 0.0);
+        mm(rows, w, i, &mut ws.h, w, false, (x, i, 1), (&self.w, 1, i));
+        bias_activate(act, &self.b, &mut ws.h);
+        let ya = a.forward_from(ap, 1, &ws.h, w, rows, &mut ws.a);
+        let yb = b.forward_from(bp, 1, &ws.h[self.a_out..], w, rows, &mut ws.b);
+        (ya, yb)
+    }
+
+    /// Backpropagates `d_a` and `d_b` (dLoss/dOutputs of each net) through the last
+    /// [`FusedFirst::forward`] and *writes* each net's parameter gradient into `grad_a` and
+    /// `grad_b` (full flat lengths; entries of parameters outside the layers, such as a
+    /// normaliser or a log-std, are left as they are).
+    #[allow(clippy::too_many_arguments)]
+    pub fn backward(
+        &self,
+        a: &NetLayout,
+        ap: &[f32],
+        b: &NetLayout,
+        bp: &[f32],
+        x: &[f32],
+        ws: &mut PairWorkspace,
+        d_a: &[f32],
+        d_b: &[f32],
+        grad_a: &mut [f32],
+        grad_b: &mut [f32],
+    ) {
+        let (w, i) = (self.width(), self.inputs);
+        let rows = ws.a.rows;
+        assert_eq!(d_a.len(), rows * a.out_size);
+        assert_eq!(d_b.len(), rows * b.out_size);
+        assert!(grad_a.len() == a.total && grad_b.len() == b.total);
+        let PairWorkspace {
+            h,
+            d,
+            dw,
+            db,
+            a: wa,
+            b: wb,
+        } = ws;
+        d.resize(rows * w, 0.0);
+        let o = self.a_out;
+        a.backward_from(ap, 1, h, w, wa, d_a, grad_a, false, Some((&mut d[..], w)));
+        b.backward_from(
+            bp,
+            1,
+            &h[o..],
+            w,
+            wb,
+            d_b,
+            grad_b,
+            false,
+            Some((&mut d[o..], w)),
+        );
+        let act = self.activation.expect("FusedFirst::load first");
+        db.resize(w, 0.0);
+        derive_and_sum(act, h, d, db, false);
+        // dW[w x in] = D^T[w x rows] . X[rows x in]: both weight gradients, stacked.
+        dw.resize(w * i, 0.0);
+        mm(w, i, rows, dw, i, false, (d, 1, w), (x, i, 1));
+        let (la, lb) = (&a.layers[0], &b.layers[0]);
+        grad_a[la.weights.clone()].copy_from_slice(&dw[..o * i]);
+        grad_b[lb.weights.clone()].copy_from_slice(&dw[o * i..]);
+        grad_a[la.bias.clone()].copy_from_slice(&db[..o]);
+        grad_b[lb.bias.clone()].copy_from_slice(&db[o..]);
+    }
+}
+
+/// Buffers of one [`FusedFirst`] forward/backward pass, reused across minibatches.
+#[derive(Clone, Debug, Default)]
+pub struct PairWorkspace {
+    /// The fused first layer's outputs and dLoss/d(pre-activation), `rows x width`.
+    h: Vec<f32>,
+    d: Vec<f32>,
+    dw: Vec<f32>,
+    db: Vec<f32>,
+    a: Workspace,
+    b: Workspace,
 }
 
 /// Buffers of one forward/backward pass, reused across minibatches.
@@ -243,10 +451,17 @@ pub struct Workspace {
 
 /// `y[r][j] = act(y[r][j] + b[j])` over every row of `y`, vectorised: on x86-64 an AVX2
 /// build of the same code is picked at run time (plain IEEE adds, multiplies and divides in
-/// the same order, so both builds give the same bits).
+/// the same order, so both builds give the same bits). `tanh` has its own AVX2+FMA build,
+/// [`tanh_with`] with fused multiply-adds: about 1.2x faster, and its last bit can differ
+/// from the portable build's (each is deterministic; both meet [`tanh`]'s accuracy).
 fn bias_activate(a: Activation, b: &[f32], y: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
+        if a == Activation::Tanh && std::arch::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU has AVX2 and FMA (checked just above).
+            unsafe { bias_tanh_fma(b, y) };
+            return;
+        }
         // SAFETY: the CPU has AVX2 (checked just above).
         unsafe { bias_activate_avx2(a, b, y) };
         return;
@@ -258,6 +473,16 @@ fn bias_activate(a: Activation, b: &[f32], y: &mut [f32]) {
 #[target_feature(enable = "avx2")]
 fn bias_activate_avx2(a: Activation, b: &[f32], y: &mut [f32]) {
     bias_activate_generic(a, b, y);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn bias_tanh_fma(b: &[f32], y: &mut [f32]) {
+    y.chunks_exact_mut(b.len()).for_each(|row| {
+        row.iter_mut()
+            .zip(b)
+            .for_each(|(v, bb)| *v = tanh_with::<true>(*v + bb));
+    });
 }
 
 #[inline(always)]
@@ -291,15 +516,28 @@ fn bias_activate_generic(a: Activation, b: &[f32], y: &mut [f32]) {
 /// conversion, which would not vectorise).
 #[inline(always)]
 pub(crate) fn tanh(v: f32) -> f32 {
+    tanh_with::<false>(v)
+}
+
+/// `a * b + c`, fused (one rounding) when `FUSED`: only inside code built with FMA, where it
+/// is one instruction (elsewhere `mul_add` is a slow library call).
+#[inline(always)]
+fn mul_add<const FUSED: bool>(a: f32, b: f32, c: f32) -> f32 {
+    if FUSED { a.mul_add(b, c) } else { a * b + c }
+}
+
+/// [`tanh`], its multiply-adds fused when `FUSED` (the same accuracy, tested).
+#[inline(always)]
+fn tanh_with<const FUSED: bool>(v: f32) -> f32 {
+    let fma = mul_add::<FUSED>;
     let a = v.abs().min(10.0);
     let z = a * a;
-    let small =
-        ((((-5.704_988_7e-3 * z + 2.063_909e-2) * z - 5.373_971_6e-2) * z + 1.333_144_2e-1) * z
-            - 3.333_328e-1)
-            * z
-            * a
-            + a;
-    let large = 1.0 - 2.0 / (exp_small(2.0 * a) + 1.0);
+    let p = fma(-5.704_988_7e-3, z, 2.063_909e-2);
+    let p = fma(p, z, -5.373_971_6e-2);
+    let p = fma(p, z, 1.333_144_2e-1);
+    let p = fma(p, z, -3.333_328e-1);
+    let small = fma(p * z, a, a);
+    let large = 1.0 - 2.0 / (exp_small::<FUSED>(2.0 * a) + 1.0);
     let t = if a < 0.625 { small } else { large };
     // `min` dropped a NaN: give it back (a diverging update must stay visible).
     if v.is_nan() { v } else { t.copysign(v) }
@@ -307,30 +545,71 @@ pub(crate) fn tanh(v: f32) -> f32 {
 
 /// `exp(x)` for `x` in [0, 20] (Cephes `expf`'s polynomial, ~1 ulp).
 #[inline(always)]
-fn exp_small(x: f32) -> f32 {
+fn exp_small<const FUSED: bool>(x: f32) -> f32 {
+    let fma = mul_add::<FUSED>;
     // k = round(x log2 e) + 1.5 * 2^23: its low mantissa bits hold the integer.
-    let k = x * std::f32::consts::LOG2_E + 12_582_912.0;
+    let k = fma(x, std::f32::consts::LOG2_E, 12_582_912.0);
     let n = k - 12_582_912.0;
-    let r = x - n * 0.693_359_4 - n * -2.121_944_4e-4;
-    let p = 1.987_569_1e-4 * r + 1.398_199_9e-3;
-    let p = p * r + 8.333_452e-3;
-    let p = p * r + 4.166_579_6e-2;
-    let p = p * r + 1.666_666_5e-1;
-    let p = p * r + 0.5;
-    let e = p * (r * r) + r + 1.0;
+    let r = fma(-n, 0.693_359_4, x);
+    let r = fma(-n, -2.121_944_4e-4, r);
+    let p = fma(1.987_569_1e-4, r, 1.398_199_9e-3);
+    let p = fma(p, r, 8.333_452e-3);
+    let p = fma(p, r, 4.166_579_6e-2);
+    let p = fma(p, r, 1.666_666_5e-1);
+    let p = fma(p, r, 0.5);
+    let e = fma(p, r * r, r) + 1.0;
     // 2^n: the exponent field is n + 127; the 1.5 * 2^23 offset shifts out of the word.
     e * f32::from_bits(k.to_bits().wrapping_add(127) << 23)
 }
 
-/// `delta *= act'(pre)`, written in terms of the activation's output `y`.
-fn derive(a: Activation, y: &[f32], delta: &mut [f32]) {
+/// `delta *= act'(pre)` (written in terms of the activation's output `y`), and the bias
+/// gradient: the column sums of the result added (`accumulate`) or written into `gb`. One
+/// pass, vectorised like [`bias_activate`] (the same operations in the same order on both
+/// builds).
+fn derive_and_sum(a: Activation, y: &[f32], delta: &mut [f32], gb: &mut [f32], accumulate: bool) {
+    if !accumulate {
+        gb.iter_mut().for_each(|g| *g = 0.0);
+    }
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above).
+        unsafe { derive_and_sum_avx2(a, y, delta, gb) };
+        return;
+    }
+    derive_and_sum_generic(a, y, delta, gb);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn derive_and_sum_avx2(a: Activation, y: &[f32], delta: &mut [f32], gb: &mut [f32]) {
+    derive_and_sum_generic(a, y, delta, gb);
+}
+
+#[inline(always)]
+fn derive_and_sum_generic(a: Activation, y: &[f32], delta: &mut [f32], gb: &mut [f32]) {
+    let n = gb.len();
+    let rows = delta.chunks_exact_mut(n).zip(y.chunks_exact(n));
     match a {
-        Activation::Identity => {}
-        Activation::Tanh => delta.iter_mut().zip(y).for_each(|(d, y)| *d *= 1.0 - y * y),
-        Activation::Relu => delta.iter_mut().zip(y).for_each(|(d, y)| {
-            if *y <= 0.0 {
-                *d = 0.0
-            }
+        Activation::Identity => rows.for_each(|(d, _)| {
+            gb.iter_mut().zip(d.iter()).for_each(|(g, d)| *g += d);
+        }),
+        Activation::Tanh => rows.for_each(|(d, y)| {
+            gb.iter_mut()
+                .zip(d.iter_mut().zip(y))
+                .for_each(|(g, (d, y))| {
+                    *d *= 1.0 - y * y;
+                    *g += *d;
+                });
+        }),
+        Activation::Relu => rows.for_each(|(d, y)| {
+            gb.iter_mut()
+                .zip(d.iter_mut().zip(y))
+                .for_each(|(g, (d, y))| {
+                    if *y <= 0.0 {
+                        *d = 0.0
+                    }
+                    *g += *d;
+                });
         }),
     }
 }
@@ -427,14 +706,75 @@ impl Adam {
         let step_size = (lr / (1.0 - self.beta1.powi(t))) as f32;
         let bc2_sqrt = (1.0 - self.beta2.powi(t)).sqrt() as f32;
         let (b1, b2, eps) = (self.beta1 as f32, self.beta2 as f32, self.eps as f32);
-        // Zipped slices (no bounds checks), so the loop vectorises; same arithmetic per element.
+        // In parallel over fixed chunks (each element's arithmetic is the same whatever the
+        // split): on two threads a serial Adam was a visible share of a 512-row minibatch.
+        const CHUNK: usize = 8192;
         let (m, v) = (&mut self.m[range.clone()], &mut self.v[range.clone()]);
         let (p, g) = (&mut params[range.clone()], &grad[range]);
-        for (((p, &g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
-            *m = b1 * *m + (1.0 - b1) * g;
-            *v = b2 * *v + (1.0 - b2) * g * g;
-            *p -= step_size * *m / (v.sqrt() / bc2_sqrt + eps);
-        }
+        p.par_chunks_mut(CHUNK)
+            .zip(g.par_chunks(CHUNK))
+            .zip(m.par_chunks_mut(CHUNK).zip(v.par_chunks_mut(CHUNK)))
+            .for_each(|((p, g), (m, v))| adam_chunk(p, g, m, v, b1, b2, eps, step_size, bc2_sqrt));
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn adam_chunk(
+    p: &mut [f32],
+    g: &[f32],
+    m: &mut [f32],
+    v: &mut [f32],
+    b1: f32,
+    b2: f32,
+    eps: f32,
+    step_size: f32,
+    bc2_sqrt: f32,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above).
+        unsafe { adam_chunk_avx2(p, g, m, v, b1, b2, eps, step_size, bc2_sqrt) };
+        return;
+    }
+    adam_chunk_generic(p, g, m, v, b1, b2, eps, step_size, bc2_sqrt);
+}
+
+/// The same code built for AVX2 (no FMA: the same operations, so the same bits).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+fn adam_chunk_avx2(
+    p: &mut [f32],
+    g: &[f32],
+    m: &mut [f32],
+    v: &mut [f32],
+    b1: f32,
+    b2: f32,
+    eps: f32,
+    step_size: f32,
+    bc2_sqrt: f32,
+) {
+    adam_chunk_generic(p, g, m, v, b1, b2, eps, step_size, bc2_sqrt);
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn adam_chunk_generic(
+    p: &mut [f32],
+    g: &[f32],
+    m: &mut [f32],
+    v: &mut [f32],
+    b1: f32,
+    b2: f32,
+    eps: f32,
+    step_size: f32,
+    bc2_sqrt: f32,
+) {
+    // Zipped slices (no bounds checks), so the loop vectorises; same arithmetic per element.
+    for (((p, &g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
+        *m = b1 * *m + (1.0 - b1) * g;
+        *v = b2 * *v + (1.0 - b2) * g * g;
+        *p -= step_size * *m / (v.sqrt() / bc2_sqrt + eps);
     }
 }
 
@@ -525,6 +865,49 @@ mod tests {
             (tanh(11.0), tanh(-1e30), tanh(f32::INFINITY)),
             (1.0, -1.0, 1.0)
         );
+    }
+
+    #[test]
+    fn every_tanh_build_is_within_the_documented_tolerance() {
+        // What the layers run (on x86-64 with FMA: the fused build), over the same grid.
+        let mut xs = Vec::new();
+        let mut x = -12.0f32;
+        while x < 12.0 {
+            xs.push(x);
+            x += if x.abs() < 1e-3 { 1e-7 } else { 1.7e-5 };
+        }
+        xs.extend([
+            f32::NAN,
+            0.0,
+            -0.0,
+            11.0,
+            -1e30,
+            f32::INFINITY,
+            0.625,
+            -0.625,
+        ]);
+        xs.resize(xs.len().div_ceil(64) * 64, 0.5);
+        let mut y = xs.clone();
+        // A bias of -0 leaves every input as it is (+0 would turn -0 into +0).
+        bias_activate(Activation::Tanh, &[-0.0; 64], &mut y);
+        let mut worst = 0.0f64;
+        for (&x, &t) in xs.iter().zip(&y) {
+            if x.is_nan() {
+                assert!(t.is_nan());
+                continue;
+            }
+            let (want, got) = (f64::from(x).tanh(), f64::from(t));
+            worst = worst.max((got - want).abs());
+            assert!(
+                (got - want).abs() <= 1.5e-7 * want.abs(),
+                "tanh({x}) = {got} vs {want}"
+            );
+            if x == 0.0 || x.abs() >= 10.0 {
+                assert_eq!(t, want as f32, "tanh({x})");
+                assert_eq!(t.is_sign_negative(), x.is_sign_negative(), "tanh({x})");
+            }
+        }
+        assert!(worst < 8e-8, "{worst}");
     }
 
     #[test]

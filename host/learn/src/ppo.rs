@@ -14,8 +14,12 @@
 //! 5. one [`UpdateLog`] (approx KL, clip fraction, explained variance, losses, samples/s).
 //!
 //! The gradient is computed by [`crate::net`]'s fused forward/backward (no autograd graph, no
-//! allocation per minibatch), split into fixed shards of [`SHARD_ROWS`] rows that run in
-//! parallel and are summed in order: results do not depend on the number of threads.
+//! allocation per minibatch; the actor's and critic's first layers as one gemm each way,
+//! [`crate::net::FusedFirst`]), split into fixed shards of [`shard_rows`] rows that run in
+//! parallel and are summed in order: results do not depend on the number of threads. Each
+//! shard gathers its own rows of the batch (in parallel, into a buffer its core then reads
+//! in both directions), and the shard sums and Adam run in parallel over fixed chunks of the
+//! parameter vector, so little of a minibatch is serial on two threads.
 //! [`candle_loss`] is the same loss in candle; the tests check the fused gradient against
 //! candle's autograd, and candle's against finite differences in f64.
 
@@ -28,7 +32,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::mirror::Mirror;
-use crate::net::{Adam, NetLayout, Workspace, clip_global_norm};
+use crate::net::{Adam, FusedFirst, NetLayout, PairWorkspace, Workspace, clip_global_norm};
 
 /// Every PPO hyperparameter. Defaults are CleanRL's `ppo_continuous_action.py`
 /// (`update_epochs` 10, `num_minibatches` 32, batch 2048, LR annealing on), except that the
@@ -192,7 +196,8 @@ pub struct LossCoefs {
 }
 
 /// One minibatch, contiguous: normalised observations, actions, and the batch's old
-/// log-probabilities, (already normalised) advantages, returns and old values.
+/// log-probabilities, (already normalised) advantages, returns and old values. ([`run_epochs`]
+/// leaves `obs` empty: its shards gather their own rows from the batch.)
 #[derive(Clone, Debug, Default)]
 pub struct Minibatch {
     pub rows: usize,
@@ -226,15 +231,30 @@ impl LossSums {
     }
 }
 
-/// Rows per shard of a minibatch's gradient (fixed, so results do not depend on threads).
-/// Measured at one thread, minibatch 2048: shards of 512 or 1024 rows are no faster than 256
-/// (gemm runs at the same rate from 256 rows up), and 256 still gives a 512-row minibatch two
-/// shards for two cores.
+/// Rows per shard of a minibatch's gradient, at least: [`shard_rows`] doubles it for
+/// minibatches of 2048 rows and more.
 pub const SHARD_ROWS: usize = 256;
+
+/// Rows per shard of a `rows`-row minibatch: a function of the minibatch alone, so results
+/// do not depend on threads. 256 gives a 512-row minibatch two shards for two cores; from
+/// 2048 rows on, shards of 512 (still at least four) were ~2% faster at one thread
+/// (fewer packings of the weights and fewer shard gradients to sum).
+pub fn shard_rows(rows: usize) -> usize {
+    if rows >= 8 * SHARD_ROWS {
+        SHARD_ROWS_BIG
+    } else {
+        SHARD_ROWS
+    }
+}
+
+const SHARD_ROWS_BIG: usize = 2 * SHARD_ROWS;
 
 /// The buffers of one shard, reused across minibatches.
 #[derive(Clone, Debug, Default)]
 pub struct Shard {
+    /// The shard's observations when it gathers them itself (from a [`Prepared`] batch).
+    x: Vec<f32>,
+    pair_ws: PairWorkspace,
     actor_ws: Workspace,
     critic_ws: Workspace,
     d_out: Vec<f32>,
@@ -245,7 +265,25 @@ pub struct Shard {
     logp: Vec<f32>,
     probs: Vec<f32>,
     d_log_std: Vec<f32>,
+    std_dev: Vec<f32>,
+    inv_var: Vec<f32>,
     sums: LossSums,
+}
+
+/// What [`loss_and_grad`] reuses across minibatches: the shards' buffers and the fused
+/// first layers ([`FusedFirst`]).
+#[derive(Clone, Debug, Default)]
+pub struct GradScratch {
+    shards: Vec<Shard>,
+    fused: FusedFirst,
+}
+
+/// Where a minibatch's (normalised) observations are: contiguous, or rows of a batch each
+/// shard gathers for itself (in parallel, and into a buffer its own core then reuses).
+#[derive(Clone, Copy)]
+enum Obs<'a> {
+    Rows(&'a [f32]),
+    Gather(&'a [f32], &'a [usize]),
 }
 
 const LN_2PI: f32 = 1.837_877_1;
@@ -260,25 +298,62 @@ pub fn loss_and_grad(
     critic_params: &[f32],
     mb: &Minibatch,
     coefs: &LossCoefs,
-    shards: &mut Vec<Shard>,
+    scratch: &mut GradScratch,
+    actor_grad: &mut [f32],
+    critic_grad: &mut [f32],
+) -> LossSums {
+    loss_and_grad_of(
+        actor,
+        actor_params,
+        critic,
+        critic_params,
+        mb,
+        Obs::Rows(&mb.obs),
+        coefs,
+        scratch,
+        actor_grad,
+        critic_grad,
+    )
+}
+
+#[allow(clippy::too_many_arguments)]
+fn loss_and_grad_of(
+    actor: &NetLayout,
+    actor_params: &[f32],
+    critic: &NetLayout,
+    critic_params: &[f32],
+    mb: &Minibatch,
+    obs: Obs,
+    coefs: &LossCoefs,
+    scratch: &mut GradScratch,
     actor_grad: &mut [f32],
     critic_grad: &mut [f32],
 ) -> LossSums {
     let rows = mb.rows;
-    let count = rows.div_ceil(SHARD_ROWS).max(1);
+    let per = shard_rows(rows);
+    let count = rows.div_ceil(per).max(1);
+    let GradScratch { shards, fused } = scratch;
     if shards.len() < count {
         shards.resize_with(count, Shard::default);
     }
+    let fused = if FusedFirst::applies(actor, critic) {
+        fused.load(actor, actor_params, critic, critic_params);
+        Some(&*fused)
+    } else {
+        None
+    };
     let inv_b = 1.0 / rows.max(1) as f32;
     let work = |(s, shard): (usize, &mut Shard)| {
-        let start = s * SHARD_ROWS;
-        let end = (start + SHARD_ROWS).min(rows);
+        let start = s * per;
+        let end = (start + per).min(rows);
         shard_grad(
             actor,
             actor_params,
             critic,
             critic_params,
+            fused,
             mb,
+            obs,
             coefs,
             start..end,
             inv_b,
@@ -290,22 +365,35 @@ pub fn loss_and_grad(
     } else {
         shards[..1].iter_mut().enumerate().for_each(work);
     }
+    let shards = &shards[..count];
+    sum_shards(actor_grad, shards, |sh| &sh.actor_grad);
+    sum_shards(critic_grad, shards, |sh| &sh.critic_grad);
     let mut sums = LossSums::default();
-    actor_grad.copy_from_slice(&shards[0].actor_grad);
-    critic_grad.copy_from_slice(&shards[0].critic_grad);
-    sums.add(&shards[0].sums);
-    for sh in &shards[1..count] {
-        actor_grad
-            .iter_mut()
-            .zip(&sh.actor_grad)
-            .for_each(|(g, s)| *g += s);
-        critic_grad
-            .iter_mut()
-            .zip(&sh.critic_grad)
-            .for_each(|(g, s)| *g += s);
+    for sh in shards {
         sums.add(&sh.sums);
     }
     sums
+}
+
+/// Elements per task of the parallel loops over a parameter vector (summing the shards'
+/// gradients, Adam): each element's arithmetic is the same whatever the split, so the
+/// results do not depend on the threads.
+const PAR_CHUNK: usize = 8192;
+
+/// `out = Σ grad(shard)`, in shard order, in parallel over chunks of the vector.
+fn sum_shards(out: &mut [f32], shards: &[Shard], grad: impl Fn(&Shard) -> &Vec<f32> + Sync) {
+    out.par_chunks_mut(PAR_CHUNK)
+        .enumerate()
+        .for_each(|(c, out)| {
+            let at = c * PAR_CHUNK;
+            let range = at..at + out.len();
+            out.copy_from_slice(&grad(&shards[0])[range.clone()]);
+            for sh in &shards[1..] {
+                out.iter_mut()
+                    .zip(&grad(sh)[range.clone()])
+                    .for_each(|(g, s)| *g += s);
+            }
+        });
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -314,7 +402,9 @@ fn shard_grad(
     ap: &[f32],
     critic: &NetLayout,
     cp: &[f32],
+    fused: Option<&FusedFirst>,
     mb: &Minibatch,
+    obs: Obs,
     c: &LossCoefs,
     range: std::ops::Range<usize>,
     inv_b: f32,
@@ -322,15 +412,45 @@ fn shard_grad(
 ) {
     let rows = range.len();
     let os = actor.obs_size;
-    let x = &mb.obs[range.start * os..range.end * os];
+    let x: &[f32] = match obs {
+        Obs::Rows(o) => &o[range.start * os..range.end * os],
+        Obs::Gather(o, idx) => {
+            sh.x.clear();
+            let idx = &idx[range.clone()];
+            for (j, &i) in idx.iter().enumerate() {
+                // The rows are scattered over a batch larger than the cache: ask for the
+                // one after next while copying this one.
+                if let Some(&n) = idx.get(j + 2) {
+                    prefetch_row(&o[n * os..(n + 1) * os]);
+                }
+                sh.x.extend_from_slice(&o[i * os..(i + 1) * os]);
+            }
+            &sh.x
+        }
+    };
     let k = actor.out_size;
-    sh.actor_grad.clear();
+    // The fused path writes every gradient entry of the layers; the rest (a normaliser's,
+    // which stays 0, and a log-std's, written below) is set here. The unfused path adds.
     sh.actor_grad.resize(actor.total, 0.0);
-    sh.critic_grad.clear();
     sh.critic_grad.resize(critic.total, 0.0);
+    if fused.is_none() {
+        sh.actor_grad.iter_mut().for_each(|g| *g = 0.0);
+        sh.critic_grad.iter_mut().for_each(|g| *g = 0.0);
+    } else {
+        for (net, g) in [(actor, &mut sh.actor_grad), (critic, &mut sh.critic_grad)] {
+            if let Some((m, s)) = &net.norm {
+                g[m.start..s.end].iter_mut().for_each(|g| *g = 0.0);
+            }
+        }
+    }
     sh.sums = LossSums::default();
-    let out = actor.forward(ap, x, rows, &mut sh.actor_ws);
-    let values = critic.forward(cp, x, rows, &mut sh.critic_ws);
+    let (out, values) = match fused {
+        Some(f) => f.forward(actor, ap, critic, cp, x, rows, &mut sh.pair_ws),
+        None => (
+            actor.forward(ap, x, rows, &mut sh.actor_ws),
+            critic.forward(cp, x, rows, &mut sh.critic_ws),
+        ),
+    };
     sh.d_out.clear();
     sh.d_out.resize(rows * k, 0.0);
     sh.d_value.clear();
@@ -343,11 +463,20 @@ fn shard_grad(
         logp: logp_all,
         probs,
         d_log_std,
+        std_dev,
+        inv_var,
         sums,
         ..
     } = sh;
     d_log_std.clear();
     d_log_std.resize(if log_std.is_some() { k } else { 0 }, 0.0);
+    // A Gaussian's std and 1/variance, once per shard rather than per row.
+    std_dev.clear();
+    inv_var.clear();
+    if let Some(ls) = log_std {
+        std_dev.extend(ls.iter().map(|l| l.exp()));
+        inv_var.extend(ls.iter().map(|l| (-2.0 * l).exp()));
+    }
     logp_all.resize(k, 0.0);
     probs.resize(k, 0.0);
     let (lo, hi) = (1.0 - c.clip_coef, 1.0 + c.clip_coef);
@@ -361,20 +490,27 @@ fn shard_grad(
             let mut lp = 0.0f32;
             let mut h = 0.0f32;
             for j in 0..k {
-                let z = (a[j] - o[j]) / ls[j].exp();
+                let z = (a[j] - o[j]) / std_dev[j];
                 lp += -0.5 * z * z - ls[j] - 0.5 * LN_2PI;
                 h += ls[j] + 0.5 + 0.5 * LN_2PI;
             }
             (lp, h)
         } else {
-            // Each row's log-softmax and softmax once, kept for the gradient below.
+            // Each row's log-softmax and softmax once (one `exp` per logit), kept for the
+            // gradient below.
             let max = o.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-            let lse = max + o.iter().map(|z| (z - max).exp()).sum::<f32>().ln();
+            let mut sum = 0.0f32;
+            for (p, &z) in probs.iter_mut().zip(o) {
+                *p = (z - max).exp();
+                sum += *p;
+            }
+            let lse = max + sum.ln();
+            let inv_sum = 1.0 / sum;
             let a = mb.actions[i] as usize;
             let mut h = 0.0f32;
             for ((lp, p), &z) in logp_all.iter_mut().zip(probs.iter_mut()).zip(o) {
                 *lp = z - lse;
-                *p = lp.exp();
+                *p *= inv_sum;
                 h -= *p * *lp;
             }
             (o[a] - lse, h)
@@ -406,10 +542,10 @@ fn shard_grad(
         sums.pg += f64::from(pg);
         sums.entropy += f64::from(ent);
         // gradients of log-probability and entropy with respect to the outputs
-        if let Some(ls) = log_std {
+        if log_std.is_some() {
             let a = &mb.actions[i * k..(i + 1) * k];
             for j in 0..k {
-                let inv_var = (-2.0 * ls[j]).exp();
+                let inv_var = inv_var[j];
                 let diff = a[j] - o[j];
                 d[j] = g_logp * diff * inv_var;
                 d_log_std[j] += g_logp * (diff * diff * inv_var - 1.0) + g_ent;
@@ -445,14 +581,43 @@ fn shard_grad(
         sums.value += f64::from(vl);
         d_value[r] = g_v * c.vf_coef * inv_b;
     }
-    actor.backward(ap, x, &mut sh.actor_ws, &sh.d_out, &mut sh.actor_grad);
-    if let Some(r) = &actor.log_std {
-        sh.actor_grad[r.clone()]
-            .iter_mut()
-            .zip(&sh.d_log_std)
-            .for_each(|(g, d)| *g += d);
+    match fused {
+        Some(f) => f.backward(
+            actor,
+            ap,
+            critic,
+            cp,
+            x,
+            &mut sh.pair_ws,
+            &sh.d_out,
+            &sh.d_value,
+            &mut sh.actor_grad,
+            &mut sh.critic_grad,
+        ),
+        None => {
+            actor.backward(ap, x, &mut sh.actor_ws, &sh.d_out, &mut sh.actor_grad);
+            critic.backward(cp, x, &mut sh.critic_ws, &sh.d_value, &mut sh.critic_grad);
+        }
     }
-    critic.backward(cp, x, &mut sh.critic_ws, &sh.d_value, &mut sh.critic_grad);
+    if let Some(r) = &actor.log_std {
+        sh.actor_grad[r.clone()].copy_from_slice(&sh.d_log_std);
+    }
+}
+
+/// Hints the CPU to start loading `row` into the cache (a no-op off x86-64).
+#[inline(always)]
+fn prefetch_row(row: &[f32]) {
+    #[cfg(target_arch = "x86_64")]
+    for line in row.chunks(16) {
+        // SAFETY: a prefetch never faults, and the pointer is inside `row` anyway.
+        unsafe {
+            std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
+                line.as_ptr().cast(),
+            )
+        };
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = row;
 }
 
 /// The same loss in candle (autograd reference): `obs` `[rows, obs_size]` go through the
@@ -601,7 +766,7 @@ pub struct UpdateSettings {
 #[derive(Clone, Debug, Default)]
 pub struct UpdateBuffers {
     pub mb: Minibatch,
-    pub shards: Vec<Shard>,
+    pub scratch: GradScratch,
     pub actor_grad: Vec<f32>,
     pub critic_grad: Vec<f32>,
     perm: Vec<usize>,
@@ -640,14 +805,15 @@ pub fn run_epochs(
             if s.norm_adv && chunk.len() > 1 {
                 normalise_advantages(&mut buf.mb.advantages);
             }
-            let sums = loss_and_grad(
+            let sums = loss_and_grad_of(
                 actor,
                 actor_params,
                 critic,
                 critic_params,
                 &buf.mb,
+                Obs::Gather(&data.obs, chunk),
                 &s.coefs,
-                &mut buf.shards,
+                &mut buf.scratch,
                 &mut buf.actor_grad,
                 &mut buf.critic_grad,
             );
@@ -681,8 +847,9 @@ pub fn run_epochs(
 }
 
 fn gather(d: &Prepared, idx: &[usize], mb: &mut Minibatch) {
-    let (os, asz) = (d.obs_size, d.action_size);
+    let asz = d.action_size;
     mb.rows = idx.len();
+    // The observations stay where they are: each shard gathers its own rows.
     mb.obs.clear();
     mb.actions.clear();
     mb.old_log_probs.clear();
@@ -690,7 +857,6 @@ fn gather(d: &Prepared, idx: &[usize], mb: &mut Minibatch) {
     mb.returns.clear();
     mb.old_values.clear();
     for &i in idx {
-        mb.obs.extend_from_slice(&d.obs[i * os..(i + 1) * os]);
         mb.actions
             .extend_from_slice(&d.actions[i * asz..(i + 1) * asz]);
         mb.old_log_probs.push(d.log_probs[i]);
@@ -761,6 +927,12 @@ mod tests {
     }
 
     fn case(gaussian: bool, rows: usize, seed: u64) -> Case {
+        case_with(gaussian, rows, seed, &[6])
+    }
+
+    /// `critic_hidden` empty: a critic without a hidden layer, whose first layer cannot be
+    /// fused with the actor's (the unfused path).
+    fn case_with(gaussian: bool, rows: usize, seed: u64, critic_hidden: &[u32]) -> Case {
         let head = if gaussian {
             Head::Gaussian {
                 low: vec![-1.0; 2],
@@ -770,7 +942,12 @@ mod tests {
             Head::Categorical { n: 3 }
         };
         let actor = Layout::mlp(4, &[5, 3], Activation::Tanh, head);
-        let critic = Layout::mlp(4, &[6], Activation::Tanh, Head::Categorical { n: 1 });
+        let critic = Layout::mlp(
+            4,
+            critic_hidden,
+            Activation::Tanh,
+            Head::Categorical { n: 1 },
+        );
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut ap = init_params(&actor, seed, 1.0);
         let cp = init_params(&critic, seed + 1, 1.0);
@@ -883,7 +1060,14 @@ mod tests {
 
     #[test]
     fn fused_gradient_is_bit_identical_whatever_the_threads() {
-        let c = case(false, 1100, 7); // five shards, the last one partial
+        // Five shards of 256 rows and five of 512, the last one partial each time.
+        for rows in [1100, 2100] {
+            bit_identical_whatever_the_threads(rows);
+        }
+    }
+
+    fn bit_identical_whatever_the_threads(rows: usize) {
+        let c = case(false, rows, 7);
         let co = coefs(Objective::ClippedSurrogate);
         let (an, cn) = (NetLayout::new(&c.actor), NetLayout::new(&c.critic));
         let run = |threads: usize| {
@@ -900,7 +1084,7 @@ mod tests {
                     &c.cp,
                     &c.mb,
                     &co,
-                    &mut Vec::new(),
+                    &mut GradScratch::default(),
                     &mut ga,
                     &mut gc,
                 );
@@ -916,14 +1100,19 @@ mod tests {
     #[test]
     fn fused_gradient_matches_candle_autograd() {
         for gaussian in [false, true] {
-            for obj in [Objective::ClippedSurrogate, Objective::PolicyGradient] {
+            for (obj, critic_hidden) in [
+                (Objective::ClippedSurrogate, &[6][..]),
+                (Objective::PolicyGradient, &[6]),
+                (Objective::ClippedSurrogate, &[]),
+            ] {
                 // 600 rows: three shards, the last one partial.
-                let c = case(gaussian, 600, 5);
+                let c = case_with(gaussian, 600, 5, critic_hidden);
+                let (an, cn) = (NetLayout::new(&c.actor), NetLayout::new(&c.critic));
+                assert_eq!(FusedFirst::applies(&an, &cn), !critic_hidden.is_empty());
                 let co = coefs(obj);
                 let ap: Vec<f64> = c.ap.iter().map(|&x| f64::from(x)).collect();
                 let cp: Vec<f64> = c.cp.iter().map(|&x| f64::from(x)).collect();
                 let (loss, want) = candle_grad(&c, &co, DType::F64, &ap, &cp);
-                let (an, cn) = (NetLayout::new(&c.actor), NetLayout::new(&c.critic));
                 let mut ga = vec![0.0; an.total];
                 let mut gc = vec![0.0; cn.total];
                 let sums = loss_and_grad(
@@ -933,7 +1122,7 @@ mod tests {
                     &c.cp,
                     &c.mb,
                     &co,
-                    &mut Vec::new(),
+                    &mut GradScratch::default(),
                     &mut ga,
                     &mut gc,
                 );
@@ -945,7 +1134,7 @@ mod tests {
                 for (i, (g, w)) in got.iter().zip(&want).enumerate() {
                     assert!(
                         (g - w).abs() < 1e-4 * scale,
-                        "param {i} (gaussian {gaussian}, {obj:?}): fused {g} vs candle {w}"
+                        "param {i} (gaussian {gaussian}, {obj:?}, critic {critic_hidden:?}): fused {g} vs candle {w}"
                     );
                 }
             }
