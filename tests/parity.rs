@@ -1,6 +1,6 @@
 //! The guest's `act` and a native forward of the same layout and parameters agree bit for
 //! bit, on random inputs, across layouts (the guest and the native reference share their
-//! forward code, and both use libm's tanhf).
+//! forward code, and both use its `tanhf`, computed exactly as libm's).
 
 use patrol_learn::native::NativeMlp;
 use patrol_runtime::{Activation, Distribution, Head, Layout, Limits, Mode};

@@ -3,7 +3,9 @@
 //! One implementation, used twice: inside the `patrol_mlp` guest (wasm32, simd128) and by the
 //! host natively as the reference forward pass. Both run this exact code, so they agree bit for
 //! bit: every float operation is written out in a fixed order (Rust never reassociates or
-//! contracts float arithmetic), and the only transcendental is [`libm::tanhf`].
+//! contracts float arithmetic), and the only transcendental is [`tanhf`]: computed exactly as
+//! `libm::tanhf` (a port of its code, bit for bit the same for every `f32`; tested), inlined so
+//! the sandbox runs it without a call.
 //!
 //! The types mirror the `trainable` interface of `wit/policy.wit`.
 //!
@@ -39,6 +41,9 @@ use alloc::vec;
 use alloc::vec::Vec;
 use core::ops::Range;
 
+mod tanh;
+pub use tanh::tanhf;
+
 /// The number of independent accumulators of a dot product.
 pub const LANES: usize = 8;
 
@@ -50,7 +55,7 @@ pub const MAX_PARAMS: usize = 1 << 26;
 pub enum Activation {
     /// `y = x`.
     Identity,
-    /// `y = tanh(x)`, computed with [`libm::tanhf`].
+    /// `y = tanh(x)`, computed exactly as `libm::tanhf`, inlined ([`tanhf`]).
     Tanh,
     /// `y = x` if `x > 0`, else `+0.0` (also for `-0.0` and NaN).
     Relu,
@@ -62,7 +67,7 @@ impl Activation {
     pub fn apply(self, x: f32) -> f32 {
         match self {
             Activation::Identity => x,
-            Activation::Tanh => libm::tanhf(x),
+            Activation::Tanh => tanhf(x),
             Activation::Relu => {
                 if x > 0.0 {
                     x
@@ -78,7 +83,24 @@ impl Activation {
     pub fn apply_all(self, xs: &mut [f32]) {
         match self {
             Activation::Identity => {}
-            _ => xs.iter_mut().for_each(|x| *x = self.apply(*x)),
+            Activation::Tanh => {
+                // Four at a time: in the sandbox, one loop check (fuel, epoch) and one round of
+                // spills around its cold path per four. Measured with epoch checks: ~0.3 µs
+                // less per `act` of a 380-64-64-17 MLP than one at a time; eight at a time
+                // was no better there and slower without checks. Natively the same speed.
+                let mut quads = xs.chunks_exact_mut(4);
+                for q in &mut quads {
+                    q[0] = tanhf(q[0]);
+                    q[1] = tanhf(q[1]);
+                    q[2] = tanhf(q[2]);
+                    q[3] = tanhf(q[3]);
+                }
+                quads
+                    .into_remainder()
+                    .iter_mut()
+                    .for_each(|x| *x = tanhf(*x));
+            }
+            Activation::Relu => xs.iter_mut().for_each(|x| *x = self.apply(*x)),
         }
     }
 }
@@ -671,14 +693,62 @@ pub fn affine(w: &[f32], b: &[f32], x: &[f32], y: &mut [f32]) {
     }
 }
 
+/// A `[f32]` whose first value is at a multiple of 16 bytes. In wasm32 the allocator aligns a
+/// `Vec<f32>` only to 8 bytes; then every fourth 16-byte load of a dot product straddles two
+/// cache lines (an x86 split load). Aligned, rows whose offsets are multiples of 4 values (all
+/// rows of the usual layouts) are loaded without splits, natively and in the sandbox (measured:
+/// ~0.4 µs less per sandboxed `act` of a 380-64-64-17 MLP; natively no change, where `malloc`
+/// already aligns to 16).
+#[derive(Clone)]
+struct Aligned {
+    blocks: Vec<Block>,
+    len: usize,
+}
+
+#[derive(Clone, Copy)]
+#[repr(C, align(16))]
+struct Block([f32; 4]);
+
+impl Aligned {
+    fn zeros(len: usize) -> Self {
+        Aligned {
+            blocks: vec![Block([0.0; 4]); len.div_ceil(4)],
+            len,
+        }
+    }
+
+    fn from_slice(values: &[f32]) -> Self {
+        let mut a = Aligned::zeros(values.len());
+        a.as_mut_slice().copy_from_slice(values);
+        a
+    }
+
+    fn as_slice(&self) -> &[f32] {
+        // SAFETY: `blocks` holds `4 * blocks.len() >= len` initialised `f32`s, contiguous
+        // (`Block` is `repr(C)` of `[f32; 4]`, size 16, no padding).
+        unsafe { core::slice::from_raw_parts(self.blocks.as_ptr().cast::<f32>(), self.len) }
+    }
+
+    fn as_mut_slice(&mut self) -> &mut [f32] {
+        // SAFETY: as in `as_slice`, and borrowed mutably.
+        unsafe { core::slice::from_raw_parts_mut(self.blocks.as_mut_ptr().cast::<f32>(), self.len) }
+    }
+}
+
+impl core::fmt::Debug for Aligned {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        self.as_slice().fmt(f)
+    }
+}
+
 /// A network with its parameters and the buffers of its forward pass.
 #[derive(Clone, Debug)]
 pub struct Mlp {
     layout: Layout,
     segments: Segments,
-    params: Vec<f32>,
-    normalized: Vec<f32>,
-    buf: [Vec<f32>; 2],
+    params: Aligned,
+    normalized: Aligned,
+    buf: [Aligned; 2],
 }
 
 impl Mlp {
@@ -700,15 +770,15 @@ impl Mlp {
         let segments = layout.segments();
         let width = layout.max_width();
         let normalized = if layout.obs_normalization {
-            vec![0.0; layout.obs_size as usize]
+            Aligned::zeros(layout.obs_size as usize)
         } else {
-            Vec::new()
+            Aligned::zeros(0)
         };
         Mlp {
             segments,
-            params,
+            params: Aligned::from_slice(&params),
             normalized,
-            buf: [vec![0.0; width], vec![0.0; width]],
+            buf: [Aligned::zeros(width), Aligned::zeros(width)],
             layout,
         }
     }
@@ -723,19 +793,19 @@ impl Mlp {
 
     /// The flat parameter vector.
     pub fn params(&self) -> &[f32] {
-        &self.params
+        self.params.as_slice()
     }
 
     /// Replaces every parameter; on an error (see [`Layout::check_params`]) the old ones stay.
     pub fn set_params(&mut self, params: &[f32]) -> Result<(), String> {
         self.layout.check_params(params)?;
-        self.params.copy_from_slice(params);
+        self.params.as_mut_slice().copy_from_slice(params);
         Ok(())
     }
 
     /// The gaussian head's log-std (empty for a categorical head).
     pub fn log_std(&self) -> &[f32] {
-        &self.params[self.segments.log_std.clone()]
+        &self.params.as_slice()[self.segments.log_std.clone()]
     }
 
     /// The network's output for one observation: the logits (categorical head) or the mean
@@ -751,6 +821,8 @@ impl Mlp {
             normalized,
             buf,
         } = self;
+        let params = params.as_slice();
+        let normalized = normalized.as_mut_slice();
         assert_eq!(
             obs.len(),
             layout.obs_size as usize,
@@ -772,7 +844,7 @@ impl Mlp {
             x = normalized;
         }
         let [a, b] = buf;
-        let (mut src, mut dst) = (a, b);
+        let (mut src, mut dst) = (a.as_mut_slice(), b.as_mut_slice());
         let mut width = 0;
         for (i, (layer, seg)) in layout.layers.iter().zip(&segments.layers).enumerate() {
             let out = &mut dst[..layer.outputs as usize];

@@ -14,6 +14,8 @@ use patrol_mlp_core as core_mlp;
 
 wit_bindgen::generate!({ path: "../../wit", world: "policy" });
 
+mod alloc;
+
 struct State {
     name: String,
     mlp: core_mlp::Mlp,
