@@ -25,10 +25,14 @@ pub enum Suite {
 pub struct BenchArgs {
     #[arg(value_enum, default_value_t = Suite::Runtime)]
     pub suite: Suite,
-    /// Calls per measurement for `runtime`, steps per game for `games` (more is steadier
-    /// and slower).
-    #[arg(long, default_value_t = 20_000)]
-    pub iters: u32,
+    /// Calls per round and variant for `runtime` (default 2,000), steps per game for
+    /// `games` (default 20,000); more is steadier and slower.
+    #[arg(long)]
+    pub iters: Option<u32>,
+    /// Interleaved rounds for `runtime`: every round times each variant once, and each
+    /// figure is the best round.
+    #[arg(long, default_value_t = 100)]
+    pub rounds: u32,
     /// Print JSON only.
     #[arg(long)]
     pub json: bool,
@@ -36,8 +40,11 @@ pub struct BenchArgs {
 
 pub fn run(a: BenchArgs) -> Result<()> {
     match a.suite {
-        Suite::Runtime => runtime_suite(a.iters.max(100), a.json),
-        Suite::Games => crate::bench_games::run(u64::from(a.iters.clamp(100, 20_000)), a.json),
+        Suite::Runtime => runtime_suite(a.iters.unwrap_or(2_000).max(100), a.rounds.max(1), a.json),
+        Suite::Games => crate::bench_games::run(
+            u64::from(a.iters.unwrap_or(20_000).clamp(100, 20_000)),
+            a.json,
+        ),
         Suite::Learn => learn_suite(a.json),
     }
 }
@@ -83,7 +90,41 @@ fn best_ns(reps: u32, iters: u32, mut f: impl FnMut()) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
-fn runtime_suite(iters: u32, json_only: bool) -> Result<()> {
+/// `iters` calls of `f`, per call, in nanoseconds of wall-clock time.
+fn per_call_ns(iters: u32, mut f: impl FnMut()) -> f64 {
+    let t = Instant::now();
+    for _ in 0..iters {
+        f();
+    }
+    t.elapsed().as_nanos() as f64 / f64::from(iters)
+}
+
+/// One timed variant: runs the given number of calls and answers nanoseconds per call.
+type Variant<'a> = Box<dyn FnMut(u32) -> Result<f64> + 'a>;
+
+/// Times all variants in `rounds` interleaved rounds of `iters` calls each, after one
+/// untimed warm-up round, and answers each variant's best round. Interleaving gives every
+/// variant the same machine state (clock frequency, other load, the epoch ticker, which
+/// runs while the timed runtime lives); the starting variant rotates from round to round
+/// so none always runs first or after the same neighbour. (Timed one after the other, the
+/// timed variant alone ran with the ticker's 1 ms wake-ups, which slow any code on this
+/// 2-core VM by up to ~0.5–1 µs per call: most of the timed mode's apparent cost then.)
+fn best_interleaved(rounds: u32, iters: u32, variants: &mut [Variant<'_>]) -> Result<Vec<f64>> {
+    for v in variants.iter_mut() {
+        v(iters)?;
+    }
+    let k = variants.len();
+    let mut best = vec![f64::INFINITY; k];
+    for r in 0..rounds as usize {
+        for j in 0..k {
+            let i = (r + j) % k;
+            best[i] = best[i].min(variants[i](iters)?);
+        }
+    }
+    Ok(best)
+}
+
+fn runtime_suite(iters: u32, rounds: u32, json_only: bool) -> Result<()> {
     let reps = 7;
     let layout = Layout::mlp(
         380,
@@ -96,9 +137,6 @@ fn runtime_suite(iters: u32, json_only: bool) -> Result<()> {
 
     // Native: the guest's own forward code compiled for the host.
     let mut native = NativeMlp::new(&layout, &params).map_err(|e| anyhow!(e))?;
-    let native_ns = best_ns(reps, iters, || {
-        std::hint::black_box(native.forward(std::hint::black_box(&obs)));
-    });
 
     let mlp_in = |mode: Mode| -> Result<Instance> {
         let runtime = Runtime::new(RuntimeConfig {
@@ -112,22 +150,9 @@ fn runtime_suite(iters: u32, json_only: bool) -> Result<()> {
         inst.set_params(&params)?;
         Ok(inst)
     };
-    let act_ns = |mode: Mode| -> Result<f64> {
-        let mut inst = mlp_in(mode)?;
-        let mut failed = None;
-        let ns = best_ns(reps, iters, || {
-            if let Err(e) = inst.act(&obs) {
-                failed = Some(e);
-            }
-        });
-        match failed {
-            Some(e) => Err(e.into()),
-            None => Ok(ns),
-        }
-    };
-    let trusted_ns = act_ns(Mode::Trusted)?;
-    let fuel_ns = act_ns(Mode::Deterministic)?;
-    let epoch_ns = act_ns(Mode::Timed)?;
+    let mut trusted = mlp_in(Mode::Trusted)?;
+    let mut fuel = mlp_in(Mode::Deterministic)?;
+    let mut epoch = mlp_in(Mode::Timed)?;
 
     // The boundary alone: 380 floats in, a point mass out, nothing computed.
     let runtime = Runtime::new(RuntimeConfig::default()).map_err(|e| anyhow!(e))?;
@@ -138,13 +163,47 @@ fn runtime_suite(iters: u32, json_only: bool) -> Result<()> {
     )?;
     let mut c = constant.instantiate()?;
     c.fit(380, &ActionSpace::Discrete { n: 17 })?;
-    let boundary_ns = best_ns(reps, iters, || {
-        let _ = std::hint::black_box(c.act(&obs));
-    });
+
+    let obs = &obs;
+    let act = |inst: &mut Instance, n: u32| -> Result<f64> {
+        let mut failed = None;
+        let ns = per_call_ns(n, || {
+            if let Err(e) = inst.act(std::hint::black_box(obs)) {
+                failed = Some(e);
+            }
+        });
+        match failed {
+            Some(e) => Err(e.into()),
+            None => Ok(ns),
+        }
+    };
+    let best = best_interleaved(
+        rounds,
+        iters,
+        &mut [
+            Box::new(|n| {
+                Ok(per_call_ns(n, || {
+                    std::hint::black_box(native.forward(std::hint::black_box(obs)));
+                }))
+            }),
+            Box::new(|n| act(&mut trusted, n)),
+            Box::new(|n| act(&mut fuel, n)),
+            Box::new(|n| act(&mut epoch, n)),
+            Box::new(|n| {
+                Ok(per_call_ns(n, || {
+                    let _ = std::hint::black_box(c.act(std::hint::black_box(obs)));
+                }))
+            }),
+        ],
+    )?;
+    let [native_ns, trusted_ns, fuel_ns, epoch_ns, boundary_ns] = best[..] else {
+        unreachable!("five variants")
+    };
+    drop((trusted, fuel, epoch));
 
     // Instantiation of a compiled guest (InstancePre + pooling), and the deserialisation of
     // a precompiled one.
-    let inst_iters = (iters / 10).max(100);
+    let inst_iters = iters;
     let mlp = runtime.load_bytes("builtin:mlp", patrol_guests::MLP, Limits::default())?;
     let instantiate_ns = best_ns(reps, inst_iters, || {
         std::hint::black_box(mlp.instantiate().expect("instantiate"));
@@ -170,6 +229,7 @@ fn runtime_suite(iters: u32, json_only: bool) -> Result<()> {
     let report = json!({
         "mlp": "380-64-64-17 tanh, categorical",
         "iters": iters,
+        "rounds": rounds,
         "native_forward_us": us(native_ns),
         "act_trusted_us": us(trusted_ns),
         "act_fuel_us": us(fuel_ns),
@@ -192,7 +252,9 @@ fn runtime_suite(iters: u32, json_only: bool) -> Result<()> {
         return Ok(());
     }
     let d = |ns: f64| format!("{:>9.2} µs", us(ns));
-    println!("runtime benchmark (best of {reps} × {iters} calls; MLP 380-64-64-17)");
+    println!(
+        "runtime benchmark (best of {rounds} interleaved rounds × {iters} calls; MLP 380-64-64-17)"
+    );
     println!("  native forward (same code)     {}", d(native_ns));
     println!(
         "  act, sandbox, no limits        {}   {:.2}× native",

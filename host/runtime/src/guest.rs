@@ -103,7 +103,7 @@ impl Runtime {
         }
         let engine = Engine::new(&c).map_err(|e| format!("cannot create the engine: {e}"))?;
         if config.mode == Mode::Timed {
-            start_epoch_ticker(&engine);
+            start_epoch_ticker(&engine, config.epoch_tick_ms.max(1));
         }
         Ok(Runtime {
             linker: Arc::new(Linker::new(&engine)),
@@ -300,8 +300,8 @@ impl Runtime {
     }
 }
 
-/// Bumps the engine's epoch every millisecond while the engine lives.
-fn start_epoch_ticker(engine: &Engine) {
+/// Bumps the engine's epoch every `tick_ms` milliseconds while the engine lives.
+fn start_epoch_ticker(engine: &Engine, tick_ms: u64) {
     let weak = engine.weak();
     std::thread::Builder::new()
         .name("patrol-epoch".into())
@@ -309,7 +309,7 @@ fn start_epoch_ticker(engine: &Engine) {
             while let Some(engine) = weak.upgrade() {
                 engine.increment_epoch();
                 drop(engine);
-                std::thread::sleep(Duration::from_millis(1));
+                std::thread::sleep(Duration::from_millis(tick_ms));
             }
         })
         .expect("spawn the epoch thread");
@@ -478,8 +478,11 @@ impl Instance {
                     .expect("fuel is enabled in deterministic mode");
             }
             Mode::Timed => {
-                // One tick is 1 ms; one more so a call never gets less than its budget.
-                self.store.set_epoch_deadline(limits.time_per_call_ms + 1);
+                // The budget in whole ticks, plus one: the first tick may come at once, so a
+                // call never gets less than its budget.
+                let tick = self.guest.inner.runtime.config.epoch_tick_ms.max(1);
+                self.store
+                    .set_epoch_deadline(limits.time_per_call_ms.div_ceil(tick) + 1);
             }
             Mode::Trusted => {}
         }

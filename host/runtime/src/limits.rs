@@ -37,8 +37,9 @@ pub struct Limits {
     /// The default, 200 million, is ~0.1-0.5 s of work: ~10,000 forward passes of a
     /// 380-64-64-17 MLP. Costs nothing extra to raise; guarantees that every call ends.
     pub fuel_per_call: u64,
-    /// Wall-clock budget per call in [`Mode::Timed`], in milliseconds (resolution 1 ms).
-    /// Guarantees that every call ends within about this time plus one tick.
+    /// Wall-clock budget per call in [`Mode::Timed`], in milliseconds, counted in ticks of
+    /// [`RuntimeConfig::epoch_tick_ms`]. Guarantees that a call gets at least this long and
+    /// ends within about this time plus one tick.
     pub time_per_call_ms: u64,
     /// Cap on the guest's linear memory, in bytes (default 64 MiB). Growing past it traps the
     /// guest; it cannot exhaust the host. Memory is reserved lazily, so a high cap costs
@@ -90,6 +91,12 @@ pub struct RuntimeConfig {
     /// seconds to compile (Python, JS) loads in about a millisecond the next time. The key
     /// covers the guest's bytes and every engine setting. `None`: compile every time.
     pub cache_dir: Option<std::path::PathBuf>,
+    /// [`Mode::Timed`]: how often the runtime's ticker thread advances the engine's epoch, in
+    /// milliseconds (default 10, at least 1). Time budgets are counted in these ticks, so this
+    /// is their resolution. Each tick wakes a thread, and at 1 ms the 1,000 wake-ups a second
+    /// slowed everything on a 2-core VM here (the native MLP forward measured 4.39–5.24 µs with
+    /// a 1 ms ticker alive, 4.39–4.40 µs without); at 10 ms there are a tenth as many.
+    pub epoch_tick_ms: u64,
 }
 
 impl Default for RuntimeConfig {
@@ -100,6 +107,7 @@ impl Default for RuntimeConfig {
             pool_instances: 64,
             pool_max_memory_bytes: 1 << 30,
             cache_dir: None,
+            epoch_tick_ms: 10,
         }
     }
 }
