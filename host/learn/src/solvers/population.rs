@@ -297,4 +297,32 @@ mod tests {
         }
         assert!(t.epsilon.unwrap() < 0.05);
     }
+
+    #[test]
+    fn cells_share_their_random_numbers() {
+        // Common random numbers: two columns for nearly the same policy differ only in the
+        // episodes where the two policies' sampled actions differ, i.e. far less than the
+        // 1/sqrt(M) noise each cell has on its own.
+        let game = patrol_games::load_game("matching-pennies").unwrap();
+        let layout = super::super::toy::toy_layout(game.spec(), 0);
+        let layouts = [layout.clone(), layout];
+        let p = |heads: f32| vec![heads.ln(), (1.0 - heads).ln()];
+        let (t, _) = estimate_table(
+            game.as_ref(),
+            &layouts,
+            &[p(0.8), p(0.3)],
+            &[p(0.5), p(0.5), p(0.505)],
+            2000,
+            None,
+            0.05,
+            7,
+        )
+        .unwrap();
+        for row in &t.values {
+            // The same policy in two columns: the same episodes, the same value.
+            assert_eq!(row[0], row[1], "{t:?}");
+            // 0.005 apart: at most a few of the 2,000 episodes differ (each by 2 / 2000).
+            assert!((row[0] - row[2]).abs() <= 0.02, "{t:?}");
+        }
+    }
 }

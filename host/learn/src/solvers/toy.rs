@@ -719,6 +719,9 @@ mod tests {
         }
         let e = load_toy("euclid-4c").unwrap();
         assert_eq!(toy_starts(&e, 2, 3).unwrap()[1][1], vec![3.5, 0.0]);
+        // ④-S plays in [-2, 2]: the official 3.5 is clamped to the box's edge.
+        let s = load_toy("euclid-4s").unwrap();
+        assert_eq!(toy_starts(&s, 2, 3).unwrap()[0][0], vec![2.0, 0.0]);
     }
 
     #[test]
