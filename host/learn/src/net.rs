@@ -705,7 +705,13 @@ impl Adam {
         let t = self.step as i32;
         let step_size = (lr / (1.0 - self.beta1.powi(t))) as f32;
         let bc2_sqrt = (1.0 - self.beta2.powi(t)).sqrt() as f32;
-        let (b1, b2, eps) = (self.beta1 as f32, self.beta2 as f32, self.eps as f32);
+        let k = AdamStep {
+            b1: self.beta1 as f32,
+            b2: self.beta2 as f32,
+            eps: self.eps as f32,
+            step_size,
+            bc2_sqrt,
+        };
         // In parallel over fixed chunks (each element's arithmetic is the same whatever the
         // split): on two threads a serial Adam was a visible share of a 512-row minibatch.
         const CHUNK: usize = 8192;
@@ -714,62 +720,47 @@ impl Adam {
         p.par_chunks_mut(CHUNK)
             .zip(g.par_chunks(CHUNK))
             .zip(m.par_chunks_mut(CHUNK).zip(v.par_chunks_mut(CHUNK)))
-            .for_each(|((p, g), (m, v))| adam_chunk(p, g, m, v, b1, b2, eps, step_size, bc2_sqrt));
+            .for_each(|((p, g), (m, v))| adam_chunk(p, g, m, v, k));
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-fn adam_chunk(
-    p: &mut [f32],
-    g: &[f32],
-    m: &mut [f32],
-    v: &mut [f32],
+/// The scalars of one Adam step: the moments' decay rates, epsilon, the bias-corrected step
+/// size and `sqrt(1 - beta2^t)`.
+#[derive(Clone, Copy)]
+struct AdamStep {
     b1: f32,
     b2: f32,
     eps: f32,
     step_size: f32,
     bc2_sqrt: f32,
-) {
+}
+
+fn adam_chunk(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], k: AdamStep) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2 (checked just above).
-        unsafe { adam_chunk_avx2(p, g, m, v, b1, b2, eps, step_size, bc2_sqrt) };
+        unsafe { adam_chunk_avx2(p, g, m, v, k) };
         return;
     }
-    adam_chunk_generic(p, g, m, v, b1, b2, eps, step_size, bc2_sqrt);
+    adam_chunk_generic(p, g, m, v, k);
 }
 
 /// The same code built for AVX2 (no FMA: the same operations, so the same bits).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-#[allow(clippy::too_many_arguments)]
-fn adam_chunk_avx2(
-    p: &mut [f32],
-    g: &[f32],
-    m: &mut [f32],
-    v: &mut [f32],
-    b1: f32,
-    b2: f32,
-    eps: f32,
-    step_size: f32,
-    bc2_sqrt: f32,
-) {
-    adam_chunk_generic(p, g, m, v, b1, b2, eps, step_size, bc2_sqrt);
+fn adam_chunk_avx2(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], k: AdamStep) {
+    adam_chunk_generic(p, g, m, v, k);
 }
 
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn adam_chunk_generic(
-    p: &mut [f32],
-    g: &[f32],
-    m: &mut [f32],
-    v: &mut [f32],
-    b1: f32,
-    b2: f32,
-    eps: f32,
-    step_size: f32,
-    bc2_sqrt: f32,
-) {
+fn adam_chunk_generic(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], k: AdamStep) {
+    let AdamStep {
+        b1,
+        b2,
+        eps,
+        step_size,
+        bc2_sqrt,
+    } = k;
     // Zipped slices (no bounds checks), so the loop vectorises; same arithmetic per element.
     for (((p, &g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
         *m = b1 * *m + (1.0 - b1) * g;
