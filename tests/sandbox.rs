@@ -136,6 +136,38 @@ fn endless_loop_runs_out_of_time_in_timed_mode() {
 }
 
 #[test]
+fn time_budgets_count_whole_ticks_of_any_period() {
+    // A 1 ms ticker (finest resolution) and a 25 ms one (coarser than the budget): either
+    // way the loop gets at least its 30 ms and is stopped within about one tick more.
+    for tick in [1u64, 25] {
+        let rt = patrol_runtime::Runtime::new(patrol_runtime::RuntimeConfig {
+            mode: Mode::Timed,
+            epoch_tick_ms: tick,
+            ..patrol_runtime::RuntimeConfig::default()
+        })
+        .unwrap();
+        let looping = builtin(
+            &rt,
+            "bad-loop",
+            Limits {
+                time_per_call_ms: 30,
+                ..Limits::default()
+            },
+        );
+        let mut inst = looping.instantiate().unwrap();
+        let start = Instant::now();
+        let e = inst.act(&[0.0]).unwrap_err();
+        let took = start.elapsed();
+        assert!(
+            matches!(e.kind, ErrorKind::OutOfTime { budget_ms: 30, .. }),
+            "{e}"
+        );
+        assert!(took >= Duration::from_millis(28), "tick {tick}: {took:?}");
+        assert!(took < Duration::from_secs(5), "tick {tick}: {took:?}");
+    }
+}
+
+#[test]
 fn memory_bomb_stops_at_its_cap() {
     let rt = runtime(Mode::Deterministic);
     let cap = 8 << 20;
