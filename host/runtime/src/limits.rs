@@ -15,12 +15,14 @@ use serde::{Deserialize, Serialize};
 pub enum Mode {
     /// Fuel metering and NaN canonicalisation. Every call costs the same fuel on every run and
     /// every machine, so an endless loop stops at the same instruction and a match replays bit
-    /// for bit from its seed. Costs a counter update on each loop back-edge and call
-    /// (measured here: ~2x on a naive inner loop, little on one with several accumulators).
+    /// for bit from its seed. Costs a counter update on each loop back-edge and call, plus a
+    /// compare-and-blend after every float operation for the NaN canonicalisation (measured
+    /// here: the MLP's `act` ~4x native, most of it the canonicalisation).
     #[default]
     Deterministic,
     /// Epoch interruption: a wall-clock budget per call, checked on loop back-edges against a
-    /// counter a host thread bumps every millisecond. Cheaper than fuel, but where a runaway
+    /// counter a host thread bumps every [`RuntimeConfig::epoch_tick_ms`] (10 ms by default).
+    /// ~5% over no checks for the MLP's `act`. Cheaper than fuel, but where a runaway
     /// guest stops depends on the machine's speed, so only the *results* of calls that finish
     /// are reproducible.
     Timed,
