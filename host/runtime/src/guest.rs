@@ -280,7 +280,7 @@ impl Runtime {
         Ok(component)
     }
 
-    /// The precompiled form of a component, for [`Runtime::load_precompiled`].
+    /// The precompiled form of a component, for [`Runtime::deserialize_component`].
     pub fn precompile(&self, bytes: &[u8]) -> std::result::Result<Vec<u8>, String> {
         self.engine
             .precompile_component(bytes)
