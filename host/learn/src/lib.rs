@@ -12,7 +12,7 @@
 //! - [`value`]: the value of a pair with its Hoeffding ε, and `V_η` of Eqn 7;
 //! - [`checkpoint`]: exact save/resume of a training run;
 //! - [`learner`]: [`Learner`], what the solvers call;
-//! - [`bench`]: update and rollout throughput against PyTorch's.
+//! - [`bench`](mod@bench): update and rollout throughput against PyTorch's.
 //!
 //! PATROL and its baselines, attacks and certification build on these.
 
