@@ -312,7 +312,8 @@ enum Event {
     PlaceBall([f32; 3], [f32; 3]),
 }
 
-/// One physics game: a rapier world, two players and the rules of its kind (sumo, you-shall-not-pass, kick-and-defend, pong).
+/// One physics game: a rapier world, two players and the rules of its kind (sumo,
+/// you-shall-not-pass, kick-and-defend, pong).
 ///
 /// Cloning replays the episode from its seed (bit for bit the same state), which costs as
 /// much as the steps taken so far.
