@@ -234,14 +234,15 @@ pub fn baseline(
                             history[other][from..].iter().map(|p| p.to_vec()).collect();
                         cands.push(snap[other].clone());
                         let mut values = Vec::with_capacity(cands.len());
-                        for (c, cand) in cands.iter().enumerate() {
+                        // Every candidate plays the same episode seeds (common random
+                        // numbers, as PATROL's value table): the comparison between them
+                        // then measures the candidates, not the draws.
+                        let eval_seed =
+                            derive_seed(seed ^ EVAL_STREAM, ((r as u64) << 32) | side as u64);
+                        for cand in &cands {
                             let me = (&problem.layouts[side], snap[side].as_slice());
                             let them = (&problem.layouts[other], cand.as_slice());
                             let (p1, p2) = if side == 0 { (me, them) } else { (them, me) };
-                            let eval_seed = derive_seed(
-                                seed ^ EVAL_STREAM,
-                                ((r as u64) << 32) | ((side as u64) << 16) | c as u64,
-                            );
                             let (v, steps) =
                                 estimate_pair(game, p1, p2, cfg.eval_episodes, eval_seed)?;
                             meter.eval += steps;
