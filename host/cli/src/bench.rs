@@ -80,13 +80,7 @@ fn best_ns(reps: u32, iters: u32, mut f: impl FnMut()) -> f64 {
         f();
     }
     (0..reps)
-        .map(|_| {
-            let t = Instant::now();
-            for _ in 0..iters {
-                f();
-            }
-            t.elapsed().as_nanos() as f64 / f64::from(iters)
-        })
+        .map(|_| per_call_ns(iters, &mut f))
         .fold(f64::INFINITY, f64::min)
 }
 

@@ -79,6 +79,18 @@ fn pool(threads: usize) -> rayon::ThreadPool {
 
 const MIN_TIME: Duration = Duration::from_millis(600);
 
+/// Items per second of `once` (which answers how many items it processed), after one
+/// untimed warm-up call, over at least [`MIN_TIME`].
+fn rate(mut once: impl FnMut() -> u64) -> f64 {
+    once();
+    let t = Instant::now();
+    let mut items = 0;
+    while t.elapsed() < MIN_TIME {
+        items += once();
+    }
+    items as f64 / t.elapsed().as_secs_f64()
+}
+
 /// Fused PPO update throughput (samples/s) at `minibatch` rows on `threads` threads.
 pub fn bench_ppo_update(minibatch: usize, threads: usize) -> f64 {
     let layout = bench_layout();
@@ -106,19 +118,13 @@ pub fn bench_ppo_update(minibatch: usize, threads: usize) -> f64 {
     let mut rng = ChaCha8Rng::seed_from_u64(4);
     let mut buf = UpdateBuffers::default();
     pool(threads).install(|| {
-        let mut once = || {
+        let once = || {
             run_epochs(
                 &an, &mut ap, &mut aa, &cn, &mut cp, &mut ca, &data, &settings, &mut rng, &mut buf,
             )
             .rows
         };
-        once();
-        let t = Instant::now();
-        let mut rows = 0;
-        while t.elapsed() < MIN_TIME {
-            rows += once();
-        }
-        rows as f64 / t.elapsed().as_secs_f64()
+        rate(once)
     })
 }
 
@@ -162,7 +168,7 @@ pub fn bench_candle_ppo_update(minibatch: usize, threads: usize) -> f64 {
         vf_coef: 0.5,
     };
     pool(threads).install(|| {
-        let mut once = || {
+        let once = || {
             let loss = candle_loss(
                 &actor,
                 &critic,
@@ -176,15 +182,9 @@ pub fn bench_candle_ppo_update(minibatch: usize, threads: usize) -> f64 {
             )
             .expect("loss");
             opt.backward_step(&loss).expect("step");
-            minibatch
+            minibatch as u64
         };
-        once();
-        let t = Instant::now();
-        let mut rows = 0;
-        while t.elapsed() < MIN_TIME {
-            rows += once();
-        }
-        rows as f64 / t.elapsed().as_secs_f64()
+        rate(once)
     })
 }
 
@@ -213,15 +213,9 @@ pub fn bench_rollout(threads: usize) -> f64 {
             let g = proto.lock().expect("game");
             collect(g.as_ref(), 0, &layout, &params, &opp, &cfg)
                 .expect("rollout")
-                .len()
+                .len() as u64
         };
-        once();
-        let t = Instant::now();
-        let mut steps = 0;
-        while t.elapsed() < MIN_TIME {
-            steps += once();
-        }
-        steps as f64 / t.elapsed().as_secs_f64()
+        rate(once)
     })
 }
 
