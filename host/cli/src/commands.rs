@@ -370,8 +370,9 @@ fn space_text(s: &patrol_games::ActionSpace) -> String {
     }
 }
 
+/// The game and the two players of a match or a replay.
 #[derive(Args)]
-pub struct MatchArgs {
+pub struct Pairing {
     /// The game, as a registry description (see `patrol games`).
     #[arg(long)]
     pub game: String,
@@ -381,6 +382,24 @@ pub struct MatchArgs {
     /// Player 2: a guest or bot file, or `builtin:NAME`.
     #[arg(long)]
     pub p2: String,
+}
+
+impl Pairing {
+    /// The game and both guests, loaded with `run`'s runtime and limits.
+    fn load(&self, run: &RunOpts) -> Result<(Box<dyn Game>, Guest, Guest)> {
+        let game = patrol_games::load_game(&self.game)?;
+        let runtime = run.runtime()?;
+        let limits = run.limits()?;
+        let p1 = load_guest(&runtime, &self.p1, limits.clone())?;
+        let p2 = load_guest(&runtime, &self.p2, limits)?;
+        Ok((game, p1, p2))
+    }
+}
+
+#[derive(Args)]
+pub struct MatchArgs {
+    #[command(flatten)]
+    pub pair: Pairing,
     #[arg(long, default_value_t = 100)]
     pub episodes: u64,
     #[arg(long, default_value_t = 0)]
@@ -396,11 +415,7 @@ pub struct MatchArgs {
 }
 
 pub fn play(a: MatchArgs) -> Result<()> {
-    let game = patrol_games::load_game(&a.game)?;
-    let runtime = a.run.runtime()?;
-    let limits = a.run.limits()?;
-    let p1 = load_guest(&runtime, &a.p1, limits.clone())?;
-    let p2 = load_guest(&runtime, &a.p2, limits)?;
+    let (game, p1, p2) = a.pair.load(&a.run)?;
     if a.episodes == 0 {
         bail!("--episodes must be at least 1");
     }
@@ -527,15 +542,8 @@ pub fn exploitability(a: ExploitabilityArgs) -> Result<()> {
 
 #[derive(Args)]
 pub struct ReplayArgs {
-    /// The game, as a registry description (see `patrol games`).
-    #[arg(long)]
-    pub game: String,
-    /// Player 1: a guest or bot file, or `builtin:NAME`.
-    #[arg(long)]
-    pub p1: String,
-    /// Player 2: a guest or bot file, or `builtin:NAME`.
-    #[arg(long)]
-    pub p2: String,
+    #[command(flatten)]
+    pub pair: Pairing,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// The HTML page to write (open it in any browser; it needs no network).
@@ -549,11 +557,7 @@ pub struct ReplayArgs {
 }
 
 pub fn replay(a: ReplayArgs) -> Result<()> {
-    let mut game = patrol_games::load_game(&a.game)?;
-    let runtime = a.run.runtime()?;
-    let limits = a.run.limits()?;
-    let g1 = load_guest(&runtime, &a.p1, limits.clone())?;
-    let g2 = load_guest(&runtime, &a.p2, limits)?;
+    let (mut game, g1, g2) = a.pair.load(&a.run)?;
     let mut i1 = patrol_learn::matches::instantiate_for(&g1, game.as_ref(), 0)?;
     let mut i2 = patrol_learn::matches::instantiate_for(&g2, game.as_ref(), 1)?;
     let mut frames = Vec::new();
@@ -567,11 +571,11 @@ pub fn replay(a: ReplayArgs) -> Result<()> {
         bail!(
             "`{}` has nothing to draw (a one-shot toy game); replays are for physics games \
              and the macro simulator",
-            a.game
+            a.pair.game
         );
     }
     let replay = patrol_games::replay::Replay {
-        game: a.game.clone(),
+        game: a.pair.game.clone(),
         seed: a.seed,
         players: [g1.label().to_string(), g2.label().to_string()],
         frames,
