@@ -9,7 +9,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use patrol_games::toy::{Toy, load_toy, paper_toy_games};
+use patrol_games::toy::{Toy, ToyKind, load_toy, paper_toy_games};
 use patrol_learn::Learner;
 use patrol_learn::init::{ACTOR_OUTPUT_GAIN, init_params};
 use patrol_learn::matches::{derive_seed, instantiate_for};
@@ -19,9 +19,6 @@ use patrol_runtime::{Activation, BotMeta, Head, Layout, Limits, Runtime, Runtime
 use serde_json::json;
 
 use crate::commands::{load_guest, make_bot};
-
-/// PATROL iterations of a toy-game run when neither --iterations nor --config says.
-const TOY_ITERATIONS: usize = 1000;
 
 #[derive(Args)]
 pub struct TrainArgs {
@@ -52,16 +49,22 @@ pub struct TrainArgs {
     pub hidden: String,
 }
 
-fn read_config(path: Option<&Path>, toy: bool, iterations: Option<usize>) -> Result<SolverConfig> {
-    let mut cfg = match path {
-        Some(p) => {
+/// The solver settings: the `--config` file if given, else Experiment I's settings for a
+/// toy game of `toy` kind, else the defaults; `--iterations` overrides I.
+fn read_config(
+    path: Option<&Path>,
+    toy: Option<ToyKind>,
+    iterations: Option<usize>,
+) -> Result<SolverConfig> {
+    let mut cfg = match (path, toy) {
+        (Some(p), _) => {
             let text = std::fs::read_to_string(p)
                 .with_context(|| format!("cannot read the config `{}`", p.display()))?;
             serde_json::from_str(&text)
                 .with_context(|| format!("`{}` is not a solver config", p.display()))?
         }
-        None if toy => experiment_config(TOY_ITERATIONS),
-        None => SolverConfig::default(),
+        (None, Some(kind)) => experiment_config(kind),
+        (None, None) => SolverConfig::default(),
     };
     if let Some(i) = iterations {
         cfg.iterations = i;
@@ -264,7 +267,11 @@ pub fn train(a: TrainArgs) -> Result<()> {
     let method = Method::parse(&a.method)?;
     let game = patrol_games::load_game(&a.game)?;
     let toy = load_toy(&a.game).ok();
-    let cfg = read_config(a.config.as_deref(), toy.is_some(), a.iterations)?;
+    let cfg = read_config(
+        a.config.as_deref(),
+        toy.as_ref().map(Toy::kind),
+        a.iterations,
+    )?;
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("cannot create `{}`", a.out.display()))?;
     let runtime = Runtime::new(RuntimeConfig::default()).map_err(|e| anyhow!(e))?;
@@ -426,7 +433,6 @@ pub fn experiment(a: ExperimentArgs) -> Result<()> {
 }
 
 fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
-    let cfg = read_config(a.config.as_deref(), true, a.iterations)?;
     let mut games: Vec<String> = if a.games.is_empty() {
         paper_toy_games().iter().map(|g| g.to_string()).collect()
     } else {
@@ -439,20 +445,27 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
         }
         games.push(format!("toy(file=\"{text}\")"));
     }
+    // Each game's settings: `--config` for all, else Experiment I's for its kind.
+    let mut configs = Vec::with_capacity(games.len());
     for g in &games {
         let t = load_toy(g).with_context(|| format!("game `{g}`"))?;
         t.nash()
             .with_context(|| format!("`{g}` lists no equilibrium to compare the runs with"))?;
+        configs.push(read_config(
+            a.config.as_deref(),
+            Some(t.kind()),
+            a.iterations,
+        )?);
     }
     let methods: Vec<Method> = match &a.methods {
         None => Method::ALL.to_vec(),
         Some(m) => m.split(',').map(Method::parse).collect::<Result<_>>()?,
     };
     let mut runs = Vec::new();
-    for g in &games {
+    for (g, cfg) in games.iter().zip(&configs) {
         for m in &methods {
             for s in 0..a.seeds {
-                runs.push((g.clone(), *m, s));
+                runs.push((g.clone(), *m, s, cfg.clone()));
             }
         }
     }
@@ -461,7 +474,7 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
     let t0 = Instant::now();
     let pb = bar(runs.len() as u64, "experiment I");
     let pb_ref = Mutex::new(&pb);
-    let records = toy::experiment(&runs, &cfg, a.threads, &|r: &ToyRecord| {
+    let records = toy::experiment(&runs, a.threads, &|r: &ToyRecord| {
         let pb = pb_ref.lock().expect("no panics while holding the bar");
         pb.inc(1);
         pb.set_message(format!(
@@ -481,7 +494,7 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
         "methods": methods,
         "seeds": a.seeds,
         "threads": a.threads,
-        "config": cfg,
+        "configs": games.iter().zip(&configs).map(|(g, c)| json!({"game": g, "config": c})).collect::<Vec<_>>(),
         "wall_seconds": wall,
         "total_samples": samples,
         "runs": records,

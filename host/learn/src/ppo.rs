@@ -49,7 +49,8 @@ pub struct PpoConfig {
     pub learning_rate: f64,
     /// Linear annealing of the learning rate to 0 over `total_iterations` (on).
     pub anneal_lr: bool,
-    /// The run length annealing counts against (the learner's global iteration count).
+    /// The run length annealing counts against (the learner's global iteration count). The
+    /// solvers set it to each learner's budget ([`crate::solvers::SolverConfig::for_method`]).
     pub total_iterations: u64,
     /// Discount (0.99).
     pub gamma: f64,

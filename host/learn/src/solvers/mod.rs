@@ -163,6 +163,27 @@ impl SolverConfig {
         self.iterations as u64 * self.pairs.max(1) as u64 * u64::from(self.inner_iterations)
     }
 
+    /// PPO iterations each learner of `method` trains in a run: `I · l` for each of PATROL's
+    /// K learners per side, `I · K · l` ([`Self::side_budget`]) for a baseline's one.
+    pub fn learner_budget(&self, method: Method) -> u64 {
+        match method {
+            Method::Patrol => self.iterations as u64 * u64::from(self.inner_iterations),
+            _ => self.side_budget(),
+        }
+    }
+
+    /// The settings a run of `method` trains with: with `ppo.anneal_lr` the learning rate
+    /// anneals to 0 over each learner's own run ([`Self::learner_budget`]), whatever
+    /// `ppo.total_iterations` says (a solver knows its budget; a fixed count would stop
+    /// learning early in a long run, or never reach 0 in a short one).
+    pub fn for_method(&self, method: Method) -> SolverConfig {
+        let mut cfg = self.clone();
+        if cfg.ppo.anneal_lr {
+            cfg.ppo.total_iterations = self.learner_budget(method);
+        }
+        cfg
+    }
+
     /// Refuses settings no solver can run with.
     pub fn check(&self) -> Result<()> {
         if self.pairs == 0 {
@@ -292,6 +313,7 @@ pub fn solve(
     progress: &mut Progress,
 ) -> Result<Solution> {
     cfg.check()?;
+    let cfg = &cfg.for_method(method);
     match method {
         Method::Patrol => patrol::patrol(problem, cfg, seed, progress),
         _ => baselines::baseline(method, problem, cfg, seed, progress),
@@ -329,5 +351,30 @@ impl Meter {
             seconds: self.seconds(),
             ..IterationLog::default()
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn annealing_spans_each_learners_own_run() {
+        let mut cfg = SolverConfig {
+            iterations: 30,
+            inner_iterations: 5,
+            ..SolverConfig::default()
+        };
+        cfg.ppo.anneal_lr = true;
+        cfg.ppo.total_iterations = 7;
+        // PATROL's K learners per side train I · l iterations each; a baseline's one I · K · l.
+        assert_eq!(cfg.for_method(Method::Patrol).ppo.total_iterations, 150);
+        assert_eq!(cfg.for_method(Method::SelfPlay).ppo.total_iterations, 300);
+        let ppo = cfg.for_method(Method::Patrol).ppo;
+        assert_eq!(ppo.lr_at(0), ppo.learning_rate);
+        assert_eq!(ppo.lr_at(150), 0.0);
+        // Without annealing nothing changes.
+        cfg.ppo.anneal_lr = false;
+        assert_eq!(cfg.for_method(Method::Patrol), cfg);
     }
 }

@@ -14,8 +14,8 @@
 //!   start is at least 0.15 from the equilibrium in some action, so no run starts at the NE;
 //!   they depend only on the game, the seed, the side and k, so every method starts from
 //!   the same policies;
-//! - PPO as [`crate::PpoConfig::patrol_toy`], K = 2, l = 2; see [`experiment_config`] for the
-//!   batch and budget this experiment uses and why.
+//! - PPO as [`crate::PpoConfig::patrol_toy`], K = 2; see [`experiment_config`] for the
+//!   batch, `l`, `M` and budget each kind of game gets and why.
 //!
 //! A run has converged when every action's probability is within 0.05 of the equilibrium's
 //! (matrix games), or `x` and `y` are each within 2% of that player's interval of the listed
@@ -136,26 +136,53 @@ pub fn strategy(toy: &Toy, layout: &Layout, side: usize, params: &[f32]) -> Stra
     }
 }
 
-/// The settings of Experiment I.
+/// The settings of Experiment I for one kind of toy game; every method runs with them.
 ///
-/// The official PPO settings (lr 3e-4, 4 epochs x 4 minibatches, no entropy bonus, clip 0.2,
-/// Adam eps 1e-5, K = 2, l = 2) with a smaller batch: 8 games x 64 steps (512) instead of
-/// 8 x 1024. Adam moves a parameter by about `lr` per minibatch step whatever the batch, so
-/// the distance travelled per iteration is the same; a one-step game's gradient is clean
-/// enough at 128 samples per minibatch. `iterations` is the number of PATROL iterations; it
-/// must let a mean travel from 3.5 to the furthest listed NE (7.5 away in ②-C and ③-C) at
-/// ~16 · 3e-4 per PPO iteration.
-pub fn experiment_config(iterations: usize) -> SolverConfig {
-    SolverConfig {
-        iterations,
-        eval_episodes: 500,
-        ppo: PpoConfig {
-            envs: 8,
-            steps_per_env: 64,
-            threads: None,
-            ..PpoConfig::patrol_toy()
+/// Both start from the official PPO settings (lr 3e-4, 4 epochs x 4 minibatches, no entropy
+/// bonus, clip 0.2, Adam eps 1e-5, K = 2); what differs is what each kind of game asks of
+/// training:
+///
+/// - **Euclidean games** need distance: a mean travels from 3.5 to a listed NE up to 7.5
+///   away (②-C, ③-C) against a clean gradient. 8 games x 64 steps (512 per batch instead of
+///   8 x 1024): Adam moves a parameter by about `lr` per minibatch step whatever the batch,
+///   so the distance per iteration is the same, and a one-step game's gradient is clean
+///   enough at 128 samples per minibatch. I = 1,000 iterations of l = 2 let a mean travel
+///   ~16 · 3e-4 per PPO iteration, 19 in all. M = 4,096 episodes per value estimate, half
+///   the official 8,192: ④-S, where player 2 is indifferent at x = 0, needs more than 2,048
+///   (seed 0 ends 0.080 from the NE, its tolerance 0.08; 0.073 at 4,096 and 0.072 at
+///   8,192), and self-play-VA, which compares five candidates per side per round with the
+///   same M, would take twice as long at 8,192.
+/// - **Matrix games** need precision: near the NE every policy's gradient is a small signal
+///   in the noise of ±1 payoffs, and with K = 2 one side's pair can straddle the equilibrium
+///   (P = 0.2 and 0.8) while the other side's pair sits at it; the straddling pair is pulled
+///   inwards only by the other pair's small spread (see the README's Experiment I). The
+///   official batch (8 x 1024), `inneriter` (l = 5) and M = 8,192 keep that signal above the
+///   noise, and the learning rate anneals to 0 over the run so that the pairs do not cycle
+///   around the NE once they meet. I = 500.
+pub fn experiment_config(kind: ToyKind) -> SolverConfig {
+    match kind {
+        ToyKind::Euclidean => SolverConfig {
+            iterations: 1000,
+            eval_episodes: 4096,
+            ppo: PpoConfig {
+                envs: 8,
+                steps_per_env: 64,
+                threads: None,
+                ..PpoConfig::patrol_toy()
+            },
+            ..SolverConfig::default()
         },
-        ..SolverConfig::default()
+        ToyKind::Matrix => SolverConfig {
+            iterations: 500,
+            inner_iterations: 5,
+            eval_episodes: 8192,
+            ppo: PpoConfig {
+                anneal_lr: true,
+                threads: None,
+                ..PpoConfig::patrol_toy()
+            },
+            ..SolverConfig::default()
+        },
     }
 }
 
@@ -280,12 +307,11 @@ pub fn run_toy(
     Ok((record, sol))
 }
 
-/// Runs every `(game, method, seed)` on `threads` workers, one run per worker at a time, each
+/// Runs every `(game, method, seed, settings)` on `threads` workers, one run per worker at a time, each
 /// run single-threaded (no nested parallelism); `done` sees each record as it finishes.
 /// Records come back in the order of `runs`.
 pub fn experiment(
-    runs: &[(String, Method, u64)],
-    cfg: &SolverConfig,
+    runs: &[(String, Method, u64, SolverConfig)],
     threads: usize,
     done: &(dyn Fn(&ToyRecord) + Sync),
 ) -> Result<Vec<ToyRecord>> {
@@ -310,7 +336,7 @@ pub fn experiment(
                 };
                 loop {
                     let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
-                    let Some((game, method, seed)) = runs.get(i) else {
+                    let Some((game, method, seed, cfg)) = runs.get(i) else {
                         break;
                     };
                     let result = one
@@ -621,27 +647,55 @@ mod tests {
         assert_eq!(sol.train_samples, 150 * 2 * 2 * 2 * 256);
     }
 
-    // Known failure (see the README's Experiment I): Algorithm 1 with K = 2 has a continuum
-    // of stationary states in matching pennies that are not the NE. Once one side's two
-    // policies straddle 1/2 (say P = 0.1 and 0.8), the other side's policies, each training
-    // against whichever of them exploits it, are pulled to exactly 1/2 and chatter there; a
-    // policy facing an opponent at 1/2 has a zero expected gradient, so the straddling pair
-    // keeps its spread. Only the chatter's tiny asymmetry drives it inwards, a signal far
-    // below PPO's gradient noise at these batch sizes. The estimated maximin and minimax
-    // values meet (the gap of Eqn 8 closes at the game value, 0) while the straddling
-    // policies stay exploitable. A numerical model with exact gradients shows the same.
     #[test]
-    #[ignore = "PATROL does not yet converge on matching pennies from off-NE starts"]
     fn patrol_converges_on_matching_pennies() {
-        let (rec, _) = run_toy(
+        // Seed 3 starts with player 2's pair straddling the NE (P(H) = 0.23 and 0.90), the
+        // start that stalls PATROL at small batches. A smaller version of the matrix-game
+        // setting of Experiment I (batch 2,048 instead of 8,192, M = 2,048, l = 5, I = 150,
+        // a larger learning rate annealed to 0 over the run).
+        let cfg = SolverConfig {
+            iterations: 150,
+            inner_iterations: 5,
+            eval_episodes: 2048,
+            ppo: PpoConfig {
+                envs: 8,
+                steps_per_env: 256,
+                learning_rate: 1e-3,
+                anneal_lr: true,
+                threads: Some(1),
+                ..PpoConfig::patrol_toy()
+            },
+            ..SolverConfig::default()
+        };
+        let mut starts: Populations = [Vec::new(), Vec::new()];
+        let (rec, sol) = run_toy(
             "matching-pennies",
             Method::Patrol,
-            1,
-            &quick(150, 2e-3),
-            &mut |_, _| {},
+            3,
+            &cfg,
+            &mut |log: &IterationLog, pops: &Populations| {
+                if log.iteration == 0 {
+                    starts = pops.clone();
+                }
+            },
         )
         .unwrap();
+        let toy = load_toy("matching-pennies").unwrap();
+        let layout = toy_layout(toy.spec(), 1);
+        let heads: Vec<f64> = starts[1]
+            .iter()
+            .map(|p| match strategy(&toy, &layout, 1, p) {
+                Strategy::Mixed(v) => v[0],
+                other => panic!("{other:?}"),
+            })
+            .collect();
+        assert!(
+            heads.iter().any(|&h| h < 0.4) && heads.iter().any(|&h| h > 0.6),
+            "{heads:?}"
+        );
         assert!(rec.converged, "{rec:?}");
+        // Annealed over each learner's own run: I · l PPO iterations.
+        assert_eq!(sol.train_samples, 150 * 2 * 2 * 5 * 2048);
     }
 
     /// A user-defined toy game written to a file, as `patrol experiment toy --game-file`
