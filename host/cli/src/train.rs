@@ -39,6 +39,8 @@ pub struct TrainArgs {
     #[arg(long, value_name = "FILE")]
     pub policy: Option<PathBuf>,
     /// Every solver setting as JSON (a `SolverConfig`; missing fields take their defaults).
+    /// Without it a toy game trains with Experiment I's settings for its kind (matrix or
+    /// Euclidean), any other game with the defaults.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
     /// PATROL iterations I (the baselines get the same training budget).
@@ -418,7 +420,8 @@ pub struct ToyExperimentArgs {
     /// PATROL iterations I per run (the baselines get the same training budget).
     #[arg(long)]
     pub iterations: Option<usize>,
-    /// Every solver setting as JSON (a `SolverConfig`).
+    /// Every solver setting as JSON (a `SolverConfig`) for every game; without it each game
+    /// runs with the settings for its kind (matrix or Euclidean), recorded in results.json.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
     /// Runs in parallel (each run is single-threaded).

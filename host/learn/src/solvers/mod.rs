@@ -100,7 +100,8 @@ impl std::fmt::Display for Method {
 }
 
 /// Every setting of every solver, with the official toy-game values as defaults
-/// (Henrygwb/rl_robust_minimax): K = 2, l = 2, PPO as [`PpoConfig::patrol_toy`].
+/// (Henrygwb/rl_robust_minimax): K = 2, PPO as [`PpoConfig::patrol_toy`]; l = 2 (the
+/// official `inneriter` defaults to 5, which Experiment I's matrix games use).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct SolverConfig {
@@ -109,7 +110,7 @@ pub struct SolverConfig {
     /// `I`: PATROL iterations; the baselines get the same training budget (see the module
     /// docs).
     pub iterations: usize,
-    /// `l`: PPO iterations per learner per PATROL iteration (the official `inneriter`, 2);
+    /// `l`: PPO iterations per learner per PATROL iteration (2; the official `inneriter`);
     /// also the baselines' PPO iterations per round.
     pub inner_iterations: u32,
     /// `M`: episodes behind every value estimate (a pair's value in PATROL's table,

@@ -2,12 +2,13 @@
 //!
 //! 1. start K pairs `(π1_k, π2_k)` from the problem's starting parameters and estimate the
 //!    value table `V[i][j]` (every `π1_i` against every `π2_j`, `M` episodes each);
-//! 2. each iteration, for each k: `π1_k`'s strongest opponent is `argmin_j V[k][j]`, `π2_k`'s
-//!    is `argmax_i V[i][k]`; each trains `l` PPO iterations against a frozen copy of its
-//!    strongest opponent (all 2K learners train against the iteration's starting policies,
-//!    so the order of k does not matter);
-//! 3. refit the value table (Eqn 7, see [`super::population`]) and log the estimated maximin
-//!    and minimax values and their gap (Eqn 8);
+//! 2. each iteration, for each pair k in turn:
+//!    1. `π1_k`'s strongest opponent is `argmin_j V[k][j]`, `π2_k`'s is `argmax_i V[i][k]`;
+//!    2. each trains `l` PPO iterations against a frozen copy of its strongest opponent;
+//!    3. the value table is refitted (Eqn 7, see [`super::population`]), so pair k + 1
+//!       chooses its opponents by the values after pair k's update;
+//! 3. after each iteration the log records the estimated maximin and minimax values and their
+//!    gap (Eqn 8);
 //! 4. after `I` iterations the last table has played every `π1_j` against every `π2_j`; the
 //!    output is the strongest policy of each side ([`super::FinalPick`]).
 
@@ -52,8 +53,9 @@ pub fn patrol(
             l[1].iter().map(Learner::params).collect(),
         ]
     };
-    let eval_seed = |t: usize| derive_seed(seed ^ EVAL_STREAM, t as u64);
-    let refit = |pops: &Populations, t: usize, meter: &mut Meter| {
+    // The table's episode seeds: refit `r` (0 before training, then one per pair update).
+    let eval_seed = |r: usize| derive_seed(seed ^ EVAL_STREAM, r as u64);
+    let refit = |pops: &Populations, r: usize, meter: &mut Meter| {
         let (table, steps) = estimate_table(
             game,
             &problem.layouts,
@@ -62,7 +64,7 @@ pub fn patrol(
             cfg.eval_episodes,
             cfg.reward_range,
             cfg.confidence_p,
-            eval_seed(t),
+            eval_seed(r),
         )?;
         meter.eval += steps;
         Ok::<_, anyhow::Error>(table)
@@ -83,7 +85,6 @@ pub fn patrol(
     for t in 0..cfg.iterations {
         let mut opponents = Vec::with_capacity(k_pairs);
         let mut returns = [0.0f64; 2];
-        #[allow(clippy::needless_range_loop)] // k indexes both sides' learners and the table
         for k in 0..k_pairs {
             // (1) the strongest opponents, by the current estimates.
             let j_star = table.strongest_opponent_of_p1(k);
@@ -111,10 +112,10 @@ pub fn patrol(
                 meter.train += stats.samples;
                 returns[side] += stats.last_mean_return / k_pairs as f64;
             }
+            // (3) refit the value estimates with pair k's new policies.
+            pops = current(&learners);
+            table = refit(&pops, 1 + t * k_pairs + k, &mut meter)?;
         }
-        // (3) refit the value estimates of every pair.
-        pops = current(&learners);
-        table = refit(&pops, t + 1, &mut meter)?;
         let entry = IterationLog {
             opponents,
             train_return: Some(returns),
