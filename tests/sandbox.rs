@@ -3,7 +3,9 @@
 
 use std::time::{Duration, Instant};
 
-use patrol_runtime::{ActionSpace, Distribution, ErrorKind, Layout, Limits, Mode};
+use patrol_runtime::{
+    ActionSpace, Distribution, ErrorKind, GuestError, Layout, Limits, Mode, Runtime,
+};
 
 use crate::util::{builtin, runtime};
 
@@ -104,21 +106,27 @@ fn endless_loop_runs_out_of_fuel_and_the_host_carries_on() {
     assert!(ok.act(&[0.0]).is_ok());
 }
 
-#[test]
-fn endless_loop_runs_out_of_time_in_timed_mode() {
-    let rt = runtime(Mode::Timed);
+/// Calls the endless-loop guest with a time budget of `budget_ms` on `rt`: the error and how
+/// long the call took.
+fn time_out_endless_loop(rt: &Runtime, budget_ms: u64) -> (GuestError, Duration) {
     let looping = builtin(
-        &rt,
+        rt,
         "bad-loop",
         Limits {
-            time_per_call_ms: 50,
+            time_per_call_ms: budget_ms,
             ..Limits::default()
         },
     );
     let mut inst = looping.instantiate().unwrap();
     let start = Instant::now();
     let e = inst.act(&[0.0]).unwrap_err();
-    let took = start.elapsed();
+    (e, start.elapsed())
+}
+
+#[test]
+fn endless_loop_runs_out_of_time_in_timed_mode() {
+    let rt = runtime(Mode::Timed);
+    let (e, took) = time_out_endless_loop(&rt, 50);
     assert_eq!(
         e.kind,
         ErrorKind::OutOfTime {
@@ -140,24 +148,13 @@ fn time_budgets_count_whole_ticks_of_any_period() {
     // A 1 ms ticker (finest resolution) and a 25 ms one (coarser than the budget): either
     // way the loop gets at least its 30 ms and is stopped within about one tick more.
     for tick in [1u64, 25] {
-        let rt = patrol_runtime::Runtime::new(patrol_runtime::RuntimeConfig {
+        let rt = Runtime::new(patrol_runtime::RuntimeConfig {
             mode: Mode::Timed,
             epoch_tick_ms: tick,
             ..patrol_runtime::RuntimeConfig::default()
         })
         .unwrap();
-        let looping = builtin(
-            &rt,
-            "bad-loop",
-            Limits {
-                time_per_call_ms: 30,
-                ..Limits::default()
-            },
-        );
-        let mut inst = looping.instantiate().unwrap();
-        let start = Instant::now();
-        let e = inst.act(&[0.0]).unwrap_err();
-        let took = start.elapsed();
+        let (e, took) = time_out_endless_loop(&rt, 30);
         assert!(
             matches!(e.kind, ErrorKind::OutOfTime { budget_ms: 30, .. }),
             "{e}"

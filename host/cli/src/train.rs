@@ -448,17 +448,20 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
         }
         games.push(format!("toy(file=\"{text}\")"));
     }
-    // Each game's settings: `--config` for all, else Experiment I's for its kind.
+    // Each game's settings: `--config` (read once) for all, else Experiment I's for its kind.
+    let given = match a.config.as_deref() {
+        Some(p) => Some(read_config(Some(p), None, a.iterations)?),
+        None => None,
+    };
     let mut configs = Vec::with_capacity(games.len());
     for g in &games {
         let t = load_toy(g).with_context(|| format!("game `{g}`"))?;
         t.nash()
             .with_context(|| format!("`{g}` lists no equilibrium to compare the runs with"))?;
-        configs.push(read_config(
-            a.config.as_deref(),
-            Some(t.kind()),
-            a.iterations,
-        )?);
+        configs.push(match &given {
+            Some(cfg) => cfg.clone(),
+            None => read_config(None, Some(t.kind()), a.iterations)?,
+        });
     }
     let methods: Vec<Method> = match &a.methods {
         None => Method::ALL.to_vec(),
