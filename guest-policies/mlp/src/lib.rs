@@ -6,14 +6,14 @@
 
 use std::cell::RefCell;
 
-use exports::patrol::policy::agent::{
-    self, Action, ActionSpace, BoxSpace, Distribution, Gaussian, Spec,
-};
+use exports::patrol::policy::agent::{self, Action, ActionSpace, BoxSpace, Spec};
 use exports::patrol::policy::trainable::{self, Activation, Bounds, Head, Layer, Layout};
 use patrol_mlp_core as core_mlp;
 
-wit_bindgen::generate!({ path: "../../wit", world: "policy" });
+// `act` is exported by hand (`act_export`), so wit-bindgen skips it.
+wit_bindgen::generate!({ path: "../../wit", world: "policy", skip: ["act"] });
 
+mod act_export;
 mod alloc;
 
 struct State {
@@ -144,21 +144,6 @@ impl agent::Guest for Policy {
     }
 
     fn reset(_seed: u64) {}
-
-    fn act(observation: Vec<f32>) -> Distribution {
-        with(|s| {
-            // The host checks the observation's length before calling; a wrong one cannot be
-            // answered through the WIT (`act` has no error), so `forward` panics: a trap.
-            let out = s.mlp.forward(&observation).to_vec();
-            match s.mlp.layout().head {
-                core_mlp::Head::Categorical(_) => Distribution::Categorical(out),
-                core_mlp::Head::Gaussian { .. } => Distribution::Gaussian(Gaussian {
-                    mean: out,
-                    log_std: s.mlp.log_std().to_vec(),
-                }),
-            }
-        })
-    }
 
     fn observe(_reward: f32, _opponent_action: Option<Action>, _done: bool) {}
 }
