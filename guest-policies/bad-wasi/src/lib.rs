@@ -3,7 +3,7 @@
 //! and calls the import in `act`, so the import stays in the component; a host must refuse to
 //! instantiate it, naming the import.
 //!
-//! Declared below as `@0.2.0` with one function, but wasm-component-ld (rustc 1.95) merges
+//! Declared below as `@0.2.0` with one function, but wasm-component-ld (the one that ships with rustc) merges
 //! semver-compatible WASI packages into the version its bundled adapter uses, so the component
 //! imports **`wasi:random/random@0.2.6`** (check: `wasm-tools component wit`). Declaring 0.2.6
 //! here instead fails to link: the merge then needs every function of the real interface.
