@@ -230,18 +230,20 @@ pub fn baseline(
                     Method::SelfPlayVa => {
                         // Candidates: the last va_pool snapshots and the latest policy.
                         let from = history[other].len().saturating_sub(cfg.va_pool);
-                        let mut cands: Vec<Vec<f32>> =
-                            history[other][from..].iter().map(|p| p.to_vec()).collect();
-                        cands.push(snap[other].clone());
+                        let cands: Vec<&[f32]> = history[other][from..]
+                            .iter()
+                            .map(|p| &p[..])
+                            .chain([snap[other].as_slice()])
+                            .collect();
                         let mut values = Vec::with_capacity(cands.len());
                         // Every candidate plays the same episode seeds (common random
                         // numbers, as PATROL's value table): the comparison between them
                         // then measures the candidates, not the draws.
                         let eval_seed =
                             derive_seed(seed ^ EVAL_STREAM, ((r as u64) << 32) | side as u64);
-                        for cand in &cands {
-                            let me = (&problem.layouts[side], snap[side].as_slice());
-                            let them = (&problem.layouts[other], cand.as_slice());
+                        let me = (&problem.layouts[side], snap[side].as_slice());
+                        for &cand in &cands {
+                            let them = (&problem.layouts[other], cand);
                             let (p1, p2) = if side == 0 { (me, them) } else { (them, me) };
                             let (v, steps) =
                                 estimate_pair(game, p1, p2, cfg.eval_episodes, eval_seed)?;
@@ -249,7 +251,7 @@ pub fn baseline(
                             values.push(v);
                         }
                         let best = strongest_past_opponent(&values, side);
-                        Opponent::Fixed(cands[best].clone(), from + best)
+                        Opponent::Fixed(cands[best].to_vec(), from + best)
                     }
                     Method::FictitiousPlay => Opponent::Mixture(Arc::new(history[other].clone())),
                     Method::Patrol | Method::IteratedAdversarial => unreachable!(),
