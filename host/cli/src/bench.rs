@@ -96,26 +96,52 @@ fn per_call_ns(iters: u32, mut f: impl FnMut()) -> f64 {
 /// One timed variant: runs the given number of calls and answers nanoseconds per call.
 type Variant<'a> = Box<dyn FnMut(u32) -> Result<f64> + 'a>;
 
+/// What [`interleaved`] measured: each variant's best round, and the median over rounds of
+/// its time divided by the first variant's time in the same round.
+struct Interleaved {
+    best: Vec<f64>,
+    median_ratio: Vec<f64>,
+}
+
 /// Times all variants in `rounds` interleaved rounds of `iters` calls each, after one
-/// untimed warm-up round, and answers each variant's best round. Interleaving gives every
-/// variant the same machine state (clock frequency, other load, the epoch ticker, which
-/// runs while the timed runtime lives); the starting variant rotates from round to round
-/// so none always runs first or after the same neighbour. (Timed one after the other, the
-/// timed variant alone ran with the ticker's 1 ms wake-ups, which slow any code on this
-/// 2-core VM by up to ~0.5–1 µs per call: most of the timed mode's apparent cost then.)
-fn best_interleaved(rounds: u32, iters: u32, variants: &mut [Variant<'_>]) -> Result<Vec<f64>> {
+/// untimed warm-up round. Interleaving gives every variant the same machine state (clock
+/// frequency, other load, the epoch ticker, which runs while the timed runtime lives); the
+/// starting variant rotates from round to round so none always runs first or after the same
+/// neighbour. (Timed one after the other, the timed variant alone ran with the ticker's 1 ms
+/// wake-ups, which slow any code on this 2-core VM by up to ~0.5–1 µs per call: most of the
+/// timed mode's apparent cost then.)
+///
+/// Two summaries: the best round of each variant, and the median of the per-round ratios to
+/// the first variant. The best rounds are the figures of a quiet machine; the paired ratios
+/// hold when the machine's speed changes for seconds at a time (seen on this VM: every
+/// variant up to 2x slower for a while), where the best rounds of two variants may come from
+/// different phases.
+fn interleaved(rounds: u32, iters: u32, variants: &mut [Variant<'_>]) -> Result<Interleaved> {
     for v in variants.iter_mut() {
         v(iters)?;
     }
     let k = variants.len();
     let mut best = vec![f64::INFINITY; k];
+    let mut ratios = vec![Vec::with_capacity(rounds as usize); k];
+    let mut round = vec![0.0; k];
     for r in 0..rounds as usize {
         for j in 0..k {
             let i = (r + j) % k;
-            best[i] = best[i].min(variants[i](iters)?);
+            round[i] = variants[i](iters)?;
+            best[i] = best[i].min(round[i]);
+        }
+        for i in 0..k {
+            ratios[i].push(round[i] / round[0]);
         }
     }
-    Ok(best)
+    let median_ratio = ratios
+        .iter_mut()
+        .map(|v| {
+            v.sort_by(f64::total_cmp);
+            v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+        })
+        .collect();
+    Ok(Interleaved { best, median_ratio })
 }
 
 fn runtime_suite(iters: u32, rounds: u32, json_only: bool) -> Result<()> {
@@ -171,7 +197,7 @@ fn runtime_suite(iters: u32, rounds: u32, json_only: bool) -> Result<()> {
             None => Ok(ns),
         }
     };
-    let best = best_interleaved(
+    let timed = interleaved(
         rounds,
         iters,
         &mut [
@@ -190,7 +216,10 @@ fn runtime_suite(iters: u32, rounds: u32, json_only: bool) -> Result<()> {
             }),
         ],
     )?;
-    let [native_ns, trusted_ns, fuel_ns, epoch_ns, boundary_ns] = best[..] else {
+    let [native_ns, trusted_ns, fuel_ns, epoch_ns, boundary_ns] = timed.best[..] else {
+        unreachable!("five variants")
+    };
+    let [_, paired_trusted, paired_fuel, paired_epoch, _] = timed.median_ratio[..] else {
         unreachable!("five variants")
     };
     drop((trusted, fuel, epoch));
@@ -231,6 +260,9 @@ fn runtime_suite(iters: u32, rounds: u32, json_only: bool) -> Result<()> {
         "ratio_trusted_vs_native": trusted_ns / native_ns,
         "ratio_fuel_vs_native": fuel_ns / native_ns,
         "ratio_epoch_vs_native": epoch_ns / native_ns,
+        "paired_median_ratio_trusted_vs_native": paired_trusted,
+        "paired_median_ratio_fuel_vs_native": paired_fuel,
+        "paired_median_ratio_epoch_vs_native": paired_epoch,
         "boundary_call_380_floats_us": us(boundary_ns),
         "instantiate_us": us(instantiate_ns),
         "deserialize_precompiled_us": us(deserialize_ns),
@@ -247,23 +279,29 @@ fn runtime_suite(iters: u32, rounds: u32, json_only: bool) -> Result<()> {
     }
     let d = |ns: f64| format!("{:>9.2} µs", us(ns));
     println!(
-        "runtime benchmark (best of {rounds} interleaved rounds × {iters} calls; MLP 380-64-64-17)"
+        "runtime benchmark (best of {rounds} interleaved rounds × {iters} calls; MLP 380-64-64-17;"
+    );
+    println!(
+        "  paired: the median over rounds of the variant's time / native's in the same round)"
     );
     println!("  native forward (same code)     {}", d(native_ns));
     println!(
-        "  act, sandbox, no limits        {}   {:.2}× native",
+        "  act, sandbox, no limits        {}   {:.2}× native, paired {:.2}×",
         d(trusted_ns),
-        trusted_ns / native_ns
+        trusted_ns / native_ns,
+        paired_trusted
     );
     println!(
-        "  act, sandbox, fuel             {}   {:.2}× native  (goal ≤ 1.3×)",
+        "  act, sandbox, fuel             {}   {:.2}× native, paired {:.2}×  (goal ≤ 1.3×)",
         d(fuel_ns),
-        fuel_ns / native_ns
+        fuel_ns / native_ns,
+        paired_fuel
     );
     println!(
-        "  act, sandbox, epoch deadline   {}   {:.2}× native  (goal ≤ 1.3×)",
+        "  act, sandbox, epoch deadline   {}   {:.2}× native, paired {:.2}×  (goal ≤ 1.3×)",
         d(epoch_ns),
-        epoch_ns / native_ns
+        epoch_ns / native_ns,
+        paired_epoch
     );
     println!(
         "  boundary, 380 floats in        {}   (goal ≤ 1 µs)",
