@@ -664,6 +664,16 @@ pub fn dot(w: &[f32], x: &[f32]) -> f32 {
 
 /// `y = W x + b`, `W` row-major of shape `y.len() x x.len()`. Each `y[o]` is exactly
 /// `dot(W[o], x) + b[o]`; rows are computed four at a time.
+///
+/// Out of line on purpose: inlined into the guest's `act` (with the activations and the
+/// export's code around it), Cranelift's register allocation of that one big function kept
+/// more of the row loop's state on the stack, and with epoch checks each loop check spilled
+/// and reloaded more of it. As a function of its own: ~0.05 µs less per sandboxed `act` of a
+/// 380-64-64-17 MLP with a time budget (about 0.01-0.02 of the ratio to native, measured in
+/// alternating runs of both builds of `patrol bench runtime`), no change without limits or
+/// natively. Groups of four rows are split off one `chunks_exact` of `4 * n_in` (one bounds
+/// test per group, not four).
+#[inline(never)]
 pub fn affine(w: &[f32], b: &[f32], x: &[f32], y: &mut [f32]) {
     let (n_in, n_out) = (x.len(), y.len());
     assert_eq!(w.len(), n_in * n_out, "affine: W has the wrong size");
@@ -672,22 +682,19 @@ pub fn affine(w: &[f32], b: &[f32], x: &[f32], y: &mut [f32]) {
         y.copy_from_slice(b);
         return;
     }
-    let mut rows = w.chunks_exact(n_in);
+    let mut groups = w.chunks_exact(4 * n_in);
     let mut o = 0;
-    while o + 4 <= n_out {
-        let w4 = [
-            rows.next().unwrap(),
-            rows.next().unwrap(),
-            rows.next().unwrap(),
-            rows.next().unwrap(),
-        ];
-        let s = dot_rows(w4, x);
+    for g in &mut groups {
+        let (r0, g) = g.split_at(n_in);
+        let (r1, g) = g.split_at(n_in);
+        let (r2, r3) = g.split_at(n_in);
+        let s = dot_rows([r0, r1, r2, r3], x);
         for k in 0..4 {
             y[o + k] = s[k] + b[o + k];
         }
         o += 4;
     }
-    for row in rows {
+    for row in groups.remainder().chunks_exact(n_in) {
         y[o] = dot(row, x) + b[o];
         o += 1;
     }
