@@ -578,8 +578,11 @@ unsafe fn quad<const R: usize>(acc: &mut [v4::V; R], w: &[*const f32; R], x: *co
 /// - each exit test compares the count of quarters left with a constant. Tests of a running
 ///   index plus a constant cost Cranelift two more instructions each (it recomputes the sum
 ///   at every use rather than keep it live);
-/// - 16 chunks (128 inputs) per iteration: the fuel and epoch checks (and the spills of the
-///   accumulators around their cold out-of-budget call) come only with each back edge.
+/// - 16 chunks (128 inputs) per iteration: the fuel and epoch checks come only with each back
+///   edge (with wasmtime's default convention for their cold out-of-budget call, the
+///   accumulators were spilled around each; the host's `vendor/` patch keeps them in
+///   registers). Longer bodies measured much slower in the sandbox (48 quarters: +2 µs per
+///   `act`; 96: +2 µs without limits), shorter ones check more often.
 #[inline(always)]
 fn dot_rows<const R: usize>(w: [&[f32]; R], x: &[f32]) -> [f32; R] {
     let n = x.len();

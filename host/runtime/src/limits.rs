@@ -22,7 +22,8 @@ pub enum Mode {
     Deterministic,
     /// Epoch interruption: a wall-clock budget per call, checked on loop back-edges against a
     /// counter a host thread bumps every [`RuntimeConfig::epoch_tick_ms`] (10 ms by default).
-    /// ~5% over no checks for the MLP's `act`. Cheaper than fuel, but where a runaway
+    /// ~2% over no checks for the MLP's `act` (the checks' cold calls keep vector registers,
+    /// see `vendor/README.md`; ~8% before). Cheaper than fuel, but where a runaway
     /// guest stops depends on the machine's speed, so only the *results* of calls that finish
     /// are reproducible.
     Timed,
