@@ -112,8 +112,10 @@ pub fn patrol(
                 meter.train += stats.samples;
                 returns[side] += stats.last_mean_return / k_pairs as f64;
             }
-            // (3) refit the value estimates with pair k's new policies.
-            pops = current(&learners);
+            // (3) refit the value estimates with pair k's new policies (only pair k changed).
+            for (pop, side) in pops.iter_mut().zip(&learners) {
+                pop[k] = side[k].params();
+            }
             table = refit(&pops, 1 + t * k_pairs + k, &mut meter)?;
         }
         let entry = IterationLog {

@@ -150,8 +150,8 @@ pub fn strategy(toy: &Toy, layout: &Layout, side: usize, params: &[f32]) -> Stra
 ///   ~16 · 3e-4 per PPO iteration, 19 in all. M = 4,096 episodes per value estimate, half
 ///   the official 8,192: ④-S, where player 2 is indifferent at x = 0, needs more than 2,048
 ///   (with one table per iteration seed 0 ended 0.080 from the NE, its tolerance 0.08;
-///   0.073 at 4,096 and 0.072 at 8,192), and self-play-VA, which compares five candidates per side per round with the
-///   same M, would take twice as long at 8,192.
+///   0.073 at 4,096 and 0.072 at 8,192), and self-play-VA, which compares five candidates per
+///   side per round with the same M, would take twice as long at 8,192.
 /// - **Matrix games** need precision: near the NE every policy's gradient is a small signal
 ///   in the noise of ±1 payoffs, and with K = 2 one side's pair can straddle the equilibrium
 ///   (P = 0.2 and 0.8) while the other side's pair sits at it; the straddling pair is pulled
