@@ -87,6 +87,16 @@ fn new_bot_argument_errors() {
 }
 
 #[test]
+fn bench_learn_checks_its_pytorch_interpreter_before_benchmarking() {
+    // Fails at once (no benchmark runs first), naming the interpreter and what to do.
+    let e = fails(&["bench", "learn", "--pytorch", "/no/such/python"]);
+    assert!(
+        e.contains("/no/such/python") && e.contains("pip install torch"),
+        "{e}"
+    );
+}
+
+#[test]
 fn a_bad_limits_file_is_refused() {
     let dir = crate::util::tempdir();
     let p = crate::util::write(dir.path(), "limits.json", br#"{"fuel_per_cal": 5}"#);

@@ -1,9 +1,13 @@
 //! `patrol bench`: speed figures as ratios against baselines measured in the same run.
 
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use anyhow::{Result, anyhow};
+use anyhow::{Context, Result, anyhow};
 use clap::{Args, ValueEnum};
+use patrol_learn::bench::{BenchRow, PYTORCH_PEER, PYTORCH_SCRIPT, bench_ppo_update};
 use patrol_learn::init::init_params;
 use patrol_learn::native::NativeMlp;
 use patrol_runtime::{
@@ -29,10 +33,16 @@ pub struct BenchArgs {
     /// `games` (default 20,000); more is steadier and slower.
     #[arg(long)]
     pub iters: Option<u32>,
-    /// Interleaved rounds for `runtime`: every round times each variant once, and each
-    /// figure is the best round.
-    #[arg(long, default_value_t = 100)]
-    pub rounds: u32,
+    /// Interleaved rounds: for `runtime` (default 100) every round times each variant once;
+    /// for `learn --pytorch` (default 3) every round runs our update and PyTorch's once.
+    #[arg(long)]
+    pub rounds: Option<u32>,
+    /// For `learn`: also run PyTorch's CleanRL update (`scripts/pytorch_ppo_update.py`,
+    /// built into the binary) with this Python interpreter, round by round between our own
+    /// update's, and report the median of the per-round ratios. The interpreter needs
+    /// `torch` (`pip install torch`).
+    #[arg(long, value_name = "PYTHON")]
+    pub pytorch: Option<PathBuf>,
     /// Print JSON only.
     #[arg(long)]
     pub json: bool,
@@ -40,36 +50,180 @@ pub struct BenchArgs {
 
 pub fn run(a: BenchArgs) -> Result<()> {
     match a.suite {
-        Suite::Runtime => runtime_suite(a.iters.unwrap_or(2_000).max(100), a.rounds.max(1), a.json),
+        Suite::Runtime => runtime_suite(
+            a.iters.unwrap_or(2_000).max(100),
+            a.rounds.unwrap_or(100).max(1),
+            a.json,
+        ),
         Suite::Games => crate::bench_games::run(
             u64::from(a.iters.unwrap_or(20_000).clamp(100, 20_000)),
             a.json,
         ),
-        Suite::Learn => learn_suite(a.json),
+        Suite::Learn => learn_suite(a.pytorch.as_deref(), a.rounds.unwrap_or(3).max(1), a.json),
     }
 }
 
-fn learn_suite(json_only: bool) -> Result<()> {
-    let rows = patrol_learn::bench::bench_learn();
+fn learn_suite(python: Option<&Path>, rounds: u32, json_only: bool) -> Result<()> {
+    if let Some(python) = python {
+        // Fail before minutes of benchmarks, not after.
+        check_pytorch(python)?;
+    }
+    let mut rows = patrol_learn::bench::bench_learn();
+    if let Some(python) = python {
+        rows.extend(pytorch_alongside(python, rounds, json_only)?);
+    }
     if !json_only {
         println!("learning benchmark (380-64-64-17 actor, 380-64-64-1 critic)");
         for r in &rows {
             println!(
-                "  {:<40} mb {:>5} threads {} {:>11.0}/s {}",
+                "  {:<50} mb {:>5} threads {} {:>9.0}/s  {}",
                 r.what,
                 r.minibatch
                     .map(|m| m.to_string())
                     .unwrap_or_else(|| "-".into()),
                 r.threads,
                 r.per_sec,
-                r.ratio_to_pytorch
-                    .map(|x| format!("{x:.2}× PyTorch"))
-                    .unwrap_or_default()
+                match (r.ratio_to_pytorch, r.ratio_to_pytorch_alongside) {
+                    (_, Some(x)) => format!("{x:.2}× PyTorch run alongside (paired median)"),
+                    (Some(x), None) => format!("{x:.2}× PyTorch's recorded figure"),
+                    (None, None) => String::new(),
+                }
             );
         }
     }
     println!("{}", serde_json::to_string(&rows)?);
     Ok(())
+}
+
+/// Our fused update and PyTorch's ([`PYTORCH_SCRIPT`] fed to `python`), in `rounds` rounds
+/// of the four minibatch and thread settings each, ours first in every round: PyTorch's
+/// best round per setting, our best round, and the median over rounds of our figure over
+/// PyTorch's in the same round (which holds when the machine's speed changes between rounds).
+fn pytorch_alongside(python: &Path, rounds: u32, quiet: bool) -> Result<Vec<BenchRow>> {
+    let configs = PYTORCH_PEER.map(|(mb, threads, _)| (mb, threads));
+    let mut ours = vec![Vec::new(); configs.len()];
+    let mut theirs = vec![Vec::new(); configs.len()];
+    for round in 0..rounds {
+        if !quiet {
+            eprintln!("round {}/{rounds}: our update, then PyTorch's", round + 1);
+        }
+        for (i, &(mb, threads)) in configs.iter().enumerate() {
+            ours[i].push(bench_ppo_update(mb, threads));
+        }
+        let got = run_pytorch(python, round, &configs)?;
+        for (i, per_sec) in got.into_iter().enumerate() {
+            theirs[i].push(per_sec);
+        }
+    }
+    let best = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
+    let mut rows = Vec::new();
+    for (i, &(mb, threads)) in configs.iter().enumerate() {
+        let mut ratios: Vec<f64> = ours[i].iter().zip(&theirs[i]).map(|(o, t)| o / t).collect();
+        ratios.sort_by(f64::total_cmp);
+        rows.push(BenchRow {
+            what: "ppo update (fused, PyTorch alongside), samples/s".into(),
+            minibatch: Some(mb),
+            threads,
+            per_sec: best(&ours[i]),
+            ratio_to_pytorch: None,
+            ratio_to_pytorch_alongside: Some(ratios[ratios.len() / 2]),
+        });
+        rows.push(BenchRow {
+            what: "ppo update (PyTorch, CleanRL's loop), samples/s".into(),
+            minibatch: Some(mb),
+            threads,
+            per_sec: best(&theirs[i]),
+            ratio_to_pytorch: None,
+            ratio_to_pytorch_alongside: None,
+        });
+    }
+    Ok(rows)
+}
+
+/// Whether `python` runs and imports what the PyTorch script needs.
+fn check_pytorch(python: &Path) -> Result<()> {
+    let out = Command::new(python)
+        .args(["-c", "import numpy, torch"])
+        .stdin(Stdio::null())
+        .output()
+        .with_context(|| pytorch_help(python))?;
+    if !out.status.success() {
+        let err = String::from_utf8_lossy(&out.stderr);
+        let last = err.lines().last().unwrap_or("no message");
+        return Err(anyhow!("it cannot import numpy and torch ({last})"))
+            .with_context(|| pytorch_help(python));
+    }
+    Ok(())
+}
+
+fn pytorch_help(python: &Path) -> String {
+    format!(
+        "running the PyTorch peer with `{}` (give an interpreter that has torch: \
+         `--pytorch PATH/TO/python`, after `pip install torch`)",
+        python.display()
+    )
+}
+
+/// One round of the PyTorch script: samples/s for each of `configs`, in order.
+fn run_pytorch(python: &Path, round: u32, configs: &[(usize, usize)]) -> Result<Vec<f64>> {
+    let list = configs
+        .iter()
+        .map(|(mb, t)| format!("{mb}x{t}"))
+        .collect::<Vec<_>>()
+        .join(",");
+    let how = || pytorch_help(python);
+    let mut child = Command::new(python)
+        .args(["-", "--rounds", "1", "--first-round", &round.to_string()])
+        .args(["--configs", &list])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .with_context(how)?;
+    child
+        .stdin
+        .take()
+        .expect("piped stdin")
+        .write_all(PYTORCH_SCRIPT.as_bytes())
+        .with_context(how)?;
+    let out = child.wait_with_output().with_context(how)?;
+    if !out.status.success() {
+        let err = String::from_utf8_lossy(&out.stderr);
+        let tail: Vec<&str> = err.lines().rev().take(3).collect();
+        return Err(anyhow!(
+            "the script exited with {}: {}",
+            out.status,
+            tail.into_iter().rev().collect::<Vec<_>>().join(" | ")
+        ))
+        .with_context(how);
+    }
+    let read = || format!("reading what `{}` printed", python.display());
+    let mut figures = Vec::new();
+    for line in String::from_utf8_lossy(&out.stdout).lines() {
+        let v: serde_json::Value = serde_json::from_str(line)
+            .with_context(|| format!("the PyTorch script printed `{line}`, not JSON"))
+            .with_context(read)?;
+        let field = |k: &str| v.get(k).and_then(serde_json::Value::as_f64);
+        match (field("minibatch"), field("threads"), field("per_sec")) {
+            (Some(mb), Some(t), Some(per_sec)) => {
+                figures.push(((mb as usize, t as usize), per_sec))
+            }
+            _ => {
+                return Err(anyhow!(
+                    "the PyTorch script printed `{line}`: no minibatch, threads and per_sec"
+                ))
+                .with_context(read);
+            }
+        }
+    }
+    let got: Vec<(usize, usize)> = figures.iter().map(|f| f.0).collect();
+    if got != configs {
+        return Err(anyhow!(
+            "the PyTorch script measured {got:?}, not the settings asked for ({configs:?})"
+        ))
+        .with_context(read);
+    }
+    Ok(figures.into_iter().map(|f| f.1).collect())
 }
 
 /// The best of `reps` runs of `f`, per call, in nanoseconds. The minimum is the least
@@ -318,4 +472,113 @@ fn runtime_suite(iters: u32, rounds: u32, json_only: bool) -> Result<()> {
     );
     println!("{}", serde_json::to_string(&report)?);
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::os::unix::fs::PermissionsExt;
+
+    /// A stand-in interpreter: a shell script that drains its stdin (the PyTorch script)
+    /// and runs `body`.
+    fn fake_python(dir: &Path, name: &str, body: &str) -> PathBuf {
+        let path = dir.join(name);
+        std::fs::write(&path, format!("#!/bin/sh\ncat > /dev/null\n{body}\n")).unwrap();
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o755)).unwrap();
+        path
+    }
+
+    const CONFIGS: [(usize, usize); 2] = [(512, 1), (2048, 2)];
+
+    #[test]
+    fn the_peer_script_is_read_round_by_round() {
+        let dir = tempfile::tempdir().unwrap();
+        // Echoes the round it was given, so the test sees the arguments arrive.
+        let py = fake_python(
+            dir.path(),
+            "py",
+            r#"r=$5
+echo "{\"minibatch\": 512, \"threads\": 1, \"round\": $r, \"per_sec\": 1000.5}"
+echo "{\"minibatch\": 2048, \"threads\": 2, \"round\": $r, \"per_sec\": $((r + 7))}"
+echo "{\"torch\": \"fake\"}" >&2"#,
+        );
+        assert_eq!(run_pytorch(&py, 0, &CONFIGS).unwrap(), vec![1000.5, 7.0]);
+        assert_eq!(run_pytorch(&py, 3, &CONFIGS).unwrap(), vec![1000.5, 10.0]);
+    }
+
+    #[test]
+    fn a_misbehaving_peer_script_is_a_clear_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let cases = [
+            (
+                "echo 'Traceback'; echo 'boom: no torch' >&2; exit 1",
+                "exited",
+            ),
+            ("echo 'samples: 5'", "not JSON"),
+            (
+                "echo '{\"minibatch\": 512}'",
+                "no minibatch, threads and per_sec",
+            ),
+            (
+                r#"echo '{"minibatch": 512, "threads": 1, "per_sec": 1}'"#,
+                "not the settings asked for",
+            ),
+        ];
+        for (i, (body, want)) in cases.iter().enumerate() {
+            let py = fake_python(dir.path(), &format!("py{i}"), body);
+            let err = format!("{:#}", run_pytorch(&py, 0, &CONFIGS).unwrap_err());
+            assert!(err.contains(want), "{body}: {err}");
+            assert!(err.contains(&py.display().to_string()), "{err}");
+            if i == 0 {
+                assert!(err.contains("boom: no torch"), "{err}");
+                assert!(err.contains("--pytorch PATH/TO/python"), "{err}");
+            }
+        }
+        let err = format!(
+            "{:#}",
+            run_pytorch(&dir.path().join("none"), 0, &CONFIGS).unwrap_err()
+        );
+        assert!(err.contains("No such file"), "{err}");
+        let py = fake_python(
+            dir.path(),
+            "noimport",
+            "echo 'ModuleNotFoundError: torch' >&2; exit 1",
+        );
+        let err = format!("{:#}", check_pytorch(&py).unwrap_err());
+        assert!(
+            err.contains("cannot import numpy and torch (ModuleNotFoundError: torch)"),
+            "{err}"
+        );
+        let py = fake_python(dir.path(), "fine", "true");
+        check_pytorch(&py).unwrap();
+    }
+
+    /// The embedded script is valid Python and parses its arguments without torch (the
+    /// benchmark itself needs torch and runs only by hand).
+    #[test]
+    fn the_embedded_peer_script_parses_its_arguments() {
+        let run = |args: &[&str]| {
+            let mut child = Command::new("python3")
+                .arg("-")
+                .args(args)
+                .stdin(Stdio::piped())
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped())
+                .spawn()
+                .expect("python3 (the CI machine has it)");
+            let mut stdin = child.stdin.take().unwrap();
+            stdin.write_all(PYTORCH_SCRIPT.as_bytes()).unwrap();
+            drop(stdin);
+            child.wait_with_output().unwrap()
+        };
+        let help = run(&["--help"]);
+        assert!(help.status.success(), "{help:?}");
+        let text = String::from_utf8_lossy(&help.stdout);
+        for flag in ["--rounds", "--first-round", "--configs", "--min-time"] {
+            assert!(text.contains(flag), "{text}");
+        }
+        let bad = run(&["--configs", "512"]);
+        assert!(!bad.status.success());
+        assert!(String::from_utf8_lossy(&bad.stderr).contains("MINIBATCHxTHREADS"));
+    }
 }

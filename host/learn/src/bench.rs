@@ -4,8 +4,9 @@
 //!
 //! "Samples per second" counts minibatch rows through one gradient step (forward, loss,
 //! backward, global-norm clip, Adam on actor and critic), as CleanRL's update loop does.
-//! The peer is PyTorch 2.15 CPU running CleanRL's update for the same networks on this
-//! machine ([`PYTORCH_PEER`]).
+//! The peer is PyTorch running CleanRL's update for the same networks: the figures recorded
+//! for this machine when the work was specified ([`PYTORCH_PEER`]), or, with `patrol bench
+//! learn --pytorch PYTHON`, [`PYTORCH_SCRIPT`] run round by round alongside this benchmark.
 
 use std::time::{Duration, Instant};
 
@@ -25,13 +26,19 @@ use crate::ppo::{
 };
 use crate::rollout::{FixedPlayer, RolloutConfig, collect};
 
-/// PyTorch's samples/s measured here: `(minibatch, threads, samples_per_sec)`.
+/// PyTorch 2.15's samples/s as recorded for this machine in the learning core's
+/// specification: `(minibatch, threads, samples_per_sec)`. Run alongside,
+/// [`PYTORCH_SCRIPT`] has measured less here (see the README).
 pub const PYTORCH_PEER: [(usize, usize, f64); 4] = [
     (512, 1, 88_000.0),
     (2048, 1, 156_000.0),
     (512, 2, 134_000.0),
     (2048, 2, 278_000.0),
 ];
+
+/// `scripts/pytorch_ppo_update.py`: CleanRL's update loop for the same networks, data and
+/// loss in PyTorch, embedded so that the CLI can feed it to any Python (`python -`).
+pub const PYTORCH_SCRIPT: &str = include_str!("../../../scripts/pytorch_ppo_update.py");
 
 /// The benchmark networks: 380-64-64-17 categorical actor, 380-64-64-1 critic.
 pub fn bench_layout() -> Layout {
@@ -226,8 +233,13 @@ pub struct BenchRow {
     pub minibatch: Option<usize>,
     pub threads: usize,
     pub per_sec: f64,
-    /// Against PyTorch's figure for the same minibatch and threads, where there is one.
+    /// Against PyTorch's recorded figure ([`PYTORCH_PEER`]) for the same minibatch and
+    /// threads, where there is one.
     pub ratio_to_pytorch: Option<f64>,
+    /// Against PyTorch run alongside (`patrol bench learn --pytorch`): the median over rounds
+    /// of this figure over PyTorch's in the same round.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ratio_to_pytorch_alongside: Option<f64>,
 }
 
 /// Every learning benchmark, at minibatches 512 and 2048 and 1 and 2 threads.
@@ -241,6 +253,7 @@ pub fn bench_learn() -> Vec<BenchRow> {
             threads,
             per_sec: fused,
             ratio_to_pytorch: Some(fused / peer),
+            ratio_to_pytorch_alongside: None,
         });
         let candle = bench_candle_ppo_update(mb, threads);
         rows.push(BenchRow {
@@ -249,6 +262,7 @@ pub fn bench_learn() -> Vec<BenchRow> {
             threads,
             per_sec: candle,
             ratio_to_pytorch: Some(candle / peer),
+            ratio_to_pytorch_alongside: None,
         });
     }
     for threads in [1, 2] {
@@ -258,6 +272,7 @@ pub fn bench_learn() -> Vec<BenchRow> {
             threads,
             per_sec: bench_rollout(threads),
             ratio_to_pytorch: None,
+            ratio_to_pytorch_alongside: None,
         });
     }
     rows
