@@ -16,6 +16,7 @@ second counting minibatch rows through one gradient step, like the Rust benchmar
 the ratio per round; run it alone with:
 
     python3 scripts/pytorch_ppo_update.py --rounds 3
+    python3 scripts/pytorch_ppo_update.py --lean   # PyTorch without CleanRL's extras
 
 It needs `torch` (e.g. `pip install torch`); nothing in CI runs it.
 """
@@ -65,7 +66,10 @@ def agent_class():
     return Agent
 
 
-def bench(minibatch, threads, min_time, seed=3):
+def bench(minibatch, threads, min_time, lean=False, seed=3):
+    """Samples/s of CleanRL's update; `lean` leaves out what CleanRL's loop adds to the
+    arithmetic (to see how far PyTorch itself goes): no shuffle, so each minibatch is a
+    contiguous slice instead of a row gather, no diagnostics, and `Adam(fused=True)`."""
     Agent = agent_class()
     torch.set_num_threads(threads)
     torch.manual_seed(seed)
@@ -74,7 +78,7 @@ def bench(minibatch, threads, min_time, seed=3):
     clip_coef, vf_coef, ent_coef, max_grad_norm = 0.2, 0.5, 0.0, 0.5
     batch_size = minibatch * num_minibatches
     agent = Agent(obs_size, actions)
-    optimizer = torch.optim.Adam(agent.parameters(), lr=3e-4, eps=1e-5)
+    optimizer = torch.optim.Adam(agent.parameters(), lr=3e-4, eps=1e-5, fused=lean)
     b_obs = torch.randn(batch_size, obs_size)
     b_actions = torch.randint(0, actions, (batch_size,)).float()
     b_logprobs = -np.log(actions) + (torch.rand(batch_size) - 0.5) * 0.2
@@ -84,19 +88,24 @@ def bench(minibatch, threads, min_time, seed=3):
     b_inds = np.arange(batch_size)
 
     def epoch():
-        rng.shuffle(b_inds)
+        if not lean:
+            rng.shuffle(b_inds)
         clipfracs = []
+        old_approx_kl = approx_kl = torch.zeros(())
         for start in range(0, batch_size, minibatch):
             mb_inds = b_inds[start : start + minibatch]
+            if lean:
+                mb_inds = slice(start, start + minibatch)
             _, newlogprob, entropy, newvalue = agent.get_action_and_value(
                 b_obs[mb_inds], b_actions.long()[mb_inds]
             )
             logratio = newlogprob - b_logprobs[mb_inds]
             ratio = logratio.exp()
-            with torch.no_grad():
-                old_approx_kl = (-logratio).mean()
-                approx_kl = ((ratio - 1) - logratio).mean()
-                clipfracs += [((ratio - 1.0).abs() > clip_coef).float().mean().item()]
+            if not lean:
+                with torch.no_grad():
+                    old_approx_kl = (-logratio).mean()
+                    approx_kl = ((ratio - 1) - logratio).mean()
+                    clipfracs += [((ratio - 1.0).abs() > clip_coef).float().mean().item()]
             mb_advantages = b_advantages[mb_inds]
             mb_advantages = (mb_advantages - mb_advantages.mean()) / (
                 mb_advantages.std() + 1e-8
@@ -118,7 +127,7 @@ def bench(minibatch, threads, min_time, seed=3):
             nn.utils.clip_grad_norm_(agent.parameters(), max_grad_norm)
             optimizer.step()
         # Keep the diagnostics alive, as CleanRL logs them.
-        return float(old_approx_kl), float(approx_kl), float(np.mean(clipfracs))
+        return float(old_approx_kl), float(approx_kl), float(np.mean(clipfracs or [0.0]))
 
     epoch()  # warm-up, untimed (like the Rust benchmark's)
     t = time.perf_counter()
@@ -135,6 +144,11 @@ def main():
     p.add_argument("--first-round", type=int, default=0, help="number of the first round")
     p.add_argument("--min-time", type=float, default=0.6, help="seconds per measurement")
     p.add_argument(
+        "--lean",
+        action="store_true",
+        help="no shuffle (contiguous minibatches), no diagnostics, fused Adam",
+    )
+    p.add_argument(
         "--configs",
         default="512x1,2048x1,512x2,2048x2",
         help="comma-separated MINIBATCHxTHREADS",
@@ -147,7 +161,7 @@ def main():
         p.error(f"--configs {a.configs!r}: give MINIBATCHxTHREADS,... such as 512x1,2048x2")
     for r in range(a.first_round, a.first_round + a.rounds):
         for mb, threads in configs:
-            per_sec = bench(mb, threads, a.min_time)
+            per_sec = bench(mb, threads, a.min_time, a.lean)
             print(
                 json.dumps(
                     {"minibatch": mb, "threads": threads, "round": r, "per_sec": per_sec}
