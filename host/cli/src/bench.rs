@@ -479,6 +479,15 @@ mod tests {
     use super::*;
     use std::os::unix::fs::PermissionsExt;
 
+    /// Held by every test here that writes or runs a program. Writing an executable while
+    /// another thread forks lets the child inherit the open file until it execs, and running
+    /// the file then fails with "Text file busy" (seen in CI): these tests take turns.
+    static SPAWNING: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+    fn turn() -> std::sync::MutexGuard<'static, ()> {
+        SPAWNING.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
     /// A stand-in interpreter: a shell script that drains its stdin (the PyTorch script)
     /// and runs `body`.
     fn fake_python(dir: &Path, name: &str, body: &str) -> PathBuf {
@@ -492,6 +501,7 @@ mod tests {
 
     #[test]
     fn the_peer_script_is_read_round_by_round() {
+        let _turn = turn();
         let dir = tempfile::tempdir().unwrap();
         // Echoes the round it was given, so the test sees the arguments arrive.
         let py = fake_python(
@@ -508,6 +518,7 @@ echo "{\"torch\": \"fake\"}" >&2"#,
 
     #[test]
     fn a_misbehaving_peer_script_is_a_clear_error() {
+        let _turn = turn();
         let dir = tempfile::tempdir().unwrap();
         let cases = [
             (
@@ -557,6 +568,7 @@ echo "{\"torch\": \"fake\"}" >&2"#,
     /// benchmark itself needs torch and runs only by hand).
     #[test]
     fn the_embedded_peer_script_parses_its_arguments() {
+        let _turn = turn();
         let run = |args: &[&str]| {
             let mut child = Command::new("python3")
                 .arg("-")
