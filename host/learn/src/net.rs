@@ -13,7 +13,7 @@
 //! Where the time goes (380-64-64-17 actor + 380-64-64-1 critic, minibatch 2048, one
 //! thread, measured on this machine's 2-core EPYC, whose AVX2+FMA peak is ~47 GFLOP/s per
 //! core): ~75% in gemm's kernels, which run at ~45 GFLOP/s on these shapes (near peak; the
-//! orientation of the operands makes no difference, gemm normalises it); ~8% in `tanh`,
+//! orientation of the operands makes no difference, gemm normalises it); ~6.5% in `tanh`,
 //! ~5% copying (gathering the minibatch's rows, mostly), ~4% in gemm's packing, the rest
 //! in the loss, Adam and the shard sums. So what is left to win is outside the kernels:
 //! [`FusedFirst`] runs the actor's and critic's first layers (three quarters of the flops)
@@ -452,8 +452,9 @@ pub struct Workspace {
 /// `y[r][j] = act(y[r][j] + b[j])` over every row of `y`, vectorised: on x86-64 an AVX2
 /// build of the same code is picked at run time (plain IEEE adds, multiplies and divides in
 /// the same order, so both builds give the same bits). `tanh` has its own AVX2+FMA build,
-/// [`tanh_with`] with fused multiply-adds: about 1.2x faster, and its last bit can differ
-/// from the portable build's (each is deterministic; both meet [`tanh`]'s accuracy).
+/// [`tanh_with`] with fused multiply-adds (~1.2x faster than the AVX2 build), four vectors
+/// at a time ([`tanh_x86`], ~1.3x faster again); its last bit can differ from the portable
+/// build's (each is deterministic; both meet [`tanh`]'s accuracy).
 fn bias_activate(a: Activation, b: &[f32], y: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
@@ -475,14 +476,107 @@ fn bias_activate_avx2(a: Activation, b: &[f32], y: &mut [f32]) {
     bias_activate_generic(a, b, y);
 }
 
+/// `tanh(y + b)` row by row with AVX2 and FMA: four vectors of eight at a time through
+/// [`tanh_x86`], then one vector, then the scalar [`tanh_with`] for a tail (all three do the
+/// same operations, so the same bits).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn bias_tanh_fma(b: &[f32], y: &mut [f32]) {
+    use std::arch::x86_64::{__m256, _mm256_add_ps, _mm256_loadu_ps, _mm256_storeu_ps};
+    /// `tanh(row + b)` on `N` vectors: `row` and `b` hold `8 * N` floats.
+    #[target_feature(enable = "avx2,fma")]
+    fn block<const N: usize>(row: &mut [f32], b: &[f32]) {
+        assert!(row.len() == 8 * N && b.len() == 8 * N);
+        let mut x: [__m256; N] = [unsafe { std::mem::zeroed() }; N];
+        for (i, x) in x.iter_mut().enumerate() {
+            // SAFETY: `8 * i + 8 <= 8 * N`, the length of both slices (asserted above).
+            *x = unsafe {
+                _mm256_add_ps(
+                    _mm256_loadu_ps(row.as_ptr().add(8 * i)),
+                    _mm256_loadu_ps(b.as_ptr().add(8 * i)),
+                )
+            };
+        }
+        let t = tanh_x86(x);
+        for (i, t) in t.iter().enumerate() {
+            // SAFETY: as above.
+            unsafe { _mm256_storeu_ps(row.as_mut_ptr().add(8 * i), *t) };
+        }
+    }
     y.chunks_exact_mut(b.len()).for_each(|row| {
+        let mut row = &mut row[..];
+        let mut b = b;
+        while row.len() >= 32 {
+            let (head, rest) = row.split_at_mut(32);
+            block::<4>(head, &b[..32]);
+            (row, b) = (rest, &b[32..]);
+        }
+        while row.len() >= 8 {
+            let (head, rest) = row.split_at_mut(8);
+            block::<1>(head, &b[..8]);
+            (row, b) = (rest, &b[8..]);
+        }
         row.iter_mut()
             .zip(b)
             .for_each(|(v, bb)| *v = tanh_with::<true>(*v + bb));
     });
+}
+
+/// [`tanh_with`]`::<true>` on `N` vectors of eight, step by step across the vectors: Zen 1's
+/// small floating-point scheduler ran one vector's long dependency chain (~35 operations)
+/// with little overlap, and four interleaved chains ran ~1.3x faster (measured). The same
+/// operations in the same order as the scalar code, so the same bits; a NaN stays a NaN
+/// (its payload is not kept).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn tanh_x86<const N: usize>(x: [std::arch::x86_64::__m256; N]) -> [std::arch::x86_64::__m256; N] {
+    use std::arch::x86_64::*;
+    let c = _mm256_set1_ps;
+    let abs_mask = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fff_ffff));
+    let neg = |v: __m256| _mm256_xor_ps(v, c(-0.0));
+    // a = min(|x|, 10), with `min`'s operands so ordered that a NaN goes through.
+    let a = x.map(|x| _mm256_min_ps(c(10.0), _mm256_and_ps(x, abs_mask)));
+    let z = a.map(|a| _mm256_mul_ps(a, a));
+    // The odd polynomial of |x| < 0.625.
+    let mut p = z.map(|z| _mm256_fmadd_ps(c(-5.704_988_7e-3), z, c(2.063_909e-2)));
+    for coef in [-5.373_971_6e-2, 1.333_144_2e-1, -3.333_328e-1] {
+        for (p, z) in p.iter_mut().zip(&z) {
+            *p = _mm256_fmadd_ps(*p, *z, c(coef));
+        }
+    }
+    let mut small = p;
+    for ((s, z), a) in small.iter_mut().zip(&z).zip(&a) {
+        *s = _mm256_fmadd_ps(_mm256_mul_ps(*s, *z), *a, *a);
+    }
+    // exp(2a) as in `exp_small`, then 1 - 2 / (exp(2a) + 1).
+    let x2 = a.map(|a| _mm256_add_ps(a, a));
+    let k = x2.map(|x| _mm256_fmadd_ps(x, c(std::f32::consts::LOG2_E), c(12_582_912.0)));
+    let n = k.map(|k| _mm256_sub_ps(k, c(12_582_912.0)));
+    let mut r = x2;
+    for ((r, n), x) in r.iter_mut().zip(&n).zip(&x2) {
+        *r = _mm256_fmadd_ps(neg(*n), c(0.693_359_4), *x);
+    }
+    for (r, n) in r.iter_mut().zip(&n) {
+        *r = _mm256_fmadd_ps(neg(*n), c(-2.121_944_4e-4), *r);
+    }
+    let mut q = r.map(|r| _mm256_fmadd_ps(c(1.987_569_1e-4), r, c(1.398_199_9e-3)));
+    for coef in [8.333_452e-3, 4.166_579_6e-2, 1.666_666_5e-1, 0.5] {
+        for (q, r) in q.iter_mut().zip(&r) {
+            *q = _mm256_fmadd_ps(*q, *r, c(coef));
+        }
+    }
+    let mut out = q;
+    for (i, o) in out.iter_mut().enumerate() {
+        let e = _mm256_add_ps(_mm256_fmadd_ps(*o, _mm256_mul_ps(r[i], r[i]), r[i]), c(1.0));
+        let bits = _mm256_add_epi32(_mm256_castps_si256(k[i]), _mm256_set1_epi32(127));
+        let e = _mm256_mul_ps(e, _mm256_castsi256_ps(_mm256_slli_epi32::<23>(bits)));
+        let large = _mm256_sub_ps(c(1.0), _mm256_div_ps(c(2.0), _mm256_add_ps(e, c(1.0))));
+        let is_small = _mm256_cmp_ps::<_CMP_LT_OQ>(a[i], c(0.625));
+        let t = _mm256_blendv_ps(large, small[i], is_small);
+        // copysign(t, x)
+        *o = _mm256_or_ps(_mm256_and_ps(t, abs_mask), _mm256_andnot_ps(abs_mask, x[i]));
+    }
+    out
 }
 
 #[inline(always)]
@@ -899,6 +993,44 @@ mod tests {
             }
         }
         assert!(worst < 8e-8, "{worst}");
+    }
+
+    #[test]
+    fn the_vector_tanh_gives_the_scalar_codes_bits() {
+        // Rows of 45 take every path of the AVX2 build: four vectors, one vector, a tail.
+        let width = 45;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let b: Vec<f32> = (0..width).map(|_| rng.random_range(-0.5..0.5)).collect();
+        let mut x: Vec<f32> = (0..width * 400)
+            .map(|i| match i % 9 {
+                0 => rng.random_range(-0.7..0.7),
+                1 => rng.random_range(-12.0..12.0),
+                _ => rng.random_range(-3.0..3.0),
+            })
+            .collect();
+        x[3] = f32::INFINITY;
+        x[50] = f32::NEG_INFINITY;
+        x[100] = -b[100 % width];
+        x[7] = f32::NAN;
+        let mut y = x.clone();
+        bias_activate(Activation::Tanh, &b, &mut y);
+        for (i, (&x, &t)) in x.iter().zip(&y).enumerate() {
+            let v = x + b[i % width];
+            // The FMA build where the CPU has it (the scalar code with fused multiply-adds).
+            #[cfg(target_arch = "x86_64")]
+            let want = if std::arch::is_x86_feature_detected!("fma") {
+                tanh_with::<true>(v)
+            } else {
+                tanh(v)
+            };
+            #[cfg(not(target_arch = "x86_64"))]
+            let want = tanh(v);
+            if v.is_nan() {
+                assert!(t.is_nan(), "tanh(NaN) = {t}");
+            } else {
+                assert_eq!(t.to_bits(), want.to_bits(), "tanh({v}) = {t} vs {want}");
+            }
+        }
     }
 
     #[test]
