@@ -94,6 +94,8 @@ fn bench_learn_checks_its_pytorch_interpreter_before_benchmarking() {
         e.contains("/no/such/python") && e.contains("pip install torch"),
         "{e}"
     );
+    let e = fails(&["bench", "games", "--pytorch", "python3"]);
+    assert!(e.contains("`patrol bench learn` only"), "{e}");
 }
 
 #[test]

@@ -49,6 +49,11 @@ pub struct BenchArgs {
 }
 
 pub fn run(a: BenchArgs) -> Result<()> {
+    if a.pytorch.is_some() && !matches!(a.suite, Suite::Learn) {
+        return Err(anyhow!(
+            "--pytorch compares the PPO update, so it goes with `patrol bench learn` only"
+        ));
+    }
     match a.suite {
         Suite::Runtime => runtime_suite(
             a.iters.unwrap_or(2_000).max(100),
