@@ -108,18 +108,23 @@ fn pytorch_alongside(python: &Path, rounds: u32, quiet: bool) -> Result<Vec<Benc
     let configs = PYTORCH_PEER.map(|(mb, threads, _)| (mb, threads));
     let mut ours = vec![Vec::new(); configs.len()];
     let mut theirs = vec![Vec::new(); configs.len()];
+    let pb = crate::train::bar(u64::from(rounds), "ours and PyTorch's, rounds");
+    if quiet {
+        pb.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
     for round in 0..rounds {
-        if !quiet {
-            eprintln!("round {}/{rounds}: our update, then PyTorch's", round + 1);
-        }
+        pb.set_message("ours");
         for (i, &(mb, threads)) in configs.iter().enumerate() {
             ours[i].push(bench_ppo_update(mb, threads));
         }
+        pb.set_message("PyTorch's");
         let got = run_pytorch(python, round, &configs)?;
         for (i, per_sec) in got.into_iter().enumerate() {
             theirs[i].push(per_sec);
         }
+        pb.inc(1);
     }
+    pb.finish_and_clear();
     let best = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
     let mut rows = Vec::new();
     for (i, &(mb, threads)) in configs.iter().enumerate() {
