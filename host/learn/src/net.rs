@@ -482,12 +482,12 @@ fn bias_activate_avx2(a: Activation, b: &[f32], y: &mut [f32]) {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn bias_tanh_fma(b: &[f32], y: &mut [f32]) {
-    use std::arch::x86_64::{__m256, _mm256_add_ps, _mm256_loadu_ps, _mm256_storeu_ps};
+    use std::arch::x86_64::{_mm256_add_ps, _mm256_loadu_ps, _mm256_setzero_ps, _mm256_storeu_ps};
     /// `tanh(row + b)` on `N` vectors: `row` and `b` hold `8 * N` floats.
     #[target_feature(enable = "avx2,fma")]
     fn block<const N: usize>(row: &mut [f32], b: &[f32]) {
         assert!(row.len() == 8 * N && b.len() == 8 * N);
-        let mut x: [__m256; N] = [unsafe { std::mem::zeroed() }; N];
+        let mut x = [_mm256_setzero_ps(); N];
         for (i, x) in x.iter_mut().enumerate() {
             // SAFETY: `8 * i + 8 <= 8 * N`, the length of both slices (asserted above).
             *x = unsafe {
