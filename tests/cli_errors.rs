@@ -99,6 +99,31 @@ fn bench_learn_checks_its_pytorch_interpreter_before_benchmarking() {
 }
 
 #[test]
+fn a_misspelt_solver_setting_is_refused() {
+    let dir = crate::util::tempdir();
+    let p = crate::util::write(
+        dir.path(),
+        "cfg.json",
+        br#"{"iterations": 3, "ppo": {"learning_rat": 0.01}}"#,
+    );
+    let out = dir.path().join("run");
+    let e = fails(&[
+        "train",
+        "--game",
+        "matching-pennies",
+        "--config",
+        p.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        e.contains("unknown field `learning_rat`") && e.contains("cfg.json"),
+        "{e}"
+    );
+    assert!(!out.exists(), "nothing is written for a refused config");
+}
+
+#[test]
 fn a_bad_limits_file_is_refused() {
     let dir = crate::util::tempdir();
     let p = crate::util::write(dir.path(), "limits.json", br#"{"fuel_per_cal": 5}"#);

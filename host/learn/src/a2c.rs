@@ -15,7 +15,8 @@ use serde::{Deserialize, Serialize};
 /// advantage normalisation), with Adam (eps 1e-5) in place of RMSprop so that A2C and PPO
 /// share one optimiser implementation.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+// A misspelt setting in a config file is an error, not silently the default.
+#[serde(default, deny_unknown_fields)]
 pub struct A2cConfig {
     pub envs: usize,
     pub steps_per_env: usize,

@@ -39,7 +39,8 @@ use crate::net::{Adam, FusedFirst, NetLayout, PairWorkspace, Workspace, clip_glo
 /// 2048-step batch is gathered from 8 environments of 256 steps, so rollouts use both cores.
 /// [`PpoConfig::patrol_toy`] is the official PATROL implementation's toy-game setting.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+// A misspelt setting in a config file is an error, not silently the default.
+#[serde(default, deny_unknown_fields)]
 pub struct PpoConfig {
     /// Parallel environments per batch (CleanRL: `num_envs`).
     pub envs: usize,

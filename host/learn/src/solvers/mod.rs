@@ -103,7 +103,8 @@ impl std::fmt::Display for Method {
 /// (Henrygwb/rl_robust_minimax): K = 2, PPO as [`PpoConfig::patrol_toy`]; l = 2 (the
 /// official `inneriter` defaults to 5, which Experiment I's matrix games use).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+// A misspelt setting in a config file is an error, not silently the default.
+#[serde(default, deny_unknown_fields)]
 pub struct SolverConfig {
     /// `K`: policy pairs PATROL keeps (2).
     pub pairs: usize,
