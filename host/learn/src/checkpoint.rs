@@ -119,10 +119,15 @@ impl Learner {
         })
     }
 
-    /// Writes the checkpoint as JSON.
+    /// Writes the checkpoint as JSON. The file is written beside `path` and renamed over it,
+    /// so a crash mid-write leaves the previous checkpoint whole.
     pub fn save(&self, path: &Path) -> Result<()> {
         let s = serde_json::to_string(&self.checkpoint())?;
-        std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
+        let mut tmp = path.as_os_str().to_owned();
+        tmp.push(".partial");
+        let tmp = std::path::PathBuf::from(tmp);
+        std::fs::write(&tmp, s).with_context(|| format!("writing {}", tmp.display()))?;
+        std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
     }
 
     /// Reads a checkpoint written by [`Learner::save`].

@@ -751,6 +751,28 @@ mod tests {
     }
 
     #[test]
+    fn a_damaged_checkpoint_is_refused_and_saving_replaces_the_file_whole() {
+        let layout = Layout::mlp(2, &[4], Activation::Tanh, Head::Categorical { n: 2 });
+        let l = Learner::new(layout, 1).unwrap();
+        let dir = std::env::temp_dir().join(format!("patrol-ckpt-dir-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("run.json");
+        l.save(&path).unwrap();
+        l.save(&path).unwrap(); // over an existing checkpoint
+        let names: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, ["run.json"], "no partial file is left behind");
+        assert_eq!(Learner::load(&path).unwrap().checkpoint(), l.checkpoint());
+        let text = std::fs::read_to_string(&path).unwrap();
+        std::fs::write(&path, &text[..text.len() / 2]).unwrap();
+        let e = format!("{:#}", Learner::load(&path).unwrap_err());
+        assert!(e.contains("run.json is not a patrol checkpoint"), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
     fn resumed_checkpoint_equals_the_uninterrupted_run() {
         let game = patrol_games::load_game("matching-pennies").unwrap();
         let opp = || {

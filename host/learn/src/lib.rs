@@ -32,6 +32,11 @@ pub mod solvers;
 pub mod stats;
 pub mod value;
 
+// The README's examples (embedding the runtime, training from Rust) must keep compiling.
+#[cfg(doctest)]
+#[doc = include_str!("../../../README.md")]
+struct ReadmeDoctests;
+
 pub use a2c::A2cConfig;
 pub use learner::{Learner, TrainStats};
 pub use matches::{MatchConfig, MatchReport, SideReport, play_match};

@@ -47,7 +47,5 @@ pub use guest::{
 pub use limits::{Limits, Mode, RuntimeConfig};
 pub use types::{Action, ActionSpace, Activation, Distribution, Head, Layer, Layout, Spec};
 
-// The README's embedding example must keep compiling.
-#[cfg(doctest)]
-#[doc = include_str!("../../../README.md")]
-struct ReadmeDoctests;
+// The README's examples compile as `patrol-learn`'s doctests (that crate sees every crate
+// they use, this one included).
