@@ -121,6 +121,25 @@ fn a_misspelt_solver_setting_is_refused() {
         "{e}"
     );
     assert!(!out.exists(), "nothing is written for a refused config");
+    let p = crate::util::write(
+        dir.path(),
+        "range.json",
+        br#"{"ppo": {"gamma": 1.5}, "a2c": {"envs": 0}}"#,
+    );
+    let e = fails(&[
+        "train",
+        "--game",
+        "matching-pennies",
+        "--config",
+        p.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        e.contains("ppo.gamma is 1.5, must be in [0, 1]") && e.contains("a2c.envs is 0"),
+        "{e}"
+    );
+    assert!(!out.exists(), "nothing is written for a refused config");
 }
 
 #[test]

@@ -32,6 +32,24 @@ pub struct A2cConfig {
     pub threads: Option<usize>,
 }
 
+impl A2cConfig {
+    /// Refuses settings A2C cannot run with, naming the field and its range.
+    pub fn check(&self) -> anyhow::Result<()> {
+        let mut c = crate::ppo::Checks::new("a2c");
+        c.at_least_one("envs", self.envs);
+        c.at_least_one("steps_per_env", self.steps_per_env);
+        c.positive("learning_rate", self.learning_rate);
+        c.unit("gamma", self.gamma);
+        c.unit("gae_lambda", self.gae_lambda);
+        c.non_negative("ent_coef", self.ent_coef);
+        c.non_negative("vf_coef", self.vf_coef);
+        c.positive_or_inf("max_grad_norm", self.max_grad_norm);
+        c.positive("adam_eps", self.adam_eps);
+        c.threads(self.threads);
+        c.done()
+    }
+}
+
 impl Default for A2cConfig {
     fn default() -> Self {
         A2cConfig {

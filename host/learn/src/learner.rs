@@ -294,6 +294,7 @@ impl Learner {
         seed: u64,
         log: &mut dyn FnMut(&UpdateLog),
     ) -> Result<TrainStats> {
+        cfg.check()?;
         let plan = Plan {
             algorithm: "ppo",
             envs: cfg.envs,
@@ -334,6 +335,7 @@ impl Learner {
         seed: u64,
         log: &mut dyn FnMut(&UpdateLog),
     ) -> Result<TrainStats> {
+        cfg.check()?;
         let plan = Plan {
             algorithm: "a2c",
             envs: cfg.envs,

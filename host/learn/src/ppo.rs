@@ -121,12 +121,98 @@ impl PpoConfig {
     }
 
     /// The learning rate of global iteration `iteration` (0-based).
+    /// Refuses settings PPO cannot run with, naming the field and its range.
+    pub fn check(&self) -> anyhow::Result<()> {
+        let mut c = Checks::new("ppo");
+        c.at_least_one("envs", self.envs);
+        c.at_least_one("steps_per_env", self.steps_per_env);
+        c.at_least_one("num_minibatches", self.num_minibatches);
+        c.at_least_one("update_epochs", self.update_epochs);
+        c.positive("learning_rate", self.learning_rate);
+        c.unit("gamma", self.gamma);
+        c.unit("gae_lambda", self.gae_lambda);
+        c.positive("clip_coef", self.clip_coef);
+        c.non_negative("ent_coef", self.ent_coef);
+        c.non_negative("vf_coef", self.vf_coef);
+        c.positive_or_inf("max_grad_norm", self.max_grad_norm);
+        c.positive("adam_eps", self.adam_eps);
+        if let Some(kl) = self.target_kl {
+            c.positive("target_kl", kl);
+        }
+        c.threads(self.threads);
+        c.done()
+    }
+
     pub fn lr_at(&self, iteration: u64) -> f64 {
         if self.anneal_lr && self.total_iterations > 0 {
             let frac = 1.0 - (iteration as f64 / self.total_iterations as f64);
             self.learning_rate * frac.max(0.0)
         } else {
             self.learning_rate
+        }
+    }
+}
+
+/// Collects what is wrong with a config (every field at once, so one fix-and-retry does).
+pub(crate) struct Checks {
+    section: &'static str,
+    wrong: Vec<String>,
+}
+
+impl Checks {
+    pub(crate) fn new(section: &'static str) -> Self {
+        Checks {
+            section,
+            wrong: Vec::new(),
+        }
+    }
+
+    fn fail(&mut self, field: &str, value: impl std::fmt::Display, want: &str) {
+        self.wrong
+            .push(format!("{}.{field} is {value}, {want}", self.section));
+    }
+
+    pub(crate) fn at_least_one(&mut self, field: &str, v: usize) {
+        if v == 0 {
+            self.fail(field, v, "must be at least 1");
+        }
+    }
+
+    pub(crate) fn positive(&mut self, field: &str, v: f64) {
+        if !(v.is_finite() && v > 0.0) {
+            self.fail(field, v, "must be a positive number");
+        }
+    }
+
+    pub(crate) fn positive_or_inf(&mut self, field: &str, v: f64) {
+        if v.is_nan() || v <= 0.0 {
+            self.fail(field, v, "must be positive (inf for no limit)");
+        }
+    }
+
+    pub(crate) fn non_negative(&mut self, field: &str, v: f64) {
+        if !(v.is_finite() && v >= 0.0) {
+            self.fail(field, v, "must be 0 or more");
+        }
+    }
+
+    pub(crate) fn unit(&mut self, field: &str, v: f64) {
+        if !(0.0..=1.0).contains(&v) {
+            self.fail(field, v, "must be in [0, 1]");
+        }
+    }
+
+    pub(crate) fn threads(&mut self, v: Option<usize>) {
+        if v == Some(0) {
+            self.fail("threads", 0, "must be at least 1 (or absent for all cores)");
+        }
+    }
+
+    pub(crate) fn done(self) -> anyhow::Result<()> {
+        if self.wrong.is_empty() {
+            Ok(())
+        } else {
+            Err(anyhow::anyhow!("{}", self.wrong.join("; ")))
         }
     }
 }
@@ -897,6 +983,43 @@ mod tests {
     use candle_core::Device;
     use patrol_runtime::{Activation, Head, Layout};
     use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn configs_out_of_range_are_refused_field_by_field() {
+        PpoConfig::default().check().unwrap();
+        PpoConfig::patrol_toy().check().unwrap();
+        crate::A2cConfig::default().check().unwrap();
+        let bad = PpoConfig {
+            num_minibatches: 0,
+            gamma: 1.5,
+            learning_rate: f64::NAN,
+            max_grad_norm: f64::INFINITY, // allowed: no clipping
+            target_kl: Some(-0.1),
+            threads: Some(0),
+            ..PpoConfig::default()
+        };
+        let e = bad.check().unwrap_err().to_string();
+        for want in [
+            "ppo.num_minibatches is 0, must be at least 1",
+            "ppo.gamma is 1.5, must be in [0, 1]",
+            "ppo.learning_rate is NaN",
+            "ppo.target_kl is -0.1",
+            "ppo.threads is 0",
+        ] {
+            assert!(e.contains(want), "{want} missing from: {e}");
+        }
+        assert!(!e.contains("max_grad_norm"), "{e}");
+        let bad = crate::A2cConfig {
+            steps_per_env: 0,
+            vf_coef: -1.0,
+            ..crate::A2cConfig::default()
+        };
+        let e = bad.check().unwrap_err().to_string();
+        assert!(
+            e.contains("a2c.steps_per_env is 0") && e.contains("a2c.vf_coef is -1"),
+            "{e}"
+        );
+    }
 
     #[test]
     fn gae_matches_a_hand_computed_case() {

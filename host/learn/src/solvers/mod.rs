@@ -197,10 +197,12 @@ impl SolverConfig {
         if self.eval_episodes == 0 {
             return Err(anyhow!("eval_episodes (M) must be at least 1"));
         }
-        if self.ppo.envs == 0 || self.ppo.steps_per_env == 0 {
-            return Err(anyhow!(
-                "the PPO batch (envs x steps_per_env) must not be empty"
-            ));
+        let wrong: Vec<String> = [self.ppo.check(), self.a2c.check()]
+            .into_iter()
+            .filter_map(|r| r.err().map(|e| e.to_string()))
+            .collect();
+        if !wrong.is_empty() {
+            return Err(anyhow!("{}", wrong.join("; ")));
         }
         if self.va_pool == 0 || self.va_snapshot_every == 0 || self.adversarial_phase == 0 {
             return Err(anyhow!(
