@@ -99,47 +99,37 @@ fn bench_learn_checks_its_pytorch_interpreter_before_benchmarking() {
 }
 
 #[test]
-fn a_misspelt_solver_setting_is_refused() {
+fn a_misspelt_or_out_of_range_solver_setting_is_refused() {
     let dir = crate::util::tempdir();
-    let p = crate::util::write(
-        dir.path(),
-        "cfg.json",
-        br#"{"iterations": 3, "ppo": {"learning_rat": 0.01}}"#,
-    );
     let out = dir.path().join("run");
-    let e = fails(&[
-        "train",
-        "--game",
-        "matching-pennies",
-        "--config",
-        p.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(
-        e.contains("unknown field `learning_rat`") && e.contains("cfg.json"),
-        "{e}"
-    );
-    assert!(!out.exists(), "nothing is written for a refused config");
-    let p = crate::util::write(
-        dir.path(),
-        "range.json",
-        br#"{"ppo": {"gamma": 1.5}, "a2c": {"envs": 0}}"#,
-    );
-    let e = fails(&[
-        "train",
-        "--game",
-        "matching-pennies",
-        "--config",
-        p.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(
-        e.contains("ppo.gamma is 1.5, must be in [0, 1]") && e.contains("a2c.envs is 0"),
-        "{e}"
-    );
-    assert!(!out.exists(), "nothing is written for a refused config");
+    let cases: [(&str, &[u8], &[&str]); 2] = [
+        (
+            "cfg.json",
+            br#"{"iterations": 3, "ppo": {"learning_rat": 0.01}}"#,
+            &["unknown field `learning_rat`", "cfg.json"],
+        ),
+        (
+            "range.json",
+            br#"{"ppo": {"gamma": 1.5}, "a2c": {"envs": 0}}"#,
+            &["ppo.gamma is 1.5, must be in [0, 1]", "a2c.envs is 0"],
+        ),
+    ];
+    for (name, text, wants) in cases {
+        let p = crate::util::write(dir.path(), name, text);
+        let e = fails(&[
+            "train",
+            "--game",
+            "matching-pennies",
+            "--config",
+            p.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        for want in wants {
+            assert!(e.contains(want), "{want} missing from: {e}");
+        }
+        assert!(!out.exists(), "nothing is written for a refused config");
+    }
 }
 
 #[test]
