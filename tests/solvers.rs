@@ -103,6 +103,17 @@ fn solvers_train_a_user_supplied_trainable_guest() {
         2,
         "{info}"
     );
+    // Built-in guests go by the same names as in every other command.
+    let e = crate::util::fails(&[
+        "train",
+        "--game",
+        "matching-pennies",
+        "--policy",
+        "builtin:constant",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(e.contains("`builtin:constant` is not trainable"), "{e}");
 }
 
 #[test]

@@ -34,8 +34,8 @@ pub struct TrainArgs {
     /// The folder to write p1.wasm, p2.wasm, curve.jsonl and summary.json into.
     #[arg(long)]
     pub out: PathBuf,
-    /// A trainable guest (component or bot file) to train instead of the built-in MLP; its
-    /// layout is read from it and the bots are saved from its bytes.
+    /// A trainable guest (component or bot file, or `builtin:NAME`) to train instead of the
+    /// built-in MLP; its layout is read from it and the bots are saved from its bytes.
     #[arg(long, value_name = "FILE")]
     pub policy: Option<PathBuf>,
     /// Every solver setting as JSON (a `SolverConfig`; missing fields take their defaults).
@@ -117,9 +117,17 @@ fn policy_source(
         )
     };
     if let Some(path) = &a.policy {
-        let bytes = std::fs::read(path)
-            .with_context(|| format!("cannot read the policy `{}`", path.display()))?;
-        let guest = load_guest(runtime, &path.display().to_string(), Limits::default())?;
+        let source = path.display().to_string();
+        // The same names as everywhere else: a file, or a built-in guest.
+        let guest = load_guest(runtime, &source, Limits::default())?;
+        let bytes = match source.strip_prefix("builtin:") {
+            Some(name) => patrol_guests::by_name(name)
+                .expect("load_guest found it")
+                .to_vec(),
+            None => {
+                std::fs::read(path).with_context(|| format!("cannot read the policy `{source}`"))?
+            }
+        };
         if !guest.is_trainable() {
             bail!(
                 "`{}` is not trainable (world `{}`): --policy needs a guest that exports the \
