@@ -102,7 +102,7 @@ fn bench_learn_checks_its_pytorch_interpreter_before_benchmarking() {
 fn a_misspelt_or_out_of_range_solver_setting_is_refused() {
     let dir = crate::util::tempdir();
     let out = dir.path().join("run");
-    let cases: [(&str, &[u8], &[&str]); 2] = [
+    let cases: [(&str, &[u8], &[&str]); 3] = [
         (
             "cfg.json",
             br#"{"iterations": 3, "ppo": {"learning_rat": 0.01}}"#,
@@ -112,6 +112,11 @@ fn a_misspelt_or_out_of_range_solver_setting_is_refused() {
             "range.json",
             br#"{"ppo": {"gamma": 1.5}, "a2c": {"envs": 0}}"#,
             &["ppo.gamma is 1.5, must be in [0, 1]", "a2c.envs is 0"],
+        ),
+        (
+            "none.json",
+            br#"{"iterations": 0}"#,
+            &["iterations (I) must be at least 1"],
         ),
     ];
     for (name, text, wants) in cases {

@@ -191,6 +191,9 @@ impl SolverConfig {
         if self.pairs == 0 {
             return Err(anyhow!("pairs (K) must be at least 1"));
         }
+        if self.iterations == 0 {
+            return Err(anyhow!("iterations (I) must be at least 1"));
+        }
         if self.inner_iterations == 0 {
             return Err(anyhow!("inner_iterations (l) must be at least 1"));
         }
