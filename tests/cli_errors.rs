@@ -96,6 +96,10 @@ fn bench_learn_checks_its_pytorch_interpreter_before_benchmarking() {
     );
     let e = fails(&["bench", "games", "--pytorch", "python3"]);
     assert!(e.contains("`patrol bench learn` only"), "{e}");
+    for suite in ["games", "learn"] {
+        let e = fails(&["bench", suite, "--rounds", "3"]);
+        assert!(e.contains("--rounds goes with"), "{suite}: {e}");
+    }
 }
 
 #[test]

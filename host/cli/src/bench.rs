@@ -54,6 +54,16 @@ pub fn run(a: BenchArgs) -> Result<()> {
             "--pytorch compares the PPO update, so it goes with `patrol bench learn` only"
         ));
     }
+    let rounds_apply = match a.suite {
+        Suite::Runtime => true,
+        Suite::Learn => a.pytorch.is_some(),
+        Suite::Games => false,
+    };
+    if a.rounds.is_some() && !rounds_apply {
+        return Err(anyhow!(
+            "--rounds goes with `patrol bench runtime` or `patrol bench learn --pytorch PYTHON`"
+        ));
+    }
     match a.suite {
         Suite::Runtime => runtime_suite(
             a.iters.unwrap_or(2_000).max(100),
