@@ -139,14 +139,13 @@ fn pytorch_alongside(python: &Path, rounds: u32, quiet: bool) -> Result<Vec<Benc
     let mut rows = Vec::new();
     for (i, &(mb, threads)) in configs.iter().enumerate() {
         let mut ratios: Vec<f64> = ours[i].iter().zip(&theirs[i]).map(|(o, t)| o / t).collect();
-        ratios.sort_by(f64::total_cmp);
         rows.push(BenchRow {
             what: "ppo update (fused, PyTorch alongside), samples/s".into(),
             minibatch: Some(mb),
             threads,
             per_sec: best(&ours[i]),
             ratio_to_pytorch: None,
-            ratio_to_pytorch_alongside: Some(ratios[ratios.len() / 2]),
+            ratio_to_pytorch_alongside: Some(median(&mut ratios)),
         });
         rows.push(BenchRow {
             what: "ppo update (PyTorch, CleanRL's loop), samples/s".into(),
@@ -168,12 +167,21 @@ fn check_pytorch(python: &Path) -> Result<()> {
         .output()
         .with_context(|| pytorch_help(python))?;
     if !out.status.success() {
-        let err = String::from_utf8_lossy(&out.stderr);
-        let last = err.lines().last().unwrap_or("no message");
+        let last = stderr_tail(&out, 1);
         return Err(anyhow!("it cannot import numpy and torch ({last})"))
             .with_context(|| pytorch_help(python));
     }
     Ok(())
+}
+
+/// The last `n` lines a child wrote to stderr, joined with ` | ` ("no message" for none).
+fn stderr_tail(out: &std::process::Output, n: usize) -> String {
+    let err = String::from_utf8_lossy(&out.stderr);
+    let lines: Vec<&str> = err.lines().collect();
+    match lines.len() {
+        0 => "no message".into(),
+        len => lines[len.saturating_sub(n)..].join(" | "),
+    }
 }
 
 fn pytorch_help(python: &Path) -> String {
@@ -208,12 +216,10 @@ fn run_pytorch(python: &Path, round: u32, configs: &[(usize, usize)]) -> Result<
         .with_context(how)?;
     let out = child.wait_with_output().with_context(how)?;
     if !out.status.success() {
-        let err = String::from_utf8_lossy(&out.stderr);
-        let tail: Vec<&str> = err.lines().rev().take(3).collect();
         return Err(anyhow!(
             "the script exited with {}: {}",
             out.status,
-            tail.into_iter().rev().collect::<Vec<_>>().join(" | ")
+            stderr_tail(&out, 3)
         ))
         .with_context(how);
     }
@@ -277,6 +283,12 @@ struct Interleaved {
     median_ratio: Vec<f64>,
 }
 
+/// The middle value (the upper one of an even count; NaN for none). Sorts `v`.
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
 /// Times all variants in `rounds` interleaved rounds of `iters` calls each, after one
 /// untimed warm-up round. Interleaving gives every variant the same machine state (clock
 /// frequency, other load, the epoch ticker, which runs while the timed runtime lives); the
@@ -308,13 +320,7 @@ fn interleaved(rounds: u32, iters: u32, variants: &mut [Variant<'_>]) -> Result<
             ratios[i].push(round[i] / round[0]);
         }
     }
-    let median_ratio = ratios
-        .iter_mut()
-        .map(|v| {
-            v.sort_by(f64::total_cmp);
-            v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
-        })
-        .collect();
+    let median_ratio = ratios.iter_mut().map(|v| median(v)).collect();
     Ok(Interleaved { best, median_ratio })
 }
 

@@ -58,16 +58,20 @@ impl RunOpts {
     }
 }
 
+/// The component of the built-in guest `name` (as in `builtin:NAME`).
+pub fn builtin_bytes(name: &str) -> Result<&'static [u8]> {
+    patrol_guests::by_name(name).ok_or_else(|| {
+        anyhow!(
+            "no built-in guest `{name}`; built-in guests: {}",
+            patrol_guests::names().join(", ")
+        )
+    })
+}
+
 /// Loads a guest from a file, or a built-in one as `builtin:NAME`.
 pub fn load_guest(runtime: &Runtime, source: &str, limits: Limits) -> Result<Guest> {
     if let Some(name) = source.strip_prefix("builtin:") {
-        let bytes = patrol_guests::by_name(name).ok_or_else(|| {
-            anyhow!(
-                "no built-in guest `{name}`; built-in guests: {}",
-                patrol_guests::names().join(", ")
-            )
-        })?;
-        Ok(runtime.load_bytes(source, bytes, limits)?)
+        Ok(runtime.load_bytes(source, builtin_bytes(name)?, limits)?)
     } else {
         Ok(runtime.load_file(Path::new(source), limits)?)
     }

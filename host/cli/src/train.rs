@@ -18,7 +18,7 @@ use patrol_learn::solvers::{IterationLog, Method, Populations, Problem, SolverCo
 use patrol_runtime::{Activation, BotMeta, Head, Layout, Limits, Runtime, RuntimeConfig, bot};
 use serde_json::json;
 
-use crate::commands::{load_guest, make_bot};
+use crate::commands::{builtin_bytes, make_bot};
 
 #[derive(Args)]
 pub struct TrainArgs {
@@ -118,16 +118,15 @@ fn policy_source(
     };
     if let Some(path) = &a.policy {
         let source = path.display().to_string();
-        // The same names as everywhere else: a file, or a built-in guest.
-        let guest = load_guest(runtime, &source, Limits::default())?;
+        // The same names as everywhere else: a file, or a built-in guest. Read once: the
+        // bots are saved from these bytes.
         let bytes = match source.strip_prefix("builtin:") {
-            Some(name) => patrol_guests::by_name(name)
-                .expect("load_guest found it")
-                .to_vec(),
+            Some(name) => builtin_bytes(name)?.to_vec(),
             None => {
                 std::fs::read(path).with_context(|| format!("cannot read the policy `{source}`"))?
             }
         };
+        let guest = runtime.load_bytes(&source, &bytes, Limits::default())?;
         if !guest.is_trainable() {
             bail!(
                 "`{}` is not trainable (world `{}`): --policy needs a guest that exports the \
