@@ -579,9 +579,8 @@ unsafe fn quad<const R: usize>(acc: &mut [v4::V; R], w: &[*const f32; R], x: *co
 ///   index plus a constant cost Cranelift two more instructions each (it recomputes the sum
 ///   at every use rather than keep it live);
 /// - 16 chunks (128 inputs) per iteration: the fuel and epoch checks come only with each back
-///   edge (with wasmtime's default convention for their cold out-of-budget call, the
-///   accumulators were spilled around each; the host's `vendor/` patch keeps them in
-///   registers). Longer bodies measured much slower in the sandbox (48 quarters: +2 µs per
+///   edge (wasmtime's cold out-of-budget call uses the default convention, so the
+///   accumulators are spilled around each check). Longer bodies measured much slower in the sandbox (48 quarters: +2 µs per
 ///   `act`; 96: +2 µs without limits), shorter ones check more often.
 #[inline(always)]
 fn dot_rows<const R: usize>(w: [&[f32]; R], x: &[f32]) -> [f32; R] {

@@ -22,8 +22,7 @@ pub enum Mode {
     Deterministic,
     /// Epoch interruption: a wall-clock budget per call, checked on loop back-edges against a
     /// counter a host thread bumps every [`RuntimeConfig::epoch_tick_ms`] (10 ms by default).
-    /// ~2% over no checks for the MLP's `act` (the checks' cold calls keep vector registers,
-    /// see `vendor/README.md`; ~8% before). Cheaper than fuel, but where a runaway
+    /// Cheaper than fuel (one load, compare and branch per loop back-edge), but where a runaway
     /// guest stops depends on the machine's speed, so only the *results* of calls that finish
     /// are reproducible.
     Timed,
