@@ -8,7 +8,6 @@ mod cli_errors;
 mod matches;
 mod parity;
 mod physics;
-mod sandbox;
 mod solvers;
 mod starcraft;
 mod toy;

@@ -23,6 +23,11 @@ const GUESTS: &[(&str, &str)] = &[
     ("BAD_LENGTH", "patrol_bad_length"),
     ("BAD_WASI", "patrol_bad_wasi"),
     ("BAD_WORLD", "patrol_bad_world"),
+    ("BAD_LAYOUT", "patrol_bad_layout"),
+    ("BAD_CHAIN", "patrol_bad_chain"),
+    ("BAD_REFUSAL", "patrol_bad_refusal"),
+    ("BAD_ALIAS", "patrol_bad_alias"),
+    ("BAD_SET_PARAMS", "patrol_bad_set_params"),
 ];
 
 fn main() {

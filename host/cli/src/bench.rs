@@ -351,7 +351,8 @@ fn runtime_suite(iters: u32, rounds: u32, json_only: bool) -> Result<()> {
         Ok(inst)
     };
     let mut trusted = mlp_in(Mode::Trusted)?;
-    let mut fuel = mlp_in(Mode::Deterministic)?;
+    let mut fuel = mlp_in(Mode::Fuel)?;
+    let mut deterministic = mlp_in(Mode::Deterministic)?;
     let mut epoch = mlp_in(Mode::Timed)?;
 
     // The boundary alone: 380 floats in, a point mass out, nothing computed.
@@ -388,6 +389,7 @@ fn runtime_suite(iters: u32, rounds: u32, json_only: bool) -> Result<()> {
             }),
             Box::new(|n| act(&mut trusted, n)),
             Box::new(|n| act(&mut fuel, n)),
+            Box::new(|n| act(&mut deterministic, n)),
             Box::new(|n| act(&mut epoch, n)),
             Box::new(|n| {
                 Ok(per_call_ns(n, || {
@@ -396,37 +398,49 @@ fn runtime_suite(iters: u32, rounds: u32, json_only: bool) -> Result<()> {
             }),
         ],
     )?;
-    let [native_ns, trusted_ns, fuel_ns, epoch_ns, boundary_ns] = timed.best[..] else {
-        unreachable!("five variants")
+    let [
+        native_ns,
+        trusted_ns,
+        fuel_ns,
+        det_ns,
+        epoch_ns,
+        boundary_ns,
+    ] = timed.best[..]
+    else {
+        unreachable!("six variants")
     };
-    let [_, paired_trusted, paired_fuel, paired_epoch, _] = timed.median_ratio[..] else {
-        unreachable!("five variants")
+    let [_, paired_trusted, paired_fuel, paired_det, paired_epoch, _] = timed.median_ratio[..]
+    else {
+        unreachable!("six variants")
     };
-    drop((trusted, fuel, epoch));
+    drop((trusted, fuel, deterministic, epoch));
 
-    // Instantiation of a compiled guest (InstancePre + pooling), and the deserialisation of
-    // a precompiled one.
+    // Instantiation of a compiled guest (InstancePre + pooling); compiling the guest, and
+    // loading it from the compile cache (digest check, deserialisation, the load's checks).
     let inst_iters = iters;
     let mlp = runtime.load_bytes("builtin:mlp", patrol_guests::MLP, Limits::default())?;
     let instantiate_ns = best_ns(reps, inst_iters, || {
         std::hint::black_box(mlp.instantiate().expect("instantiate"));
     });
-    let compiled = runtime
-        .precompile(patrol_guests::MLP)
-        .map_err(|e| anyhow!(e))?;
-    let deserialize_ns = best_ns(3, 50, || {
-        // SAFETY: `compiled` was produced just above by the same runtime.
-        std::hint::black_box(
-            unsafe { runtime.deserialize_component(&compiled) }.expect("deserialize"),
-        );
-    });
+    let cache_dir = std::env::temp_dir().join(format!("patrol-bench-cache-{}", std::process::id()));
+    let cached = Runtime::new(RuntimeConfig {
+        cache_dir: Some(cache_dir.clone()),
+        ..RuntimeConfig::default()
+    })
+    .map_err(|e| anyhow!(e))?;
     let compile = {
         let t = Instant::now();
-        runtime
-            .precompile(patrol_guests::MLP)
-            .map_err(|e| anyhow!(e))?;
+        cached.load_bytes("builtin:mlp", patrol_guests::MLP, Limits::default())?;
         t.elapsed()
     };
+    let from_cache_ns = best_ns(3, 50, || {
+        let g = cached
+            .load_bytes("builtin:mlp", patrol_guests::MLP, Limits::default())
+            .expect("load from the cache");
+        assert!(g.from_cache(), "the bench's cache was not used");
+        std::hint::black_box(g);
+    });
+    let _ = std::fs::remove_dir_all(&cache_dir);
 
     let us = |ns: f64| ns / 1000.0;
     let report = json!({
@@ -436,16 +450,19 @@ fn runtime_suite(iters: u32, rounds: u32, json_only: bool) -> Result<()> {
         "native_forward_us": us(native_ns),
         "act_trusted_us": us(trusted_ns),
         "act_fuel_us": us(fuel_ns),
+        "act_deterministic_us": us(det_ns),
         "act_epoch_us": us(epoch_ns),
         "ratio_trusted_vs_native": trusted_ns / native_ns,
         "ratio_fuel_vs_native": fuel_ns / native_ns,
+        "ratio_deterministic_vs_native": det_ns / native_ns,
         "ratio_epoch_vs_native": epoch_ns / native_ns,
         "paired_median_ratio_trusted_vs_native": paired_trusted,
         "paired_median_ratio_fuel_vs_native": paired_fuel,
+        "paired_median_ratio_deterministic_vs_native": paired_det,
         "paired_median_ratio_epoch_vs_native": paired_epoch,
         "boundary_call_380_floats_us": us(boundary_ns),
         "instantiate_us": us(instantiate_ns),
-        "deserialize_precompiled_us": us(deserialize_ns),
+        "load_from_compile_cache_us": us(from_cache_ns),
         "compile_ms": compile.as_secs_f64() * 1000.0,
         "goals": {
             "act_with_limits_vs_native": "<= 1.3",
@@ -472,10 +489,16 @@ fn runtime_suite(iters: u32, rounds: u32, json_only: bool) -> Result<()> {
         paired_trusted
     );
     println!(
-        "  act, sandbox, fuel             {}   {:.2}× native, paired {:.2}×  (goal ≤ 1.3×)",
+        "  act, sandbox, fuel             {}   {:.2}× native, paired {:.2}×",
         d(fuel_ns),
         fuel_ns / native_ns,
         paired_fuel
+    );
+    println!(
+        "  act, fuel + NaN canonicalised  {}   {:.2}× native, paired {:.2}×",
+        d(det_ns),
+        det_ns / native_ns,
+        paired_det
     );
     println!(
         "  act, sandbox, epoch deadline   {}   {:.2}× native, paired {:.2}×  (goal ≤ 1.3×)",
@@ -491,7 +514,7 @@ fn runtime_suite(iters: u32, rounds: u32, json_only: bool) -> Result<()> {
         "  instantiate compiled guest     {}   (goal ≤ 20 µs)",
         d(instantiate_ns)
     );
-    println!("  deserialize precompiled        {}", d(deserialize_ns));
+    println!("  load from the compile cache    {}", d(from_cache_ns));
     println!(
         "  compile the MLP guest          {:>9.2} ms",
         Duration::as_secs_f64(&compile) * 1000.0

@@ -22,7 +22,7 @@ pub trait Player {
 
 impl Player for Instance {
     fn label(&self) -> String {
-        self.guest().label().to_string()
+        Instance::label(self).to_string()
     }
     fn reset(&mut self, seed: u64) -> Result<(), GuestError> {
         Instance::reset(self, seed)

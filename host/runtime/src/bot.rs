@@ -15,12 +15,18 @@
 //!                                  the payload above)
 //! ```
 //!
-//! The digest makes a modified or truncated file fail to load with a clear error rather than
-//! play with damaged parameters.
+//! The digest makes a damaged or truncated file fail to load with a clear error rather than
+//! play with damaged parameters. It is unkeyed, so it catches accidents, not forgery: anyone
+//! can rewrite a bot and its digest. What binds a bot to a claim about it is the sha256 of
+//! the whole file ([`crate::Guest::sha256`]), which certificates name.
+//!
+//! A tool that strips custom sections (`wasm-tools strip`, `wasm-opt`) leaves a plain guest
+//! that plays untrained; [`crate::Runtime::load_bot_file`] refuses such a file.
 
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
+use crate::error::BotError;
 use crate::types::{Layout, Spec};
 
 /// The custom section's name.
@@ -133,7 +139,7 @@ fn custom_name<'a>(bytes: &'a [u8], s: &Section) -> Option<(&'a str, std::ops::R
 
 /// Splits a file into the component without any `patrol-bot` section, and that section's
 /// payload if there is one. Fails on a file whose section framing is broken.
-pub fn split(bytes: &[u8]) -> Result<(Vec<u8>, Option<Vec<u8>>), String> {
+fn split(bytes: &[u8]) -> Result<(Vec<u8>, Option<Vec<u8>>), String> {
     if bytes.len() < 8 || &bytes[..4] != b"\0asm" {
         return Err("not a WebAssembly file".into());
     }
@@ -159,15 +165,20 @@ pub fn is_bot(bytes: &[u8]) -> bool {
 }
 
 /// Writes a bot file: `component` (any existing bot section is replaced) with `meta` and
-/// `params` embedded.
-pub fn write_bot(component: &[u8], meta: &BotMeta, params: &[f32]) -> Result<Vec<u8>, String> {
-    let (component, _) = split(component)?;
-    let header = serde_json::to_vec(meta).map_err(|e| e.to_string())?;
+/// `params` embedded. [`crate::Guest::bake`] is the checked way to make one: it proves the
+/// guest takes these parameters first.
+pub fn write_bot(component: &[u8], meta: &BotMeta, params: &[f32]) -> Result<Vec<u8>, BotError> {
+    let (component, _) = split(component).map_err(BotError)?;
+    let header = serde_json::to_vec(meta).map_err(|e| BotError(e.to_string()))?;
+    let too_big =
+        || BotError("the bot's metadata or parameters are too large for a section".into());
+    let header_len = u32::try_from(header.len()).map_err(|_| too_big())?;
+    let param_len = u32::try_from(params.len()).map_err(|_| too_big())?;
     let mut payload = Vec::with_capacity(header.len() + params.len() * 4 + 64);
     payload.extend_from_slice(MAGIC);
-    payload.extend_from_slice(&(header.len() as u32).to_le_bytes());
+    payload.extend_from_slice(&header_len.to_le_bytes());
     payload.extend_from_slice(&header);
-    payload.extend_from_slice(&(params.len() as u32).to_le_bytes());
+    payload.extend_from_slice(&param_len.to_le_bytes());
     for p in params {
         payload.extend_from_slice(&p.to_le_bytes());
     }
@@ -184,19 +195,22 @@ pub fn write_bot(component: &[u8], meta: &BotMeta, params: &[f32]) -> Result<Vec
 
     let mut out = component;
     out.push(0);
-    write_leb_u32(&mut out, section_body.len() as u32);
+    write_leb_u32(
+        &mut out,
+        u32::try_from(section_body.len()).map_err(|_| too_big())?,
+    );
     out.extend_from_slice(&section_body);
     Ok(out)
 }
 
 /// Reads and checks a bot section. `Ok(None)` when the file has none (a plain guest).
 /// Returns the component without the section too.
-pub fn read_bot(bytes: &[u8]) -> Result<(Vec<u8>, Option<Bot>), String> {
-    let (component, payload) = split(bytes)?;
+pub fn read_bot(bytes: &[u8]) -> Result<(Vec<u8>, Option<Bot>), BotError> {
+    let (component, payload) = split(bytes).map_err(BotError)?;
     let Some(payload) = payload else {
         return Ok((component, None));
     };
-    let damaged = |what: &str| format!("its `{BOT_SECTION}` section is damaged: {what}");
+    let damaged = |what: &str| BotError(format!("its `{BOT_SECTION}` section is damaged: {what}"));
     if payload.len() < MAGIC.len() + 4 + 4 + 32 || &payload[..8] != MAGIC {
         return Err(damaged(
             "wrong magic or too short (truncated, or another format)",
@@ -208,29 +222,35 @@ pub fn read_bot(bytes: &[u8]) -> Result<(Vec<u8>, Option<Bot>), String> {
         .chain_update(body)
         .finalize();
     if expected.as_slice() != digest {
-        return Err(
-            "checksum mismatch: the file was modified or truncated after it was written; \
+        return Err(BotError(
+            "checksum mismatch: the file was damaged or truncated after it was written; \
              use the original file"
                 .into(),
-        );
+        ));
     }
     let mut pos = 8;
-    let n = u32::from_le_bytes(body[pos..pos + 4].try_into().unwrap()) as usize;
-    pos += 4;
-    if body.len() < pos + n + 4 {
-        return Err(damaged("metadata runs past the end"));
-    }
-    let meta: BotMeta = serde_json::from_slice(&body[pos..pos + n])
+    let take_u32 = |pos: &mut usize| -> Result<usize, BotError> {
+        let end = pos.checked_add(4).filter(|&e| e <= body.len());
+        let end = end.ok_or_else(|| damaged("a length runs past the end"))?;
+        let v = u32::from_le_bytes(body[*pos..end].try_into().expect("4 bytes"));
+        *pos = end;
+        Ok(v as usize)
+    };
+    let n = take_u32(&mut pos)?;
+    let meta_end = pos
+        .checked_add(n)
+        .filter(|&e| e <= body.len())
+        .ok_or_else(|| damaged("metadata runs past the end"))?;
+    let meta: BotMeta = serde_json::from_slice(&body[pos..meta_end])
         .map_err(|e| damaged(&format!("metadata is not valid: {e}")))?;
-    pos += n;
-    let p = u32::from_le_bytes(body[pos..pos + 4].try_into().unwrap()) as usize;
-    pos += 4;
-    if body.len() != pos + 4 * p {
+    pos = meta_end;
+    let p = take_u32(&mut pos)?;
+    if Some(body.len()) != p.checked_mul(4).and_then(|b| b.checked_add(pos)) {
         return Err(damaged("the parameter block has the wrong length"));
     }
     let params = body[pos..]
         .chunks_exact(4)
-        .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+        .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
         .collect();
     Ok((component, Some(Bot { meta, params })))
 }

@@ -57,6 +57,18 @@ pub enum ErrorKind {
     Poisoned,
     /// The host could not set up the guest (engine or pool exhausted...).
     Host(String),
+    /// The guest is bigger than a [`Limits`](crate::Limits) bound on what the host compiles;
+    /// refused before compiling.
+    TooLarge {
+        /// What was counted (`functions`, `bytes of code`...).
+        what: String,
+        got: u64,
+        limit: u64,
+        /// The `Limits` field that sets the bound.
+        field: String,
+    },
+    /// A bot was required but the file has no `patrol-bot` section.
+    NotABot,
 }
 
 /// An error about one guest.
@@ -177,8 +189,103 @@ impl fmt::Display for GuestError {
                  instantiate it anew"
             ),
             Host(e) => write!(f, "cannot run guest `{g}`: {e}"),
+            TooLarge {
+                what,
+                got,
+                limit,
+                field,
+            } => write!(
+                f,
+                "guest `{g}` has {got} {what}, more than the limit of {limit}; it was not \
+                 compiled (raise `{field}` in its limits if it is meant to be this big)"
+            ),
+            NotABot => write!(
+                f,
+                "`{g}` is not a bot: it has no `patrol-bot` section, so it would play the \
+                 guest's untrained parameters; it is a plain guest, or its bot section was \
+                 removed (`wasm-tools strip` and `wasm-opt` drop custom sections): use the \
+                 file `patrol train` or `patrol new-bot` wrote"
+            ),
         }
     }
 }
 
 pub type Result<T, E = GuestError> = std::result::Result<T, E>;
+
+/// `text` cut to at most `max` bytes (on a character boundary), with a note of how long it
+/// was, and with control characters (newlines included) shown as spaces: guest text in a
+/// message stays one bounded line.
+pub fn clip(text: &str, max: usize) -> String {
+    let mut end = text.len().min(max);
+    while !text.is_char_boundary(end) {
+        end -= 1;
+    }
+    let mut out: String = text[..end]
+        .chars()
+        .map(|c| if c.is_control() { ' ' } else { c })
+        .collect();
+    if end < text.len() {
+        out.push_str(&format!("... ({} bytes in all)", text.len()));
+    }
+    out
+}
+
+/// An error in the host's own settings: a runtime configuration or a limits file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ConfigError {
+    /// A setting is out of its range.
+    OutOfRange {
+        field: &'static str,
+        value: String,
+        range: &'static str,
+    },
+    /// A limits or settings text that is not a JSON object of known fields.
+    Parse(String),
+    /// wasmtime could not create the engine, or the compile cache could not be opened.
+    Engine(String),
+}
+
+impl std::error::Error for ConfigError {}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ConfigError::OutOfRange {
+                field,
+                value,
+                range,
+            } => write!(f, "runtime setting `{field}` is {value}, outside {range}"),
+            ConfigError::Parse(e) => write!(f, "{e}"),
+            ConfigError::Engine(e) => write!(f, "cannot set up the runtime: {e}"),
+        }
+    }
+}
+
+/// A bot file that cannot be read or written.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BotError(pub String);
+
+impl std::error::Error for BotError {}
+
+impl fmt::Display for BotError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::clip;
+
+    #[test]
+    fn clip_bounds_length_and_lines() {
+        assert_eq!(clip("short", 10), "short");
+        assert_eq!(clip("a\nb", 10), "a b");
+        let long = "x".repeat(50_000_000);
+        let c = clip(&long, 100);
+        assert!(c.len() < 140, "{}", c.len());
+        assert!(c.ends_with("(50000000 bytes in all)"));
+        // Never cuts inside a character.
+        assert_eq!(clip("ééé", 3), "é... (6 bytes in all)");
+    }
+}

@@ -18,7 +18,11 @@
 //!   Every answer is checked (lengths, NaN, ranges); any failure is a [`GuestError`] naming
 //!   the guest, and poisons only that instance.
 //! - [`Limits`]: per-guest budgets, plain serialisable data with safe defaults.
-//! - Bot files ([`bot`]): a guest with trained parameters and metadata in one `.wasm`.
+//! - Bot files ([`bot`]): a guest with trained parameters and metadata in one `.wasm`
+//!   ([`Guest::bake`] writes one; [`Runtime::load_bot_file`] requires one).
+//! - The compile cache ([`RuntimeConfig::cache_dir`]): a compiled guest kept on disk, checked
+//!   against its recorded digest before it runs; a Python or JS guest then loads in ~1 ms
+//!   instead of ~25 s.
 //!
 //! ```no_run
 //! use patrol_runtime::{Limits, Runtime, RuntimeConfig};
@@ -32,18 +36,19 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+mod abi;
 mod bindings;
 pub mod bot;
+mod cache;
 mod error;
 mod guest;
 mod limits;
+mod precheck;
 mod types;
 
 pub use bot::{Bot, BotMeta};
-pub use error::{ErrorKind, GuestError, Result};
-pub use guest::{
-    AGENT_INTERFACE, Guest, Instance, Runtime, TRAINABLE_INTERFACE, check_distribution,
-};
+pub use error::{BotError, ConfigError, ErrorKind, GuestError, Result, clip};
+pub use guest::{AGENT_INTERFACE, BotInfo, Guest, Instance, Runtime, TRAINABLE_INTERFACE};
 pub use limits::{Limits, Mode, RuntimeConfig};
 pub use types::{Action, ActionSpace, Activation, Distribution, Head, Layer, Layout, Spec};
 

@@ -132,27 +132,47 @@ impl Layout {
         }
     }
 
-    /// The length of the flat parameter vector, in the order the WIT documents. With no
-    /// layers the network is a learned bias of `head_size` values.
+    /// The length of the flat parameter vector, in the order the WIT documents (mlp-core's
+    /// `segments`, the one definition of that order). Saturates at `usize::MAX` for a layout
+    /// too big to [`validate`](Layout::validate).
     pub fn param_count(&self) -> usize {
-        let norm = if self.obs_normalization {
-            2 * self.obs_size as usize
-        } else {
-            0
-        };
-        let layers: usize = if self.layers.is_empty() {
-            self.head_size()
-        } else {
-            self.layers
+        self.to_core().param_count()
+    }
+
+    /// Checks that the layout describes a network: sizes with checked arithmetic, the first
+    /// layer's inputs equal to the observation size, each layer's inputs equal to the
+    /// previous outputs, the last outputs equal to the head's, a usable head and clip.
+    pub fn validate(&self) -> Result<(), String> {
+        self.to_core().validate()
+    }
+
+    /// The same layout as `patrol-mlp-core` (the guest's own network code) describes it.
+    pub fn to_core(&self) -> patrol_mlp_core::Layout {
+        use patrol_mlp_core as core;
+        core::Layout {
+            obs_size: self.obs_size,
+            layers: self
+                .layers
                 .iter()
-                .map(|l| (l.inputs as usize + 1) * l.outputs as usize)
-                .sum()
-        };
-        let log_std = match self.head {
-            Head::Gaussian { .. } => self.head_size(),
-            Head::Categorical { .. } => 0,
-        };
-        norm + layers + log_std
+                .map(|x| {
+                    let act = match x.activation {
+                        Activation::Identity => core::Activation::Identity,
+                        Activation::Tanh => core::Activation::Tanh,
+                        Activation::Relu => core::Activation::Relu,
+                    };
+                    core::Layer::new(x.inputs, x.outputs, act)
+                })
+                .collect(),
+            head: match &self.head {
+                Head::Categorical { n } => core::Head::Categorical(*n),
+                Head::Gaussian { low, high } => core::Head::Gaussian {
+                    low: low.clone(),
+                    high: high.clone(),
+                },
+            },
+            obs_normalization: self.obs_normalization,
+            obs_clip: self.obs_clip,
+        }
     }
 
     /// The action space this layout plays.
@@ -334,5 +354,56 @@ impl From<&Layout> for wtr::Layout {
             obs_normalization: l.obs_normalization,
             obs_clip: l.obs_clip,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_overflowing_layout_is_invalid_not_small() {
+        // 1 -> 2^31 -> 2^32-1 -> 2: the weights overflow u32 and the sum wraps in 32 bits.
+        let layout = Layout {
+            obs_size: 1,
+            layers: vec![
+                Layer {
+                    inputs: 1,
+                    outputs: 1 << 31,
+                    activation: Activation::Tanh,
+                },
+                Layer {
+                    inputs: 1 << 31,
+                    outputs: u32::MAX,
+                    activation: Activation::Tanh,
+                },
+                Layer {
+                    inputs: u32::MAX,
+                    outputs: 2,
+                    activation: Activation::Identity,
+                },
+            ],
+            head: Head::Categorical { n: 2 },
+            obs_normalization: false,
+            obs_clip: 10.0,
+        };
+        assert!(layout.validate().is_err());
+        assert!(layout.param_count() > 1 << 40, "{}", layout.param_count());
+    }
+
+    #[test]
+    fn a_broken_chain_is_named() {
+        let mut layout = Layout::mlp(3, &[4], Activation::Tanh, Head::Categorical { n: 2 });
+        assert_eq!(layout.validate(), Ok(()));
+        layout.layers[1].inputs = 5;
+        let e = layout.validate().unwrap_err();
+        assert!(
+            e.contains("layer 1 has 5 inputs but layer 0 has 4 outputs"),
+            "{e}"
+        );
+        layout.layers[1].inputs = 4;
+        layout.layers[0].inputs = 2;
+        let e = layout.validate().unwrap_err();
+        assert!(e.contains("the observation has 3 values"), "{e}");
     }
 }
