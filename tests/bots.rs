@@ -158,3 +158,72 @@ fn act_with_a_wrong_observation_fails_cleanly() {
     let e = fails(&["act", p, "--obs", "1,x"]);
     assert!(e.contains("not a finite number"), "{e}");
 }
+
+#[test]
+fn a_stripped_bot_is_named_as_untrained() {
+    let dir = tempdir();
+    let path = dir.path().join("bot.wasm");
+    let p = path.to_str().unwrap();
+    ok(&[
+        "new-bot",
+        "--game",
+        "matching-pennies",
+        "--hidden",
+        "4",
+        "--out",
+        p,
+    ]);
+    // What `wasm-tools strip` leaves: the component without the bot section.
+    let (component, _) = bot::read_bot(&std::fs::read(&path).unwrap()).unwrap();
+    let stripped = write(dir.path(), "stripped.wasm", &component);
+    let s = stripped.to_str().unwrap();
+    let info: serde_json::Value = serde_json::from_str(&ok(&["inspect", s])).unwrap();
+    assert_eq!(info["bot_section"], "absent");
+    assert!(
+        info["note"].as_str().unwrap().contains("untrained"),
+        "{info}"
+    );
+    let info: serde_json::Value = serde_json::from_str(&ok(&["inspect", p])).unwrap();
+    assert_eq!(info["bot_section"], "present");
+    assert!(info["note"].is_null());
+    // A match says it on stderr, and still plays.
+    let out = crate::util::run(&[
+        "match",
+        "--game",
+        "matching-pennies",
+        "--p1",
+        s,
+        "--p2",
+        "builtin:uniform",
+        "--episodes",
+        "4",
+    ]);
+    assert!(out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("no `patrol-bot` section"), "{stderr}");
+}
+
+#[test]
+fn inspect_says_whether_the_guest_came_from_the_compile_cache() {
+    let dir = tempdir();
+    let cache = dir.path().join("cache");
+    let c = cache.to_str().unwrap();
+    let first: serde_json::Value =
+        serde_json::from_str(&ok(&["inspect", "builtin:uniform", "--cache-dir", c])).unwrap();
+    assert_eq!(first["compiled"], "now");
+    let second: serde_json::Value =
+        serde_json::from_str(&ok(&["inspect", "builtin:uniform", "--cache-dir", c])).unwrap();
+    assert_eq!(second["compiled"], "from the compile cache");
+    let off: serde_json::Value =
+        serde_json::from_str(&ok(&["inspect", "builtin:uniform", "--no-cache"])).unwrap();
+    assert_eq!(off["compiled"], "now");
+    // A cache folder that cannot be made is one clear error.
+    let file = write(dir.path(), "file", b"x");
+    let e = fails(&[
+        "inspect",
+        "builtin:uniform",
+        "--cache-dir",
+        file.join("sub").to_str().unwrap(),
+    ]);
+    assert!(e.contains("compile cache"), "{e}");
+}

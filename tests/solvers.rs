@@ -1,6 +1,6 @@
 //! `patrol train` and `patrol experiment toy`: the real binary, small budgets, fixed seeds.
 
-use crate::util::{ok, tempdir, write};
+use crate::util::{fails, ok, tempdir, write};
 
 /// A fast configuration for tests: batch 256 and a larger learning rate than the official
 /// 3e-4, so that a few dozen iterations reach the equilibrium.
@@ -178,4 +178,33 @@ fn solvers_experiment_toy_converges_on_user_defined_games() {
     assert!(md.contains("dominance") && md.contains("coupled"), "{md}");
     let svg = std::fs::read_to_string(out.join("fig2.svg")).unwrap();
     assert!(svg.starts_with("<svg"));
+}
+
+#[test]
+fn a_guest_whose_set_params_lies_is_named_before_training() {
+    let dir = tempdir();
+    let cfg = write(dir.path(), "cfg.json", QUICK.as_bytes());
+    let out = dir.path().join("run");
+    let e = fails(&[
+        "train",
+        "--game",
+        "matching-pennies",
+        "--method",
+        "self-play",
+        "--iterations",
+        "2",
+        "--policy",
+        "builtin:bad-set-params",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        e.contains("bad-set-params") && e.contains("set-params"),
+        "{e}"
+    );
+    for bot in ["p1.wasm", "p2.wasm"] {
+        assert!(!out.join(bot).exists(), "{bot} was written");
+    }
 }

@@ -8,7 +8,7 @@ use patrol_games::Game;
 use patrol_learn::init::{ACTOR_OUTPUT_GAIN, init_params};
 use patrol_learn::{MatchConfig, play_match};
 use patrol_runtime::{
-    Activation, BotMeta, Guest, Head, Layout, Limits, Mode, Runtime, RuntimeConfig, Spec, bot,
+    Activation, BotInfo, Guest, Head, Layout, Limits, Mode, Runtime, RuntimeConfig,
 };
 use serde_json::json;
 
@@ -19,31 +19,65 @@ pub struct RunOpts {
     /// memory_bytes, table_elements, max_list_len, max_name_len; all optional).
     #[arg(long, value_name = "FILE")]
     pub limits: Option<PathBuf>,
-    /// How guests are metered: deterministic (fuel, replayable), timed (wall clock) or
+    /// How guests are metered: deterministic (fuel and NaN canonicalisation: replayable on
+    /// any machine), fuel (replayable on one architecture, faster), timed (wall clock) or
     /// trusted (no checks; only for your own guests).
     #[arg(long, value_enum, default_value_t = ModeArg::Deterministic)]
     pub mode: ModeArg,
+    /// Where compiled guests are kept between runs (default: `$PATROL_CACHE_DIR`, else
+    /// `$XDG_CACHE_HOME/patrol/compiled`, else `~/.cache/patrol/compiled`). Python and
+    /// JavaScript guests take 15-30 s to compile; from the cache, about a millisecond.
+    #[arg(long, value_name = "DIR")]
+    pub cache_dir: Option<PathBuf>,
+    /// Compile every guest afresh and keep nothing on disk.
+    #[arg(long, conflicts_with = "cache_dir")]
+    pub no_cache: bool,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
 pub enum ModeArg {
     Deterministic,
+    Fuel,
     Timed,
     Trusted,
+}
+
+/// The compile cache's default folder (see `RunOpts::cache_dir`), if there is a home to put
+/// it in.
+pub fn default_cache_dir() -> Option<PathBuf> {
+    let var = |name: &str| {
+        std::env::var_os(name)
+            .filter(|v| !v.is_empty())
+            .map(PathBuf::from)
+    };
+    var("PATROL_CACHE_DIR")
+        .or_else(|| var("XDG_CACHE_HOME").map(|d| d.join("patrol/compiled")))
+        .or_else(|| var("HOME").map(|d| d.join(".cache/patrol/compiled")))
 }
 
 impl RunOpts {
     pub fn runtime(&self) -> Result<Runtime> {
         let mode = match self.mode {
             ModeArg::Deterministic => Mode::Deterministic,
+            ModeArg::Fuel => Mode::Fuel,
             ModeArg::Timed => Mode::Timed,
             ModeArg::Trusted => Mode::Trusted,
         };
         Runtime::new(RuntimeConfig {
             mode,
+            cache_dir: self.cache_location(),
             ..RuntimeConfig::default()
         })
         .map_err(|e| anyhow!(e))
+    }
+
+    /// The compile cache's folder, or none with `--no-cache`.
+    pub fn cache_location(&self) -> Option<PathBuf> {
+        if self.no_cache {
+            None
+        } else {
+            self.cache_dir.clone().or_else(default_cache_dir)
+        }
     }
 
     pub fn limits(&self) -> Result<Limits> {
@@ -68,13 +102,26 @@ pub fn builtin_bytes(name: &str) -> Result<&'static [u8]> {
     })
 }
 
-/// Loads a guest from a file, or a built-in one as `builtin:NAME`.
+/// Loads a guest from a file, or a built-in one as `builtin:NAME`. A trainable guest file
+/// without a bot section plays its own (untrained) parameters: say so on stderr, since that
+/// is what a bot stripped by `wasm-tools strip` or `wasm-opt` looks like.
 pub fn load_guest(runtime: &Runtime, source: &str, limits: Limits) -> Result<Guest> {
     if let Some(name) = source.strip_prefix("builtin:") {
-        Ok(runtime.load_bytes(source, builtin_bytes(name)?, limits)?)
-    } else {
-        Ok(runtime.load_file(Path::new(source), limits)?)
+        return Ok(runtime.load_bytes(source, builtin_bytes(name)?, limits)?);
     }
+    let guest = runtime.load_file(Path::new(source), limits)?;
+    if let Some(note) = no_bot_note(&guest) {
+        eprintln!("note: `{source}` {note}");
+    }
+    Ok(guest)
+}
+
+/// What to say of a trainable guest that carries no bot section.
+fn no_bot_note(guest: &Guest) -> Option<&'static str> {
+    (guest.is_trainable() && guest.bot().is_none()).then_some(
+        "has no `patrol-bot` section: it plays the guest's own parameters, untrained (a \
+         plain guest, or a bot whose section `wasm-tools strip` or `wasm-opt` removed)",
+    )
 }
 
 fn print_json(v: &impl serde::Serialize) -> Result<()> {
@@ -106,6 +153,9 @@ fn inspect_json(guest: &Guest) -> serde_json::Value {
         "layout": guest.layout(),
         "param_count": guest.layout().map(Layout::param_count),
         "bot": guest.bot().map(|b| &b.meta),
+        "bot_section": if guest.bot().is_some() { "present" } else { "absent" },
+        "note": no_bot_note(guest),
+        "compiled": if guest.from_cache() { "from the compile cache" } else { "now" },
         "limits": guest.limits(),
     })
 }
@@ -278,7 +328,7 @@ fn new_bot_layout(a: &NewBotArgs) -> Result<(String, Layout)> {
     Ok((game_name, layout))
 }
 
-/// Makes a freshly initialised MLP bot file's bytes.
+/// Makes an MLP bot file's bytes: freshly initialised, or with `params`.
 pub fn make_bot(
     runtime: &Runtime,
     name: &str,
@@ -288,22 +338,15 @@ pub fn make_bot(
 ) -> Result<Vec<u8>> {
     let (game, player, method, seed) = meta;
     let mlp = runtime.load_bytes("builtin:mlp", patrol_guests::MLP, Limits::default())?;
-    let mut inst = mlp.instantiate()?;
-    inst.configure(name, layout)?;
     let params = params.unwrap_or_else(|| init_params(layout, seed, ACTOR_OUTPUT_GAIN));
-    inst.set_params(&params)?;
-    let spec: Spec = inst.describe()?;
-    let meta = BotMeta {
+    let info = BotInfo {
         game,
         player,
         method,
         seed,
-        created: bot::now_rfc3339(),
-        spec,
-        layout: layout.clone(),
         extra: serde_json::Value::Null,
     };
-    bot::write_bot(patrol_guests::MLP, &meta, &params).map_err(|e| anyhow!(e))
+    Ok(mlp.bake(name, layout, &params, info)?)
 }
 
 pub fn new_bot(a: NewBotArgs) -> Result<()> {

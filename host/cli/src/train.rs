@@ -15,7 +15,7 @@ use patrol_learn::init::{ACTOR_OUTPUT_GAIN, init_params};
 use patrol_learn::matches::{derive_seed, instantiate_for};
 use patrol_learn::solvers::toy::{self, ToyRecord, experiment_config, strategy, toy_layout};
 use patrol_learn::solvers::{IterationLog, Method, Populations, Problem, SolverConfig, solve};
-use patrol_runtime::{Activation, BotMeta, Head, Layout, Limits, Runtime, RuntimeConfig, bot};
+use patrol_runtime::{Activation, BotInfo, Head, Layout, Limits, Runtime, RuntimeConfig};
 use serde_json::json;
 
 use crate::commands::{builtin_bytes, make_bot};
@@ -230,22 +230,14 @@ fn save_bot(
         )?,
         Some(component) => {
             let guest = runtime.load_bytes("policy", component, Limits::default())?;
-            let mut inst = guest.instantiate()?;
-            if inst.layout()? != *layout {
-                inst.configure(&name, layout)?;
-            }
-            inst.set_params(params)?;
-            let meta = BotMeta {
+            let info = BotInfo {
                 game,
                 player: side as u8 + 1,
                 method,
                 seed,
-                created: bot::now_rfc3339(),
-                spec: inst.describe()?,
-                layout: layout.clone(),
                 extra: serde_json::Value::Null,
             };
-            bot::write_bot(component, &meta, params).map_err(|e| anyhow!(e))?
+            guest.bake(&name, layout, params, info)?
         }
     };
     std::fs::write(path, &bytes)
@@ -283,7 +275,11 @@ pub fn train(a: TrainArgs) -> Result<()> {
     )?;
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("cannot create `{}`", a.out.display()))?;
-    let runtime = Runtime::new(RuntimeConfig::default()).map_err(|e| anyhow!(e))?;
+    let runtime = Runtime::new(RuntimeConfig {
+        cache_dir: crate::commands::default_cache_dir(),
+        ..RuntimeConfig::default()
+    })
+    .map_err(|e| anyhow!(e))?;
     let src = policy_source(&a, &runtime, game.as_ref(), toy.as_ref(), &cfg)?;
     let problem = Problem {
         game: game.as_ref(),

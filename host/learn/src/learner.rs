@@ -27,7 +27,6 @@ use serde::{Deserialize, Serialize};
 use crate::a2c::A2cConfig;
 use crate::init::{ACTOR_OUTPUT_GAIN, init_params};
 use crate::matches::derive_seed;
-use crate::mirror::mirror_guest;
 use crate::net::{Adam, NetLayout};
 use crate::ppo::{
     LossCoefs, Objective, PpoConfig, Prepared, UpdateBuffers, UpdateLog, UpdateSettings,
@@ -219,12 +218,12 @@ impl Learner {
         })
     }
 
-    /// Reads a trainable guest's layout and parameters, checks the candle mirror against the
-    /// guest's `act` on 32 random inputs, and starts a learner from them.
+    /// Reads a trainable guest's layout and parameters, checks the guest against the network
+    /// training runs ([`crate::native::check_guest`]: its `set-params` and `act` on 32 random
+    /// inputs, bit for bit for mlp-core guests), and starts a learner from them.
     pub fn from_guest(inst: &mut Instance, seed: u64) -> Result<Self> {
-        let (mirror, _parity) = mirror_guest(inst, 32, seed)?;
-        let layout = mirror.layout().clone();
-        Self::from_params(layout, inst.params()?, seed)
+        let (layout, params, _parity) = crate::native::check_guest(inst, 32, seed)?;
+        Self::from_params(layout, params, seed)
     }
 
     /// The policy's flat parameters (WIT order, normaliser included), for

@@ -14,7 +14,7 @@
 use anyhow::{Context, Result, anyhow, bail};
 use candle_core::backprop::GradStore;
 use candle_core::{DType, Device, Tensor, Var};
-use patrol_runtime::{Activation, Distribution, Instance, Layout};
+use patrol_runtime::{Activation, Distribution, Layout};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
@@ -298,22 +298,12 @@ pub fn check_parity(
     Ok(report)
 }
 
-/// Reads a trainable guest instance's layout and parameters, builds its f32 mirror and checks
-/// parity against the instance's own `act` on `inputs` random observations.
-pub fn mirror_guest(inst: &mut Instance, inputs: usize, seed: u64) -> Result<(Mirror, Parity)> {
-    let layout = inst.layout().context("reading the guest's layout")?;
-    let params = inst.params().context("reading the guest's parameters")?;
-    let mirror = Mirror::new(&layout, &params, DType::F32)?;
-    let parity = check_parity(&mirror, &mut |o: &[f32]| Ok(inst.act(o)?), inputs, seed)?;
-    Ok((mirror, parity))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::init::init_params;
     use crate::native::NativeMlp;
-    use patrol_runtime::{Head, Limits, Runtime, RuntimeConfig};
+    use patrol_runtime::Head;
 
     fn randomised(layout: &Layout, seed: u64) -> Vec<f32> {
         let mut p = init_params(layout, seed, 1.0);
@@ -385,29 +375,5 @@ mod tests {
             let r = check_parity(&m, &mut |o| Ok(native.distribution(o)), 50, 1).unwrap();
             assert!(r.max_mixed <= PARITY_TOLERANCE, "{r:?}");
         }
-    }
-
-    #[test]
-    fn mirror_matches_the_wasm_guest() {
-        let rt = Runtime::new(RuntimeConfig::default()).unwrap();
-        let guest = rt
-            .load_bytes("mlp", patrol_guests::MLP, Limits::default())
-            .unwrap();
-        let mut inst = guest.instantiate().unwrap();
-        let mut layout = Layout::mlp(
-            12,
-            &[16, 16],
-            Activation::Tanh,
-            Head::Gaussian {
-                low: vec![-1.0; 3],
-                high: vec![1.0; 3],
-            },
-        );
-        layout.obs_normalization = true;
-        inst.configure("parity", &layout).unwrap();
-        inst.set_params(&randomised(&layout, 5)).unwrap();
-        let (mirror, parity) = mirror_guest(&mut inst, 40, 2).unwrap();
-        assert_eq!(mirror.params().unwrap(), inst.params().unwrap());
-        assert!(parity.max_mixed <= PARITY_TOLERANCE, "{parity:?}");
     }
 }

@@ -2,38 +2,15 @@
 //! (`patrol-mlp-core`), compiled for the host. It agrees with the guest bit for bit, so it
 //! proves parity and serves as the "native" baseline of benchmarks.
 
+use anyhow::{Context, Result, anyhow};
 use patrol_mlp_core as core;
-use patrol_runtime::{Activation, Distribution, Head, Layout};
+use patrol_runtime::{Distribution, Head, Instance, Layout};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 
 /// The mlp-core view of a runtime layout.
 pub fn core_layout(l: &Layout) -> core::Layout {
-    core::Layout {
-        obs_size: l.obs_size,
-        layers: l
-            .layers
-            .iter()
-            .map(|x| {
-                core::Layer::new(
-                    x.inputs,
-                    x.outputs,
-                    match x.activation {
-                        Activation::Identity => core::Activation::Identity,
-                        Activation::Tanh => core::Activation::Tanh,
-                        Activation::Relu => core::Activation::Relu,
-                    },
-                )
-            })
-            .collect(),
-        head: match &l.head {
-            Head::Categorical { n } => core::Head::Categorical(*n),
-            Head::Gaussian { low, high } => core::Head::Gaussian {
-                low: low.clone(),
-                high: high.clone(),
-            },
-        },
-        obs_normalization: l.obs_normalization,
-        obs_clip: l.obs_clip,
-    }
+    l.to_core()
 }
 
 /// A native MLP with the guest's exact arithmetic.
@@ -72,8 +49,163 @@ impl NativeMlp {
     }
 }
 
+/// How closely a trainable guest computes the network training runs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GuestParity {
+    pub inputs: usize,
+    /// Every output equal to [`NativeMlp`]'s bit for bit (the built-in guest, and any guest
+    /// built on `patrol-mlp-core`).
+    pub bit_exact: bool,
+    /// The largest `|guest - native| / max(1, |native|)`.
+    pub max_mixed: f32,
+}
+
+/// The mixed difference a guest written elsewhere (its own `tanh`, another summation order)
+/// may show against [`NativeMlp`] and still be trained as this network.
+pub const GUEST_TOLERANCE: f32 = 1e-5;
+
+/// Checks a trainable guest against the network that training runs: [`NativeMlp`], the
+/// guest's own `patrol-mlp-core` code compiled for the host. The guest is given seeded
+/// random parameters (so its `set-params` is exercised, and read back by the runtime), then
+/// its `act` on `inputs` random observations must agree with `NativeMlp` (bit for bit for
+/// guests built on mlp-core, within [`GUEST_TOLERANCE`] otherwise); then its own parameters
+/// go back. Returns its layout, its own parameters and the parity found.
+pub fn check_guest(
+    inst: &mut Instance,
+    inputs: usize,
+    seed: u64,
+) -> Result<(Layout, Vec<f32>, GuestParity)> {
+    let layout = inst.layout().context("reading the guest's layout")?;
+    let own = inst.params().context("reading the guest's parameters")?;
+    let probe = probe_params(&layout, seed);
+    inst.set_params(&probe)
+        .context("giving the guest test parameters")?;
+    let mut native = NativeMlp::new(&layout, &probe).map_err(|e| anyhow!(e))?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x9e37_79b9);
+    let mut parity = GuestParity {
+        inputs,
+        bit_exact: true,
+        max_mixed: 0.0,
+    };
+    for i in 0..inputs {
+        let obs: Vec<f32> = (0..layout.obs_size)
+            .map(|_| rng.random_range(-4.0..4.0))
+            .collect();
+        let guest = inst
+            .act(&obs)
+            .with_context(|| format!("the guest on input {i}"))?;
+        let want = native.distribution(&obs);
+        let (a, b) = match (&guest, &want) {
+            (Distribution::Categorical { logits: a }, Distribution::Categorical { logits: b }) => {
+                (a.clone(), b.clone())
+            }
+            (
+                Distribution::Gaussian { mean, log_std },
+                Distribution::Gaussian {
+                    mean: m2,
+                    log_std: l2,
+                },
+            ) => (
+                mean.iter().chain(log_std).copied().collect(),
+                m2.iter().chain(l2).copied().collect(),
+            ),
+            _ => {
+                return Err(anyhow!(
+                    "the guest plays {guest:?} where its layout's network plays {want:?} \
+                     (input {i})"
+                ));
+            }
+        };
+        if a.len() != b.len() {
+            return Err(anyhow!(
+                "the guest returns {} values where its layout's network returns {} (input {i})",
+                a.len(),
+                b.len()
+            ));
+        }
+        for (x, y) in a.iter().zip(&b) {
+            parity.bit_exact &= x.to_bits() == y.to_bits();
+            let d = (x - y).abs() / y.abs().max(1.0);
+            parity.max_mixed = parity
+                .max_mixed
+                .max(if d.is_nan() { f32::INFINITY } else { d });
+        }
+    }
+    if parity.max_mixed > GUEST_TOLERANCE {
+        return Err(anyhow!(
+            "the guest does not compute the network its layout describes: it differs from \
+             that network by up to {} (tolerance {GUEST_TOLERANCE}) on {inputs} random inputs",
+            parity.max_mixed
+        ));
+    }
+    inst.set_params(&own)
+        .context("giving the guest its parameters back")?;
+    Ok((layout, own, parity))
+}
+
+/// Seeded parameters of `layout` for the parity probe: weights and biases in [-0.5, 0.5),
+/// normaliser means in [-1, 1), stds in [0.5, 2), log-stds in [-1, 0).
+fn probe_params(layout: &Layout, seed: u64) -> Vec<f32> {
+    let seg = layout.to_core().segments();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut p: Vec<f32> = (0..seg.total)
+        .map(|_| rng.random_range(-0.5..0.5))
+        .collect();
+    for x in &mut p[seg.obs_mean] {
+        *x = rng.random_range(-1.0..1.0);
+    }
+    for x in &mut p[seg.obs_std] {
+        *x = rng.random_range(0.5..2.0);
+    }
+    for x in &mut p[seg.log_std] {
+        *x = rng.random_range(-1.0..0.0);
+    }
+    p
+}
+
 #[cfg(test)]
 mod tests {
+    use super::*;
+    use patrol_runtime::{Activation, Limits, Runtime, RuntimeConfig};
+
+    fn instance(name: &str) -> Instance {
+        let rt = Runtime::new(RuntimeConfig::default()).unwrap();
+        let bytes = patrol_guests::by_name(name).unwrap();
+        rt.load_bytes(name, bytes, Limits::default())
+            .unwrap()
+            .instantiate()
+            .unwrap()
+    }
+
+    #[test]
+    fn the_built_in_guest_is_the_native_network_bit_for_bit() {
+        let mut inst = instance("mlp");
+        let mut layout = Layout::mlp(
+            12,
+            &[16, 16],
+            Activation::Tanh,
+            Head::Gaussian {
+                low: vec![-1.0; 3],
+                high: vec![1.0; 3],
+            },
+        );
+        layout.obs_normalization = true;
+        inst.configure("parity", &layout).unwrap();
+        let own = probe_params(&layout, 99);
+        inst.set_params(&own).unwrap();
+        let (l, p, parity) = check_guest(&mut inst, 40, 2).unwrap();
+        assert_eq!(l, layout);
+        assert_eq!(p, own, "its own parameters come back");
+        assert_eq!(inst.params().unwrap(), own);
+        assert!(parity.bit_exact, "{parity:?}");
+    }
+
+    #[test]
+    fn a_guest_that_ignores_set_params_fails_the_check() {
+        let mut inst = instance("bad-set-params");
+        let e = check_guest(&mut inst, 8, 1).unwrap_err();
+        assert!(format!("{e:#}").contains("bad-set-params"), "{e:#}");
+    }
     /// The guest's inlined tanh is a port of `libm::tanhf`: the same bits on a sweep of every
     /// 61st f32 bit pattern (70M inputs, NaNs and infinities included). mlp-core has the same
     /// test, but it is not a member of this workspace, so this is the one the test command
