@@ -7,7 +7,7 @@ mod train;
 
 use clap::{Parser, Subcommand};
 
-/// Train, certify and play robust bots for two-player zero-sum games (PATROL, USENIX
+/// Train and play robust bots for two-player zero-sum games (PATROL, USENIX
 /// Security 2023). Bots and attackers are sandboxed WebAssembly components.
 #[derive(Parser)]
 #[command(name = "patrol", version, about, long_about = None)]
