@@ -322,4 +322,81 @@ mod tests {
             );
         }
     }
+
+    mod properties {
+        use super::*;
+        use proptest::prelude::*;
+        use proptest::test_runner::{Config, RngSeed};
+
+        fn config() -> Config {
+            Config {
+                cases: 512,
+                rng_seed: RngSeed::Fixed(0x5eed_b07),
+                failure_persistence: None,
+                ..Config::default()
+            }
+        }
+
+        fn valid() -> Vec<u8> {
+            write_bot(EMPTY_COMPONENT, &meta(), &[1.0, -2.0, 0.5]).unwrap()
+        }
+
+        proptest! {
+            #![proptest_config(config())]
+
+            /// Any bytes after a component header: an answer, never a panic.
+            #[test]
+            fn arbitrary_sections_never_panic(tail in proptest::collection::vec(any::<u8>(), 0..512)) {
+                let mut file = EMPTY_COMPONENT.to_vec();
+                file.extend(tail);
+                let _ = read_bot(&file);
+            }
+
+            /// A valid bot with bytes flipped, cut, or inserted: refused or intact, never a
+            /// panic, and never a bot with other parameters.
+            #[test]
+            fn damaged_bots_never_panic_or_lie(
+                edits in proptest::collection::vec((any::<usize>(), any::<u8>(), 0u8..3), 1..8)
+            ) {
+                let mut file = valid();
+                for (at, byte, kind) in edits {
+                    if file.is_empty() { break; }
+                    let i = at % file.len();
+                    match kind {
+                        0 => file[i] ^= byte | 1,
+                        1 => file.truncate(i),
+                        _ => file.insert(i, byte),
+                    }
+                }
+                if let Ok((_, Some(bot))) = read_bot(&file) {
+                    prop_assert_eq!(bot.params, vec![1.0, -2.0, 0.5]);
+                }
+            }
+
+            /// Section lengths near u32::MAX in the payload's own fields.
+            #[test]
+            fn huge_inner_lengths_are_refused(n in any::<u32>(), p in any::<u32>()) {
+                let header = serde_json::to_vec(&meta()).unwrap();
+                let mut payload = MAGIC.to_vec();
+                payload.extend_from_slice(&n.to_le_bytes());
+                payload.extend_from_slice(&header);
+                payload.extend_from_slice(&p.to_le_bytes());
+                let digest = Sha256::new()
+                    .chain_update(EMPTY_COMPONENT)
+                    .chain_update(&payload)
+                    .finalize();
+                payload.extend_from_slice(&digest);
+                let mut body = Vec::new();
+                write_leb_u32(&mut body, BOT_SECTION.len() as u32);
+                body.extend_from_slice(BOT_SECTION.as_bytes());
+                body.extend_from_slice(&payload);
+                let mut file = EMPTY_COMPONENT.to_vec();
+                file.push(0);
+                write_leb_u32(&mut file, body.len() as u32);
+                file.extend_from_slice(&body);
+                let ok = n as usize == header.len() && p == 0;
+                prop_assert_eq!(read_bot(&file).is_ok(), ok);
+            }
+        }
+    }
 }
