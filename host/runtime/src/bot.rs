@@ -331,7 +331,7 @@ mod tests {
         fn config() -> Config {
             Config {
                 cases: 512,
-                rng_seed: RngSeed::Fixed(0x5eed_b07),
+                rng_seed: RngSeed::Fixed(0x05ee_db07),
                 failure_persistence: None,
                 ..Config::default()
             }
