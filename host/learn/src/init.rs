@@ -2,7 +2,7 @@
 //! (gain sqrt(2) on hidden layers, `output_gain` on the last layer, zero biases), zero
 //! log-std, and an identity observation normaliser (mean 0, std 1).
 
-use patrol_runtime::{Head, Layout};
+use patrol_runtime::Layout;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -49,42 +49,35 @@ pub fn orthogonal(rows: usize, cols: usize, gain: f64, rng: &mut ChaCha8Rng) -> 
     out
 }
 
-/// Fresh parameters for `layout`, in the WIT's order.
+/// Fresh parameters for `layout`, in the WIT's order (walked through mlp-core's segments,
+/// the one definition of it): the guest's initial vector (zeros, the normaliser's std 1) with
+/// each layer's weights orthogonal.
 pub fn init_params(layout: &Layout, seed: u64, output_gain: f64) -> Vec<f32> {
+    let core = layout.to_core();
+    let seg = core.segments();
+    let mut p = core.initial_params();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut p = Vec::with_capacity(layout.param_count());
-    if layout.obs_normalization {
-        p.extend(std::iter::repeat_n(0.0, layout.obs_size as usize));
-        p.extend(std::iter::repeat_n(1.0, layout.obs_size as usize));
-    }
-    if layout.layers.is_empty() {
-        p.extend(std::iter::repeat_n(0.0, layout.head_size()));
-    }
     let last = layout.layers.len().saturating_sub(1);
-    for (i, l) in layout.layers.iter().enumerate() {
+    for (i, (l, s)) in layout.layers.iter().zip(&seg.layers).enumerate() {
         let gain = if i == last {
             output_gain
         } else {
             std::f64::consts::SQRT_2
         };
-        p.extend(orthogonal(
+        p[s.weights.clone()].copy_from_slice(&orthogonal(
             l.outputs as usize,
             l.inputs as usize,
             gain,
             &mut rng,
         ));
-        p.extend(std::iter::repeat_n(0.0, l.outputs as usize));
     }
-    if let Head::Gaussian { .. } = layout.head {
-        p.extend(std::iter::repeat_n(0.0, layout.head_size()));
-    }
-    debug_assert_eq!(p.len(), layout.param_count());
     p
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use patrol_runtime::Head;
 
     #[test]
     fn orthogonal_rows_are_orthonormal() {

@@ -59,52 +59,37 @@ pub struct NetLayout {
 }
 
 impl NetLayout {
+    /// Where each part is in the flat vector: mlp-core's segments (the one definition of the
+    /// parameter order), with what the trainer needs besides.
     pub fn new(layout: &Layout) -> Self {
-        let obs = layout.obs_size as usize;
-        let mut at = 0;
-        fn take(at: &mut usize, n: usize) -> Range<usize> {
-            let r = *at..*at + n;
-            *at += n;
-            r
-        }
-        let norm = if layout.obs_normalization {
-            Some((take(&mut at, obs), take(&mut at, obs)))
-        } else {
-            None
-        };
-        let start = at;
-        let mut layers = Vec::new();
-        let mut bias = None;
-        if layout.layers.is_empty() {
-            bias = Some(take(&mut at, layout.head_size()));
-        }
-        for l in &layout.layers {
-            let (i, o) = (l.inputs as usize, l.outputs as usize);
-            let weights = take(&mut at, i * o);
-            let b = take(&mut at, o);
-            layers.push(LayerAt {
-                inputs: i,
-                outputs: o,
+        let seg = layout.to_core().segments();
+        let gaussian = matches!(layout.head, Head::Gaussian { .. });
+        let layers = layout
+            .layers
+            .iter()
+            .zip(&seg.layers)
+            .map(|(l, s)| LayerAt {
+                inputs: l.inputs as usize,
+                outputs: l.outputs as usize,
                 activation: l.activation,
-                weights,
-                bias: b,
-            });
-        }
-        let log_std = match layout.head {
-            Head::Gaussian { .. } => Some(take(&mut at, layout.head_size())),
-            Head::Categorical { .. } => None,
-        };
+                weights: s.weights.clone(),
+                bias: s.bias.clone(),
+            })
+            .collect();
         NetLayout {
-            obs_size: obs,
-            norm,
+            obs_size: layout.obs_size as usize,
+            norm: layout
+                .obs_normalization
+                .then(|| (seg.obs_mean.clone(), seg.obs_std.clone())),
             obs_clip: layout.obs_clip,
             layers,
-            bias,
-            log_std,
+            bias: layout.layers.is_empty().then(|| seg.bias.clone()),
+            log_std: gaussian.then(|| seg.log_std.clone()),
             out_size: layout.head_size(),
-            categorical: matches!(layout.head, Head::Categorical { .. }),
-            trainable: start..at,
-            total: at,
+            categorical: !gaussian,
+            // The normaliser comes first; everything after it is trained.
+            trainable: seg.obs_std.end..seg.total,
+            total: seg.total,
         }
     }
 
