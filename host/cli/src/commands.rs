@@ -19,10 +19,10 @@ pub struct RunOpts {
     /// memory_bytes, table_elements, max_list_len, max_name_len; all optional).
     #[arg(long, value_name = "FILE")]
     pub limits: Option<PathBuf>,
-    /// How guests are metered: deterministic (fuel and NaN canonicalisation: replayable on
-    /// any machine), fuel (replayable on one architecture, faster), timed (wall clock) or
-    /// trusted (no checks; only for your own guests).
-    #[arg(long, value_enum, default_value_t = ModeArg::Deterministic)]
+    /// How guests are metered: fuel (budgets in instructions: replayable on one
+    /// architecture), deterministic (fuel and NaN canonicalisation: replayable on any, ~3x
+    /// slower), timed (wall clock) or trusted (no checks; only for your own guests).
+    #[arg(long, value_enum, default_value_t = ModeArg::Fuel)]
     pub mode: ModeArg,
     /// Where compiled guests are kept between runs (default: `$PATROL_CACHE_DIR`, else
     /// `$XDG_CACHE_HOME/patrol/compiled`, else `~/.cache/patrol/compiled`). Python and

@@ -8,7 +8,7 @@ use patrol_runtime::{
 };
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    // One runtime per process: compiles guests, holds the engine. Deterministic by default.
+    // One runtime per process: compiles guests, holds the engine. Fuel-metered by default.
     let runtime = Runtime::new(RuntimeConfig::default())?;
 
     // A bot for matching pennies' player 1: one observation, two actions, 8 hidden units.

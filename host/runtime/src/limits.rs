@@ -16,19 +16,23 @@ use crate::error::ConfigError;
 /// The trade-off: fuel (the first two) makes budgets, faults and results independent of the
 /// machine's speed, which tournaments and distributed runs need to be reproducible; epochs
 /// are cheaper but stop a runaway guest after a wall-clock time.
+///
+/// The default is [`Mode::Fuel`]: NaN canonicalisation, which only matters to replays across
+/// architectures, cost ~3x native more on the MLP's `act` (a compare-and-blend after every
+/// float operation), where fuel alone costs ~0.1x (`patrol bench runtime`; see the README).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Mode {
     /// Fuel metering and NaN canonicalisation. Every call costs the same fuel on every run and
     /// every machine, so an endless loop stops at the same instruction and a match replays bit
-    /// for bit from its seed, on any architecture. Costs a counter update on each loop
-    /// back-edge and call, plus a compare-and-blend after every float operation for the NaN
-    /// canonicalisation (see the README's figures).
-    #[default]
+    /// for bit from its seed on any architecture. Costs a counter update on each loop
+    /// back-edge and call, plus a compare-and-blend after every float operation.
     Deterministic,
-    /// Fuel metering without NaN canonicalisation: the same budgets and the same
-    /// reproducibility on one architecture (x86-64 and aarch64 may differ in the bits of a
-    /// NaN a guest computes), at less cost.
+    /// Fuel metering without NaN canonicalisation: the same budgets, the same fault points and
+    /// bit-for-bit replays on one architecture (x86-64 and aarch64 may differ in the bits of a
+    /// NaN a guest computes, which can only matter to a guest that inspects them). The
+    /// default.
+    #[default]
     Fuel,
     /// Epoch interruption: a wall-clock budget per call, checked on loop back-edges against a
     /// counter a host thread bumps every [`RuntimeConfig::epoch_tick_ms`] (10 ms by default).
@@ -49,7 +53,8 @@ pub enum Mode {
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Limits {
-    /// Fuel per call in [`Mode::Deterministic`] (about one unit per WebAssembly operator).
+    /// Fuel per call in [`Mode::Fuel`] and [`Mode::Deterministic`] (about one unit per
+    /// WebAssembly operator).
     /// The default, 200 million, is ~0.1-0.5 s of work: ~10,000 forward passes of a
     /// 380-64-64-17 MLP. Costs nothing extra to raise; guarantees that every call ends.
     pub fuel_per_call: u64,
@@ -157,7 +162,7 @@ pub struct RuntimeConfig {
 impl Default for RuntimeConfig {
     fn default() -> Self {
         RuntimeConfig {
-            mode: Mode::Deterministic,
+            mode: Mode::Fuel,
             pooling: true,
             pool_instances: 64,
             pool_max_memory_bytes: 1 << 30,
