@@ -43,6 +43,11 @@ pub struct BenchArgs {
     /// `torch` (`pip install torch`).
     #[arg(long, value_name = "PYTHON")]
     pub pytorch: Option<PathBuf>,
+    /// For `games`: also run MuJoCo's two-ant sumo (`scripts/mujoco_sumo.py`, built into the
+    /// binary) with this Python interpreter, between our own sumo-ants runs, and report the
+    /// ratios to it. The interpreter needs `mujoco` (`pip install mujoco`).
+    #[arg(long, value_name = "PYTHON")]
+    pub mujoco: Option<PathBuf>,
     /// Print JSON only.
     #[arg(long)]
     pub json: bool,
@@ -52,6 +57,11 @@ pub fn run(a: BenchArgs) -> Result<()> {
     if a.pytorch.is_some() && !matches!(a.suite, Suite::Learn) {
         return Err(anyhow!(
             "--pytorch compares the PPO update, so it goes with `patrol bench learn` only"
+        ));
+    }
+    if a.mujoco.is_some() && !matches!(a.suite, Suite::Games) {
+        return Err(anyhow!(
+            "--mujoco compares the physics simulators, so it goes with `patrol bench games` only"
         ));
     }
     let rounds_apply = match a.suite {
@@ -72,6 +82,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
         ),
         Suite::Games => crate::bench_games::run(
             u64::from(a.iters.unwrap_or(20_000).clamp(100, 20_000)),
+            a.mujoco.as_deref(),
             a.json,
         ),
         Suite::Learn => learn_suite(a.pytorch.as_deref(), a.rounds.unwrap_or(3).max(1), a.json),
@@ -192,17 +203,18 @@ fn pytorch_help(python: &Path) -> String {
     )
 }
 
-/// One round of the PyTorch script: samples/s for each of `configs`, in order.
-fn run_pytorch(python: &Path, round: u32, configs: &[(usize, usize)]) -> Result<Vec<f64>> {
-    let list = configs
-        .iter()
-        .map(|(mb, t)| format!("{mb}x{t}"))
-        .collect::<Vec<_>>()
-        .join(",");
-    let how = || pytorch_help(python);
+/// Runs a peer benchmark script: `script` fed to `python` on stdin with `args`; every line it
+/// prints to stdout, as JSON. A script that fails or prints anything else is an error that
+/// says so, in the context `how` gives (which interpreter, and what it needs).
+pub(crate) fn run_peer(
+    python: &Path,
+    script: &str,
+    args: &[String],
+    how: &dyn Fn() -> String,
+) -> Result<Vec<serde_json::Value>> {
     let mut child = Command::new(python)
-        .args(["-", "--rounds", "1", "--first-round", &round.to_string()])
-        .args(["--configs", &list])
+        .arg("-")
+        .args(args)
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -212,7 +224,7 @@ fn run_pytorch(python: &Path, round: u32, configs: &[(usize, usize)]) -> Result<
         .stdin
         .take()
         .expect("piped stdin")
-        .write_all(PYTORCH_SCRIPT.as_bytes())
+        .write_all(script.as_bytes())
         .with_context(how)?;
     let out = child.wait_with_output().with_context(how)?;
     if !out.status.success() {
@@ -224,11 +236,35 @@ fn run_pytorch(python: &Path, round: u32, configs: &[(usize, usize)]) -> Result<
         .with_context(how);
     }
     let read = || format!("reading what `{}` printed", python.display());
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|line| {
+            serde_json::from_str(line)
+                .with_context(|| format!("the script printed `{line}`, not JSON"))
+                .with_context(read)
+        })
+        .collect()
+}
+
+/// One round of the PyTorch script: samples/s for each of `configs`, in order.
+fn run_pytorch(python: &Path, round: u32, configs: &[(usize, usize)]) -> Result<Vec<f64>> {
+    let list = configs
+        .iter()
+        .map(|(mb, t)| format!("{mb}x{t}"))
+        .collect::<Vec<_>>()
+        .join(",");
+    let args = [
+        "--rounds".to_string(),
+        "1".into(),
+        "--first-round".into(),
+        round.to_string(),
+        "--configs".into(),
+        list,
+    ];
+    let lines = run_peer(python, PYTORCH_SCRIPT, &args, &|| pytorch_help(python))?;
+    let read = || format!("reading what `{}` printed", python.display());
     let mut figures = Vec::new();
-    for line in String::from_utf8_lossy(&out.stdout).lines() {
-        let v: serde_json::Value = serde_json::from_str(line)
-            .with_context(|| format!("the PyTorch script printed `{line}`, not JSON"))
-            .with_context(read)?;
+    for v in lines {
         let field = |k: &str| v.get(k).and_then(serde_json::Value::as_f64);
         match (field("minibatch"), field("threads"), field("per_sec")) {
             (Some(mb), Some(t), Some(per_sec)) => {
@@ -236,7 +272,7 @@ fn run_pytorch(python: &Path, round: u32, configs: &[(usize, usize)]) -> Result<
             }
             _ => {
                 return Err(anyhow!(
-                    "the PyTorch script printed `{line}`: no minibatch, threads and per_sec"
+                    "the PyTorch script printed `{v}`: no minibatch, threads and per_sec"
                 ))
                 .with_context(read);
             }
@@ -524,7 +560,7 @@ fn runtime_suite(iters: u32, rounds: u32, json_only: bool) -> Result<()> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use std::os::unix::fs::PermissionsExt;
 
@@ -533,7 +569,7 @@ mod tests {
     /// the file then fails with "Text file busy" (seen in CI): these tests take turns.
     static SPAWNING: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
-    fn turn() -> std::sync::MutexGuard<'static, ()> {
+    pub(crate) fn turn() -> std::sync::MutexGuard<'static, ()> {
         SPAWNING.lock().unwrap_or_else(|e| e.into_inner())
     }
 
