@@ -38,6 +38,7 @@ impl A2cConfig {
         let mut c = crate::ppo::Checks::new("a2c");
         c.at_least_one("envs", self.envs);
         c.at_least_one("steps_per_env", self.steps_per_env);
+        c.batch(self.envs, self.steps_per_env);
         c.positive("learning_rate", self.learning_rate);
         c.unit("gamma", self.gamma);
         c.unit("gae_lambda", self.gae_lambda);

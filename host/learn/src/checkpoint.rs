@@ -123,11 +123,7 @@ impl Learner {
     /// so a crash mid-write leaves the previous checkpoint whole.
     pub fn save(&self, path: &Path) -> Result<()> {
         let s = serde_json::to_string(&self.checkpoint())?;
-        let mut tmp = path.as_os_str().to_owned();
-        tmp.push(".partial");
-        let tmp = std::path::PathBuf::from(tmp);
-        std::fs::write(&tmp, s).with_context(|| format!("writing {}", tmp.display()))?;
-        std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
+        crate::output::write_atomic(path, s.as_bytes())
     }
 
     /// Reads a checkpoint written by [`Learner::save`].

@@ -12,12 +12,16 @@
 //! - [`value`]: the value of a pair with its Hoeffding ε, and `V_η` of Eqn 7;
 //! - [`checkpoint`]: exact save/resume of a training run;
 //! - [`learner`]: [`Learner`], what the solvers call;
+//! - [`bounds`]: the documented limits on threads, episodes, batches and pairs, checked up
+//!   front;
+//! - [`output`]: atomic writes, and the one rule for run folders and output files;
 //! - [`bench`](mod@bench): update and rollout throughput against PyTorch's.
 //!
 //! PATROL and its baselines, attacks and certification build on these.
 
 pub mod a2c;
 pub mod bench;
+pub mod bounds;
 pub mod checkpoint;
 pub mod init;
 pub mod learner;
@@ -25,6 +29,7 @@ pub mod matches;
 pub mod mirror;
 pub mod native;
 pub mod net;
+pub mod output;
 pub mod player;
 pub mod ppo;
 pub mod rollout;

@@ -16,7 +16,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::player::{Player, sample, to_game_action, to_runtime_space};
-use crate::stats::{Estimate, mean_interval, wilson};
+use crate::stats::{Estimate, Moments, wilson};
 
 /// How to play a match.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -141,27 +141,34 @@ pub fn play_episode(
     ))
 }
 
-/// Plays `config.episodes` episodes of `game` between `p1` and `p2`.
+/// Plays `config.episodes` episodes of `game` between `p1` and `p2`. Results are folded
+/// chunk by chunk in episode order ([`Tally`]), so memory does not grow with the count;
+/// counts above [`MAX_EPISODES`](crate::bounds::MAX_EPISODES) are refused, and so are more
+/// than [`MAX_THREADS`](crate::bounds::MAX_THREADS) threads.
 pub fn play_match(
     game: &dyn Game,
     p1: &Guest,
     p2: &Guest,
     config: &MatchConfig,
 ) -> Result<MatchReport> {
+    let episodes = crate::bounds::episodes(config.episodes, "episodes")?;
+    let threads = match config.threads {
+        Some(n) => Some(crate::bounds::threads(Some(n), "threads")?),
+        None => None,
+    };
     // Check both sides before any episode, so a misfit is reported once, clearly.
     instantiate_for(p1, game, 0)?;
     instantiate_for(p2, game, 1)?;
 
     let chunk = config.chunk.max(1);
-    let chunks: Vec<(u64, u64)> = (0..config.episodes)
-        .step_by(chunk as usize)
-        .map(|s| (s, (s + chunk).min(config.episodes)))
-        .collect();
     let prototype = Mutex::new(game.boxed_clone());
-    let run = || -> Result<Vec<EpisodeResult>> {
-        let per_chunk: Vec<Result<Vec<EpisodeResult>>> = chunks
-            .par_iter()
-            .map(|&(start, end)| {
+    let mut tally = Tally::default();
+    let mut run = || {
+        fold_chunks(
+            episodes.div_ceil(chunk),
+            |c| -> Result<Vec<EpisodeResult>> {
+                let start = c * chunk;
+                let end = start.saturating_add(chunk).min(episodes);
                 let mut game = prototype
                     .lock()
                     .expect("no panics while cloning")
@@ -179,65 +186,113 @@ pub fn play_match(
                         .with_context(|| format!("episode {ep}"))
                     })
                     .collect()
-            })
-            .collect();
-        let mut all = Vec::with_capacity(config.episodes as usize);
-        for r in per_chunk {
-            all.extend(r?);
-        }
-        Ok(all)
+            },
+            |results| results.iter().for_each(|r| tally.add(r)),
+        )
     };
-    let results = match config.threads {
+    match threads {
         Some(n) => rayon::ThreadPoolBuilder::new()
-            .num_threads(n.max(1))
+            .num_threads(n)
             .build()
             .context("cannot start the worker threads")?
             .install(run)?,
         None => run()?,
     };
-    Ok(summarise(
-        &game.spec().name,
-        [p1.label(), p2.label()],
-        config,
-        &results,
-    ))
+    Ok(tally.report(&game.spec().name, [p1.label(), p2.label()], config.seed))
 }
 
-/// Rates and means from episode results.
+/// Chunks in flight per worker thread in [`fold_chunks`]: enough to keep every worker busy
+/// while the window's slowest chunk finishes, few enough that a window's results are small.
+const WINDOW_PER_THREAD: u64 = 8;
+
+/// Runs `run(c)` for every chunk `c` in `0..chunks` on the current rayon pool, a window of
+/// chunks at a time, and passes the results to `fold` in chunk order: memory is one window's,
+/// whatever the number of chunks, and the fold sees the same sequence at any thread count.
+/// The first error in chunk order is returned.
+pub fn fold_chunks<T: Send>(
+    chunks: u64,
+    run: impl Fn(u64) -> Result<T> + Sync,
+    mut fold: impl FnMut(T),
+) -> Result<()> {
+    let window = (rayon::current_num_threads() as u64 * WINDOW_PER_THREAD).max(1);
+    let mut first = 0;
+    while first < chunks {
+        let last = first.saturating_add(window).min(chunks);
+        let parts: Vec<Result<T>> = (first..last).into_par_iter().map(&run).collect();
+        for p in parts {
+            fold(p?);
+        }
+        first = last;
+    }
+    Ok(())
+}
+
+/// Win/draw/loss counts, steps and returns of a match so far, in constant memory. Episodes
+/// are added in episode order, so the report is a function of the seed alone.
+#[derive(Clone, Debug, Default)]
+pub struct Tally {
+    episodes: u64,
+    steps: u64,
+    wins: [u64; 2],
+    losses: [u64; 2],
+    returns: [Moments; 2],
+}
+
+impl Tally {
+    pub fn add(&mut self, r: &EpisodeResult) {
+        self.episodes += 1;
+        self.steps += u64::from(r.steps);
+        for p in 0..2 {
+            match r.outcome.score(p).cmp(&0) {
+                std::cmp::Ordering::Greater => self.wins[p] += 1,
+                std::cmp::Ordering::Less => self.losses[p] += 1,
+                std::cmp::Ordering::Equal => {}
+            }
+            self.returns[p].add(r.returns[p]);
+        }
+    }
+
+    /// Rates with Wilson intervals and mean returns with normal intervals.
+    pub fn report(&self, game: &str, labels: [&str; 2], seed: u64) -> MatchReport {
+        let n = self.episodes;
+        let side = |p: usize| {
+            let (wins, losses) = (self.wins[p], self.losses[p]);
+            let draws = n - wins - losses;
+            SideReport {
+                guest: labels[p].to_string(),
+                wins,
+                draws,
+                losses,
+                win_rate: wilson(wins, n),
+                draw_rate: wilson(draws, n),
+                loss_rate: wilson(losses, n),
+                mean_return: self.returns[p].interval(),
+            }
+        };
+        MatchReport {
+            game: game.to_string(),
+            episodes: n,
+            seed,
+            mean_steps: if n == 0 {
+                0.0
+            } else {
+                self.steps as f64 / n as f64
+            },
+            players: [side(0), side(1)],
+        }
+    }
+}
+
+/// Rates and means from episode results (as [`Tally`], from a slice).
 pub fn summarise(
     game: &str,
     labels: [&str; 2],
     config: &MatchConfig,
     results: &[EpisodeResult],
 ) -> MatchReport {
-    let n = results.len() as u64;
-    let side = |p: usize| {
-        let wins = results.iter().filter(|r| r.outcome.score(p) > 0).count() as u64;
-        let losses = results.iter().filter(|r| r.outcome.score(p) < 0).count() as u64;
-        let draws = n - wins - losses;
-        let returns: Vec<f64> = results.iter().map(|r| r.returns[p]).collect();
-        SideReport {
-            guest: labels[p].to_string(),
-            wins,
-            draws,
-            losses,
-            win_rate: wilson(wins, n),
-            draw_rate: wilson(draws, n),
-            loss_rate: wilson(losses, n),
-            mean_return: mean_interval(&returns),
-        }
-    };
-    MatchReport {
-        game: game.to_string(),
-        episodes: n,
-        seed: config.seed,
-        mean_steps: if n == 0 {
-            0.0
-        } else {
-            results.iter().map(|r| f64::from(r.steps)).sum::<f64>() / n as f64
-        },
-        players: [side(0), side(1)],
-    }
+    let mut tally = Tally::default();
+    results.iter().for_each(|r| tally.add(r));
+    tally.report(game, labels, config.seed)
 }
 
 impl MatchReport {
@@ -289,5 +344,78 @@ pub fn runtime_action(a: &patrol_games::Action) -> Action {
     match a {
         patrol_games::Action::Discrete(i) => Action::Discrete(*i),
         patrol_games::Action::Box(v) => Action::Box(v.clone()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::stats::mean_interval;
+
+    fn episode(i: u64) -> EpisodeResult {
+        let r = ((i * 7919) % 13) as f64 / 4.0 - 1.5;
+        EpisodeResult {
+            steps: (i % 5) as u32 + 1,
+            returns: [r, -r],
+            outcome: Outcome::from_return(r),
+        }
+    }
+
+    #[test]
+    fn a_folded_match_reports_what_the_whole_list_of_episodes_gives() {
+        let results: Vec<EpisodeResult> = (0..500).map(episode).collect();
+        let report = summarise("g", ["a", "b"], &MatchConfig::default(), &results);
+        // The same figures computed from the whole list at once, as matches did before they
+        // were folded.
+        for p in 0..2 {
+            let side = &report.players[p];
+            let wins = results.iter().filter(|r| r.outcome.score(p) > 0).count() as u64;
+            let losses = results.iter().filter(|r| r.outcome.score(p) < 0).count() as u64;
+            assert_eq!((side.wins, side.losses), (wins, losses));
+            assert_eq!(side.draws, 500 - wins - losses);
+            assert_eq!(side.win_rate, wilson(wins, 500));
+            let returns: Vec<f64> = results.iter().map(|r| r.returns[p]).collect();
+            let n = returns.len() as f64;
+            let mean = returns.iter().sum::<f64>() / n;
+            let var = returns.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
+            assert_eq!(side.mean_return.value, mean);
+            let half = side.mean_return.high - mean;
+            assert!((half - stats_half(var, n)).abs() < 1e-12, "{half}");
+            assert_eq!(side.mean_return, mean_interval(&returns));
+        }
+        let steps = results.iter().map(|r| f64::from(r.steps)).sum::<f64>() / 500.0;
+        assert_eq!(report.mean_steps, steps);
+    }
+
+    fn stats_half(var: f64, n: f64) -> f64 {
+        crate::stats::Z95 * (var / n).sqrt()
+    }
+
+    #[test]
+    fn chunks_fold_in_order_whatever_the_window_and_threads() {
+        for threads in [1, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let mut seen = Vec::new();
+            pool.install(|| fold_chunks(1000, Ok, |c| seen.push(c)))
+                .unwrap();
+            assert_eq!(seen, (0..1000).collect::<Vec<u64>>(), "{threads} threads");
+        }
+        // The first error in chunk order wins.
+        let e = fold_chunks(
+            100,
+            |c| {
+                if c % 40 == 39 {
+                    Err(anyhow!("chunk {c}"))
+                } else {
+                    Ok(c)
+                }
+            },
+            |_| {},
+        )
+        .unwrap_err();
+        assert_eq!(e.to_string(), "chunk 39");
     }
 }

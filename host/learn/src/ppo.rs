@@ -126,6 +126,7 @@ impl PpoConfig {
         let mut c = Checks::new("ppo");
         c.at_least_one("envs", self.envs);
         c.at_least_one("steps_per_env", self.steps_per_env);
+        c.batch(self.envs, self.steps_per_env);
         c.at_least_one("num_minibatches", self.num_minibatches);
         c.at_least_one("update_epochs", self.update_epochs);
         c.positive("learning_rate", self.learning_rate);
@@ -205,6 +206,18 @@ impl Checks {
     pub(crate) fn threads(&mut self, v: Option<usize>) {
         if v == Some(0) {
             self.fail("threads", 0, "must be at least 1 (or absent for all cores)");
+        }
+        if let Some(n) = v.filter(|&n| n > crate::bounds::MAX_THREADS) {
+            let want = format!("must be at most {}", crate::bounds::MAX_THREADS);
+            self.fail("threads", n, &want);
+        }
+    }
+
+    /// `envs × steps_per_env` within [`crate::bounds::MAX_BATCH_ROWS`] (checked arithmetic:
+    /// nothing is allocated for a batch that cannot be held).
+    pub(crate) fn batch(&mut self, envs: usize, steps_per_env: usize) {
+        if let Err(e) = crate::bounds::batch_rows(envs, steps_per_env, self.section) {
+            self.wrong.push(e.to_string());
         }
     }
 

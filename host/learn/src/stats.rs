@@ -38,28 +38,61 @@ pub fn wilson(successes: u64, n: u64) -> Estimate {
 
 /// The mean of `xs` with a normal-approximation 95% interval (sample standard deviation).
 pub fn mean_interval(xs: &[f64]) -> Estimate {
-    let n = xs.len();
-    if n == 0 {
-        return Estimate {
-            value: 0.0,
-            low: f64::NEG_INFINITY,
-            high: f64::INFINITY,
-        };
+    let mut m = Moments::default();
+    xs.iter().for_each(|&x| m.add(x));
+    m.interval()
+}
+
+/// A running mean and variance in constant memory: the count, the sum (the mean is
+/// `sum / n`, as a plain sum in order gives it) and Welford's sum of squared deviations
+/// (stable where `Σx² - n·mean²` cancels).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Moments {
+    n: u64,
+    sum: f64,
+    mean: f64,
+    m2: f64,
+}
+
+impl Moments {
+    pub fn add(&mut self, x: f64) {
+        self.n += 1;
+        self.sum += x;
+        let d = x - self.mean;
+        self.mean += d / self.n as f64;
+        self.m2 += d * (x - self.mean);
     }
-    let mean = xs.iter().sum::<f64>() / n as f64;
-    if n == 1 {
-        return Estimate {
+
+    pub fn count(&self) -> u64 {
+        self.n
+    }
+
+    /// The mean with a normal-approximation 95% interval; a point for one value, the whole
+    /// line for none.
+    pub fn interval(&self) -> Estimate {
+        let n = self.n;
+        if n == 0 {
+            return Estimate {
+                value: 0.0,
+                low: f64::NEG_INFINITY,
+                high: f64::INFINITY,
+            };
+        }
+        let mean = self.sum / n as f64;
+        if n == 1 {
+            return Estimate {
+                value: mean,
+                low: mean,
+                high: mean,
+            };
+        }
+        let var = self.m2 / (n - 1) as f64;
+        let half = Z95 * (var / n as f64).sqrt();
+        Estimate {
             value: mean,
-            low: mean,
-            high: mean,
-        };
-    }
-    let var = xs.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / (n - 1) as f64;
-    let half = Z95 * (var / n as f64).sqrt();
-    Estimate {
-        value: mean,
-        low: mean - half,
-        high: mean + half,
+            low: mean - half,
+            high: mean + half,
+        }
     }
 }
 
@@ -83,5 +116,23 @@ mod tests {
     fn mean_interval_of_constant_is_a_point() {
         let e = mean_interval(&[2.0, 2.0, 2.0]);
         assert_eq!((e.value, e.low, e.high), (2.0, 2.0, 2.0));
+    }
+
+    #[test]
+    fn running_moments_agree_with_the_two_pass_formula() {
+        let xs: Vec<f64> = (0..1000)
+            .map(|i| ((i * 37 % 101) as f64 - 50.0) / 7.0)
+            .collect();
+        let n = xs.len() as f64;
+        let mean = xs.iter().sum::<f64>() / n;
+        let var = xs.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / (n - 1.0);
+        let half = Z95 * (var / n).sqrt();
+        let e = mean_interval(&xs);
+        // The mean is the same plain sum in order, bit for bit; the variance within rounding.
+        assert_eq!(e.value, mean);
+        assert!(
+            (e.high - e.value - half).abs() < 1e-12 * half,
+            "{e:?} vs {half}"
+        );
     }
 }

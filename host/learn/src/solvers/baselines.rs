@@ -25,7 +25,11 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::population::{estimate_pair, strongest_past_opponent};
-use super::{IterationLog, Meter, Method, Populations, Problem, Progress, Solution, SolverConfig};
+use super::{
+    Checkpoints, IterationLog, Meter, Method, Populations, Problem, Progress, RunState, SaveState,
+    Solution, SolverConfig, config_text,
+};
+use crate::checkpoint::RngState;
 use crate::learner::{Learner, TrainStats};
 use crate::matches::derive_seed;
 use crate::native::NativeMlp;
@@ -114,6 +118,7 @@ pub fn baseline(
     cfg: &SolverConfig,
     seed: u64,
     progress: &mut Progress,
+    checkpoints: &mut Checkpoints,
 ) -> Result<Solution> {
     if method == Method::Patrol {
         return Err(anyhow!("PATROL is not a baseline; call solvers::patrol"));
@@ -157,7 +162,81 @@ pub fn baseline(
         vec![Arc::new(start[1].clone())],
     ];
     let mut log = vec![meter.log(method, 0)];
-    progress(&log[0], &pops(&start));
+    // Each side's last training return (NaN until it trains: iterated-adversarial's
+    // player 1 waits for its first phase).
+    let mut returns = if method == Method::IteratedAdversarial {
+        [f64::NAN; 2]
+    } else {
+        [0.0f64; 2]
+    };
+    let save = |save: &mut Option<&mut SaveState>,
+                learners: &[Learner; 2],
+                history: &[Vec<Arc<Vec<f32>>>; 2],
+                choice_rng: &ChaCha8Rng,
+                returns: [f64; 2],
+                meter: &Meter,
+                log: &[IterationLog]| {
+        match save {
+            Some(f) => f(&RunState {
+                method,
+                seed,
+                config: config_text(cfg),
+                iteration: log.len() - 1,
+                learners: [0, 1].map(|s| vec![learners[s].checkpoint()]),
+                train_samples: meter.train,
+                eval_samples: meter.eval,
+                seconds: meter.seconds(),
+                log: log.to_vec(),
+                table: None,
+                history: [0, 1].map(|s| {
+                    history[s]
+                        .iter()
+                        .map(|p| p.iter().map(|x| x.to_bits()).collect())
+                        .collect()
+                }),
+                choice_rng: Some(RngState::of(choice_rng)),
+                returns: returns.map(f64::to_bits),
+            }),
+            None => Ok(()),
+        }
+    };
+    match checkpoints.from.take() {
+        Some(state) => {
+            let [mut a, mut b] = state.restore_learners()?;
+            let (Some(l0), Some(l1), true) = (a.pop(), b.pop(), a.is_empty() && b.is_empty())
+            else {
+                return Err(anyhow!("the checkpoint does not hold one learner per side"));
+            };
+            learners = [l0, l1];
+            history = state.history.clone().map(|h| {
+                h.into_iter()
+                    .map(|p| Arc::new(p.into_iter().map(f32::from_bits).collect()))
+                    .collect()
+            });
+            choice_rng = state
+                .choice_rng
+                .as_ref()
+                .ok_or_else(|| anyhow!("the checkpoint has no generator state"))?
+                .restore();
+            returns = state.returns.map(f64::from_bits);
+            meter = Meter::resumed(&state);
+            log = state.log;
+        }
+        None => {
+            progress(&log[0], &pops(&start));
+            save(
+                &mut checkpoints.save,
+                &learners,
+                &history,
+                &choice_rng,
+                returns,
+                &meter,
+                &log,
+            )?;
+        }
+    }
+    // Logged iterations already done (all but the first on a resumed run).
+    let done = log.len() - 1;
 
     let l = cfg.inner_iterations;
     let per_iteration = cfg.pairs.max(1);
@@ -189,8 +268,7 @@ pub fn baseline(
         // adversary of the fixed player 1) goes first.
         let chunks = 2 * rounds;
         let phase_chunks = (cfg.adversarial_phase as usize).div_ceil(l as usize).max(1);
-        let mut returns = [f64::NAN; 2];
-        for c in 0..chunks {
+        for c in done * 2 * per_iteration..chunks {
             let side = if (c / phase_chunks).is_multiple_of(2) {
                 1
             } else {
@@ -208,12 +286,20 @@ pub fn baseline(
                 };
                 progress(&entry, &pops(&p));
                 log.push(entry);
+                save(
+                    &mut checkpoints.save,
+                    &learners,
+                    &history,
+                    &choice_rng,
+                    returns,
+                    &meter,
+                    &log,
+                )?;
             }
         }
     } else {
         let mut opponents = Vec::new();
-        let mut returns = [0.0f64; 2];
-        for r in 0..rounds {
+        for r in done * per_iteration..rounds {
             let snap = params(&learners);
             let mut chosen = [0usize; 2];
             let sides: &[usize] = if symmetric { &[0] } else { &[0, 1] };
@@ -288,6 +374,15 @@ pub fn baseline(
                 };
                 progress(&entry, &pops(&p));
                 log.push(entry);
+                save(
+                    &mut checkpoints.save,
+                    &learners,
+                    &history,
+                    &choice_rng,
+                    returns,
+                    &meter,
+                    &log,
+                )?;
             }
         }
     }

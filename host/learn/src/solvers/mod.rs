@@ -34,6 +34,9 @@ use patrol_runtime::Layout;
 use serde::{Deserialize, Serialize};
 
 use crate::a2c::A2cConfig;
+use crate::bounds::{MAX_ITERATIONS, MAX_PAIRS};
+use crate::checkpoint::{Checkpoint, RngState};
+use crate::learner::Learner;
 use crate::ppo::PpoConfig;
 
 pub use population::{
@@ -200,6 +203,43 @@ impl SolverConfig {
         if self.eval_episodes == 0 {
             return Err(anyhow!("eval_episodes (M) must be at least 1"));
         }
+        if self.pairs > MAX_PAIRS {
+            return Err(anyhow!(
+                "pairs (K) is {}, more than the maximum of {MAX_PAIRS}",
+                self.pairs
+            ));
+        }
+        if self.iterations > MAX_ITERATIONS {
+            return Err(anyhow!(
+                "iterations (I) is {}, more than the maximum of {MAX_ITERATIONS}",
+                self.iterations
+            ));
+        }
+        crate::bounds::episodes(self.eval_episodes, "eval_episodes (M)")?;
+        let budget = (self.iterations as u64)
+            .checked_mul(self.pairs as u64)
+            .and_then(|n| n.checked_mul(u64::from(self.inner_iterations)));
+        if budget.is_none() {
+            return Err(anyhow!(
+                "the budget I · K · l = {} · {} · {} PPO iterations is too large to count; \
+                 lower iterations or inner_iterations",
+                self.iterations,
+                self.pairs,
+                self.inner_iterations
+            ));
+        }
+        if !(self.confidence_p > 0.0 && self.confidence_p < 1.0) {
+            return Err(anyhow!(
+                "confidence_p is {}, must be a probability in (0, 1) (e.g. 0.05)",
+                self.confidence_p
+            ));
+        }
+        if let Some(r) = self.reward_range.filter(|r| !(r.is_finite() && *r > 0.0)) {
+            return Err(anyhow!(
+                "reward_range is {r}, must be the finite, positive width high - low of the \
+                 range player 1's return lies in (2 for ±1 payoffs)"
+            ));
+        }
         let wrong: Vec<String> = [self.ppo.check(), self.a2c.check()]
             .into_iter()
             .filter_map(|r| r.err().map(|e| e.to_string()))
@@ -278,16 +318,27 @@ pub struct IterationLog {
     /// into the other side's population); self-play-VA/-past the snapshot indices.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub opponents: Vec<[usize; 2]>,
-    /// The mean training return of each side's last batch (player 1, player 2).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// The mean training return of each side's last batch (player 1, player 2); NaN (null in
+    /// JSON) for a side not trained yet.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "nan_pair"
+    )]
     pub train_return: Option<[f64; 2]>,
+}
+
+/// Reads a pair of returns written with NaN as `null`.
+fn nan_pair<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<[f64; 2]>, D::Error> {
+    let v: Option<[Option<f64>; 2]> = Deserialize::deserialize(d)?;
+    Ok(v.map(|p| p.map(|x| x.unwrap_or(f64::NAN))))
 }
 
 /// The current policies of both sides (`[side][k]`), passed to progress callbacks.
 pub type Populations = [Vec<Vec<f32>>; 2];
 
 /// Called after every logged iteration.
-pub type Progress<'a> = dyn FnMut(&IterationLog, &Populations) + 'a;
+pub type Progress<'a> = dyn FnMut(&IterationLog, &Populations) + Send + 'a;
 
 /// A solver's result.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -319,11 +370,164 @@ pub fn solve(
     seed: u64,
     progress: &mut Progress,
 ) -> Result<Solution> {
+    let mut none = Checkpoints::default();
+    solve_resumable(method, problem, cfg, seed, progress, &mut none)
+}
+
+/// As [`solve`], continuing from `checkpoints.from` if given and passing the run's state to
+/// `checkpoints.save` after every logged iteration. A run resumed from a state equals the
+/// uninterrupted run bit for bit (its policies, tables and samples; not its clock).
+pub fn solve_resumable(
+    method: Method,
+    problem: &Problem,
+    cfg: &SolverConfig,
+    seed: u64,
+    progress: &mut Progress,
+    checkpoints: &mut Checkpoints,
+) -> Result<Solution> {
     cfg.check()?;
-    let cfg = &cfg.for_method(method);
-    match method {
-        Method::Patrol => patrol::patrol(problem, cfg, seed, progress),
-        _ => baselines::baseline(method, problem, cfg, seed, progress),
+    let mut cfg = cfg.for_method(method);
+    // One worker pool for the whole run, not one per training call: the learners then train
+    // on the current pool. Results do not depend on the thread count, so it is not part of
+    // the settings a checkpoint is compared with.
+    let threads = match method {
+        Method::SelfPlayVb => cfg.a2c.threads,
+        _ => cfg.ppo.threads,
+    };
+    cfg.ppo.threads = None;
+    cfg.a2c.threads = None;
+    let cfg = &cfg;
+    if let Some(state) = &checkpoints.from {
+        state.check(method, cfg, seed)?;
+    }
+    // The game crosses into the pool behind a lock (a game is `Send`, not `Sync`).
+    let game = std::sync::Mutex::new(problem.game.boxed_clone());
+    let (layouts, starts) = (&problem.layouts, &problem.starts);
+    let mut run = || {
+        let game = game.lock().expect("no panics while holding the game");
+        let problem = &Problem {
+            game: game.as_ref(),
+            layouts: layouts.clone(),
+            starts: starts.clone(),
+        };
+        match method {
+            Method::Patrol => patrol::patrol(problem, cfg, seed, progress, checkpoints),
+            _ => baselines::baseline(method, problem, cfg, seed, progress, checkpoints),
+        }
+    };
+    match threads {
+        Some(n) => rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .map_err(|e| anyhow!("cannot start the worker threads: {e}"))?
+            .install(run),
+        None => run(),
+    }
+}
+
+/// The settings as [`RunState::config`] records them.
+pub(crate) fn config_text(cfg: &SolverConfig) -> String {
+    serde_json::to_string(cfg).unwrap_or_default()
+}
+
+/// Values as f64 bit patterns.
+pub(crate) fn table_bits(t: &ValueTable) -> Vec<Vec<u64>> {
+    t.values
+        .iter()
+        .map(|row| row.iter().map(|v| v.to_bits()).collect())
+        .collect()
+}
+
+/// Where a run starts from and where its state goes after every logged iteration.
+#[derive(Default)]
+pub struct Checkpoints<'a> {
+    /// A state saved by an earlier, interrupted run of the same method, settings and seed.
+    pub from: Option<RunState>,
+    /// Called with the state after every logged iteration (iteration 0 included).
+    pub save: Option<&'a mut SaveState<'a>>,
+}
+
+/// What [`Checkpoints::save`] calls: stores a run's state (an error stops the run).
+pub type SaveState<'a> = dyn FnMut(&RunState) -> Result<()> + Send + 'a;
+
+/// A solver's state after a logged iteration: everything needed to continue it exactly.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunState {
+    pub method: Method,
+    pub seed: u64,
+    /// The settings the run trains with ([`SolverConfig::for_method`]), as JSON text (compared
+    /// as text: a float read back from JSON may differ in its last bit).
+    pub config: String,
+    /// Logged iterations done (the last entry of `log`).
+    pub iteration: usize,
+    /// Every learner, `[side][k]` (a baseline: one per side).
+    pub learners: [Vec<Checkpoint>; 2],
+    pub train_samples: u64,
+    pub eval_samples: u64,
+    pub seconds: f64,
+    pub log: Vec<IterationLog>,
+    /// PATROL: the values of the table after the last refit, as f64 bit patterns.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub table: Option<Vec<Vec<u64>>>,
+    /// Baselines: each side's snapshots, oldest first, as f32 bit patterns.
+    #[serde(default)]
+    pub history: [Vec<Vec<u32>>; 2],
+    /// Baselines: the generator that draws self-play-past's opponents.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub choice_rng: Option<RngState>,
+    /// Baselines: each side's last training return, as f64 bit patterns (NaN before a side
+    /// has trained).
+    #[serde(default)]
+    pub returns: [u64; 2],
+}
+
+impl RunState {
+    fn check(&self, method: Method, cfg: &SolverConfig, seed: u64) -> Result<()> {
+        if self.method != method || self.seed != seed || self.config != config_text(cfg) {
+            return Err(anyhow!(
+                "the checkpoint is of another run ({} seed {}, not {method} seed {seed}, or \
+                 other settings)",
+                self.method,
+                self.seed
+            ));
+        }
+        if self.iteration + 1 != self.log.len() || self.iteration > cfg.iterations {
+            return Err(anyhow!(
+                "the checkpoint is inconsistent: iteration {} with {} log entries",
+                self.iteration,
+                self.log.len()
+            ));
+        }
+        Ok(())
+    }
+
+    /// PATROL's table, restored.
+    pub(crate) fn restore_table(&self, cfg: &SolverConfig) -> Result<ValueTable> {
+        let bits = self
+            .table
+            .as_ref()
+            .ok_or_else(|| anyhow!("the checkpoint has no value table"))?;
+        let values = bits
+            .iter()
+            .map(|row| row.iter().map(|&b| f64::from_bits(b)).collect())
+            .collect();
+        Ok(ValueTable::of_estimates(
+            values,
+            cfg.eval_episodes,
+            cfg.reward_range,
+            cfg.confidence_p,
+        ))
+    }
+
+    /// The learners, restored.
+    pub(crate) fn restore_learners(&self) -> Result<[Vec<Learner>; 2]> {
+        let side = |s: usize| -> Result<Vec<Learner>> {
+            self.learners[s]
+                .iter()
+                .map(|c| Learner::from_checkpoint(c.clone()))
+                .collect()
+        };
+        Ok([side(0)?, side(1)?])
     }
 }
 
@@ -331,6 +535,8 @@ pub fn solve(
 #[derive(Clone, Debug)]
 pub(crate) struct Meter {
     start: Instant,
+    /// Seconds spent before a resume.
+    before: f64,
     pub train: u64,
     pub eval: u64,
 }
@@ -339,13 +545,24 @@ impl Meter {
     pub fn new() -> Self {
         Meter {
             start: Instant::now(),
+            before: 0.0,
             train: 0,
             eval: 0,
         }
     }
 
+    /// The meter of a run resumed from `state`.
+    pub fn resumed(state: &RunState) -> Self {
+        Meter {
+            before: state.seconds,
+            train: state.train_samples,
+            eval: state.eval_samples,
+            ..Meter::new()
+        }
+    }
+
     pub fn seconds(&self) -> f64 {
-        self.start.elapsed().as_secs_f64()
+        self.before + self.start.elapsed().as_secs_f64()
     }
 
     pub fn log(&self, method: Method, iteration: usize) -> IterationLog {

@@ -12,10 +12,13 @@
 //! 4. after `I` iterations the last table has played every `π1_j` against every `π2_j`; the
 //!    output is the strongest policy of each side ([`super::FinalPick`]).
 
-use anyhow::Result;
+use anyhow::{Result, anyhow};
 
 use super::population::estimate_table;
-use super::{IterationLog, Meter, Method, Populations, Problem, Progress, Solution, SolverConfig};
+use super::{
+    Checkpoints, IterationLog, Meter, Method, Populations, Problem, Progress, RunState, SaveState,
+    Solution, SolverConfig, config_text, table_bits,
+};
 use crate::learner::Learner;
 use crate::matches::derive_seed;
 use crate::player::Player;
@@ -25,12 +28,13 @@ use crate::rollout::NativePolicy;
 const LEARNER_STREAM: u64 = 0x5041_5452;
 const EVAL_STREAM: u64 = 0x4556_414c;
 
-/// Runs Algorithm 1 (see the module docs).
+/// Runs Algorithm 1 (see the module docs), from `checkpoints.from` if given.
 pub fn patrol(
     problem: &Problem,
     cfg: &SolverConfig,
     seed: u64,
     progress: &mut Progress,
+    checkpoints: &mut Checkpoints,
 ) -> Result<Solution> {
     let k_pairs = cfg.pairs;
     problem.check(k_pairs)?;
@@ -77,12 +81,50 @@ pub fn patrol(
         ..meter.log(Method::Patrol, t)
     };
 
-    let mut log = Vec::with_capacity(cfg.iterations + 1);
+    let save = |save: &mut Option<&mut SaveState>,
+                learners: &[Vec<Learner>; 2],
+                table: &super::ValueTable,
+                meter: &Meter,
+                log: &[IterationLog]| {
+        match save {
+            Some(f) => f(&RunState {
+                method: Method::Patrol,
+                seed,
+                config: config_text(cfg),
+                iteration: log.len() - 1,
+                learners: [0, 1].map(|s| learners[s].iter().map(Learner::checkpoint).collect()),
+                train_samples: meter.train,
+                eval_samples: meter.eval,
+                seconds: meter.seconds(),
+                log: log.to_vec(),
+                table: Some(table_bits(table)),
+                history: Default::default(),
+                choice_rng: None,
+                returns: [0; 2],
+            }),
+            None => Ok(()),
+        }
+    };
+
+    let (mut table, mut log) = match checkpoints.from.take() {
+        Some(state) => {
+            learners = state.restore_learners()?;
+            if (0..2).any(|s| learners[s].len() != k_pairs) {
+                return Err(anyhow!("the checkpoint does not hold {k_pairs} pairs"));
+            }
+            meter = Meter::resumed(&state);
+            (state.restore_table(cfg)?, state.log)
+        }
+        None => {
+            let table = refit(&current(&learners), 0, &mut meter)?;
+            let log = vec![table_log(&meter, 0, &table)];
+            progress(&log[0], &current(&learners));
+            save(&mut checkpoints.save, &learners, &table, &meter, &log)?;
+            (table, log)
+        }
+    };
     let mut pops = current(&learners);
-    let mut table = refit(&pops, 0, &mut meter)?;
-    log.push(table_log(&meter, 0, &table));
-    progress(&log[0], &pops);
-    for t in 0..cfg.iterations {
+    for t in log.len() - 1..cfg.iterations {
         let mut opponents = Vec::with_capacity(k_pairs);
         let mut returns = [0.0f64; 2];
         for k in 0..k_pairs {
@@ -125,6 +167,7 @@ pub fn patrol(
         };
         progress(&entry, &pops);
         log.push(entry);
+        save(&mut checkpoints.save, &learners, &table, &meter, &log)?;
     }
     // (4) the last table played every π1_j against every π2_j: output the strongest.
     let picked = table.pick(cfg.final_pick);

@@ -13,10 +13,9 @@ use std::sync::Mutex;
 use anyhow::{Context, Result};
 use patrol_games::Game;
 use patrol_runtime::Layout;
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::matches::{derive_seed, play_episode};
+use crate::matches::{derive_seed, fold_chunks, play_episode};
 use crate::player::Player;
 use crate::rollout::NativePolicy;
 use crate::value::hoeffding_epsilon;
@@ -163,10 +162,11 @@ pub fn estimate_pair(
 ) -> Result<(f64, u64)> {
     const CHUNK: u64 = 256;
     let proto = Mutex::new(game.boxed_clone());
-    let chunks: Vec<u64> = (0..episodes.div_ceil(CHUNK)).collect();
-    let parts: Vec<Result<(f64, u64)>> = chunks
-        .par_iter()
-        .map(|&c| {
+    let (mut sum, mut steps) = (0.0, 0);
+    // Chunk sums folded in chunk order: the same sum at any thread count, in constant memory.
+    fold_chunks(
+        episodes.div_ceil(CHUNK),
+        |c| -> Result<(f64, u64)> {
             let mut g = proto.lock().expect("no panics while cloning").boxed_clone();
             let mut x = NativePolicy::new("player 1", p1.0, p1.1)?;
             let mut y = NativePolicy::new("player 2", p2.0, p2.1)?;
@@ -183,14 +183,12 @@ pub fn estimate_pair(
                 steps += u64::from(r.steps);
             }
             Ok((sum, steps))
-        })
-        .collect();
-    let (mut sum, mut steps) = (0.0, 0);
-    for p in parts {
-        let (s, n) = p?;
-        sum += s;
-        steps += n;
-    }
+        },
+        |(s, n)| {
+            sum += s;
+            steps += n;
+        },
+    )?;
     Ok((sum / episodes.max(1) as f64, steps))
 }
 
@@ -226,14 +224,27 @@ pub fn estimate_table(
         }
     }
     Ok((
+        ValueTable::of_estimates(values, episodes, reward_range, p),
+        steps,
+    ))
+}
+
+impl ValueTable {
+    /// A table of values estimated from `episodes` episodes each, with the Hoeffding ε at
+    /// failure probability `p` when the reward range is known.
+    pub fn of_estimates(
+        values: Vec<Vec<f64>>,
+        episodes: u64,
+        reward_range: Option<f64>,
+        p: f64,
+    ) -> Self {
         ValueTable {
             values,
             episodes,
             epsilon: reward_range.map(|r| hoeffding_epsilon(episodes, r, p)),
             confidence: 1.0 - p,
-        },
-        steps,
-    ))
+        }
+    }
 }
 
 #[cfg(test)]

@@ -779,6 +779,77 @@ mod tests {
     }
 
     #[test]
+    fn a_run_resumed_from_any_iteration_equals_the_uninterrupted_run() {
+        use crate::solvers::{Checkpoints, RunState, solve_resumable};
+        let toy = load_toy("euclid-3s").unwrap();
+        let g = toy.clone().into_game();
+        let spec = g.spec().clone();
+        let cfg = SolverConfig {
+            pairs: 2,
+            inner_iterations: 1,
+            adversarial_phase: 1,
+            va_snapshot_every: 1,
+            ..quick(3, 1e-3)
+        };
+        let problem = Problem {
+            game: g.as_ref(),
+            layouts: [toy_layout(&spec, 0), toy_layout(&spec, 1)],
+            starts: toy_starts(&toy, cfg.pairs, 5).unwrap(),
+        };
+        for m in Method::ALL {
+            let mut states: Vec<RunState> = Vec::new();
+            let mut keep = |s: &RunState| {
+                // Through JSON, as a checkpoint file holds it.
+                states.push(serde_json::from_str(&serde_json::to_string(s)?)?);
+                Ok(())
+            };
+            let mut ck = Checkpoints {
+                from: None,
+                save: Some(&mut keep),
+            };
+            let straight = solve_resumable(m, &problem, &cfg, 5, &mut |_, _| {}, &mut ck).unwrap();
+            assert_eq!(states.len(), cfg.iterations + 1, "{m}");
+            for state in states {
+                let at = state.iteration;
+                let mut ck = Checkpoints {
+                    from: Some(state),
+                    save: None,
+                };
+                let resumed =
+                    solve_resumable(m, &problem, &cfg, 5, &mut |_, _| {}, &mut ck).unwrap();
+                let bits = |s: &Solution| {
+                    s.policies
+                        .clone()
+                        .map(|p| p.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
+                };
+                assert_eq!(bits(&resumed), bits(&straight), "{m} resumed at {at}");
+                assert_eq!(resumed.samples, straight.samples, "{m} resumed at {at}");
+                assert_eq!(resumed.picked, straight.picked, "{m} resumed at {at}");
+                assert_eq!(resumed.log.len(), straight.log.len(), "{m} resumed at {at}");
+            }
+        }
+        // Another seed's checkpoint is refused.
+        let mut states = Vec::new();
+        let mut keep = |s: &RunState| {
+            states.push(s.clone());
+            Ok(())
+        };
+        let mut ck = Checkpoints {
+            from: None,
+            save: Some(&mut keep),
+        };
+        solve_resumable(Method::SelfPlay, &problem, &cfg, 5, &mut |_, _| {}, &mut ck).unwrap();
+        let mut ck = Checkpoints {
+            from: states.pop(),
+            save: None,
+        };
+        let e = solve_resumable(Method::SelfPlay, &problem, &cfg, 6, &mut |_, _| {}, &mut ck)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("another run"), "{e}");
+    }
+
+    #[test]
     fn every_method_gets_the_same_training_budget() {
         let cfg = quick(3, 3e-4);
         let mut budgets = Vec::new();
