@@ -174,3 +174,102 @@ fn unknown_game_and_unknown_builtin_are_clear() {
     ]);
     assert!(e.contains("no built-in guest `nobody`"), "{e}");
 }
+
+#[test]
+fn matches_run_with_more_threads_than_the_default_pool_holds() {
+    // 40 workers hold 80 guest instances, more than the runtime's default pool of 64: the
+    // pool is sized from the thread count, and the result does not depend on it.
+    let args = |threads: &'static str| {
+        [
+            "--game",
+            "matching-pennies",
+            "--p1",
+            "builtin:uniform",
+            "--p2",
+            "builtin:uniform",
+            "--episodes",
+            "1000",
+            "--seed",
+            "4",
+            "--threads",
+            threads,
+        ]
+    };
+    let many = match_json(&args("40"));
+    let one = match_json(&args("1"));
+    assert_eq!(many, one);
+    assert_eq!(many["episodes"], 1000);
+}
+
+#[test]
+fn episode_counts_the_host_cannot_handle_are_refused() {
+    for (count, want) in [("18446744073709551615", "10^12"), ("0", "at least 1")] {
+        let e = fails(&[
+            "match",
+            "--game",
+            "matching-pennies",
+            "--p1",
+            "builtin:constant",
+            "--p2",
+            "builtin:uniform",
+            "--episodes",
+            count,
+        ]);
+        assert!(e.contains("--episodes") && e.contains(want), "{e}");
+    }
+    // The largest seed is an ordinary seed.
+    let r = match_json(&[
+        "--game",
+        "matching-pennies",
+        "--p1",
+        "builtin:constant",
+        "--p2",
+        "builtin:uniform",
+        "--episodes",
+        "20",
+        "--seed",
+        "18446744073709551615",
+    ]);
+    assert_eq!(r["episodes"], 20);
+}
+
+#[test]
+fn folding_a_match_leaves_its_results_as_they_were() {
+    // The figures of this match before results were folded chunk by chunk (every episode
+    // kept, then summarised): counts and means exactly, intervals within rounding.
+    let r = match_json(&[
+        "--game",
+        "matching-pennies",
+        "--p1",
+        "builtin:uniform",
+        "--p2",
+        "builtin:uniform",
+        "--episodes",
+        "300",
+        "--seed",
+        "7",
+        "--threads",
+        "2",
+    ]);
+    let p1 = &r["players"][0];
+    assert_eq!(
+        (&p1["wins"], &p1["draws"], &p1["losses"]),
+        (&173.into(), &0.into(), &127.into())
+    );
+    assert_eq!(p1["win_rate"]["low"], 0.5201332672229635);
+    assert_eq!(p1["mean_return"]["value"], 0.15333333333333332);
+    let close = |v: &serde_json::Value, want: f64| (v.as_f64().unwrap() - want).abs() < 1e-12;
+    assert!(
+        close(&p1["mean_return"]["low"], 0.041326079394627485),
+        "{p1}"
+    );
+    assert!(
+        close(&p1["mean_return"]["high"], 0.26534058727203913),
+        "{p1}"
+    );
+    assert_eq!(
+        r["players"][1]["mean_return"]["value"],
+        -0.15333333333333332
+    );
+    assert_eq!(r["mean_steps"], 1.0);
+}

@@ -179,3 +179,200 @@ fn solvers_experiment_toy_converges_on_user_defined_games() {
     let svg = std::fs::read_to_string(out.join("fig2.svg")).unwrap();
     assert!(svg.starts_with("<svg"));
 }
+
+/// `train` on matching pennies with a tiny budget, into `out`, with `extra` arguments.
+fn train_into(
+    out: &std::path::Path,
+    cfg: &std::path::Path,
+    extra: &[&str],
+) -> std::process::Output {
+    let mut args = vec![
+        "train",
+        "--game",
+        "matching-pennies",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--iterations",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    crate::util::run(&args)
+}
+
+#[test]
+fn solvers_a_run_folder_resumes_its_own_run_and_refuses_any_other_without_force() {
+    let dir = tempdir();
+    let cfg = write(dir.path(), "cfg.json", QUICK.as_bytes());
+    let out = dir.path().join("run");
+    let first = train_into(&out, &cfg, &[]);
+    assert!(first.status.success(), "{first:?}");
+    let summary = |p: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(p.join("summary.json")).unwrap()).unwrap()
+    };
+    let done = summary(&out);
+    let run: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+    assert_eq!(run["command"], "train");
+    assert_eq!(run["args"]["game"], "matching-pennies");
+
+    // A finished run is refused; so is the same folder with other arguments.
+    let args = |extra: &[&'static str]| {
+        let mut a = vec![
+            "train".to_string(),
+            "--game".into(),
+            "matching-pennies".into(),
+            "--config".into(),
+            cfg.to_str().unwrap().into(),
+            "--iterations".into(),
+            "3".into(),
+            "--out".into(),
+            out.to_str().unwrap().into(),
+        ];
+        a.extend(extra.iter().map(|s| s.to_string()));
+        a
+    };
+    let refuse = |extra: &[&'static str]| {
+        let a = args(extra);
+        crate::util::fails(&a.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    let e = refuse(&[]);
+    assert!(e.contains("finished run") && e.contains("--force"), "{e}");
+    let e = refuse(&["--seed", "9"]);
+    assert!(
+        e.contains("different arguments") && e.contains("seed: 0 then, 9 now"),
+        "{e}"
+    );
+    assert_eq!(
+        summary(&out),
+        done,
+        "a refused command leaves the run as it was"
+    );
+
+    // An interrupted run (its checkpoint left, no summary) continues from the checkpoint
+    // and ends where the uninterrupted run ended.
+    std::fs::remove_file(out.join("summary.json")).unwrap();
+    std::fs::remove_file(out.join("p1.wasm")).unwrap();
+    let resumed = train_into(&out, &cfg, &[]);
+    let stderr = String::from_utf8_lossy(&resumed.stderr);
+    assert!(resumed.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("resuming") && stderr.contains("iteration 3 of 3"),
+        "{stderr}"
+    );
+    let again = summary(&out);
+    for k in ["picked", "final_table", "samples", "toy"] {
+        assert_eq!(again[k], done[k], "{k}");
+    }
+    assert_eq!(
+        std::fs::read_to_string(out.join("curve.jsonl"))
+            .unwrap()
+            .lines()
+            .count(),
+        4
+    );
+
+    // --force starts afresh, here with other arguments.
+    let forced = train_into(&out, &cfg, &["--seed", "9", "--force"]);
+    assert!(forced.status.success(), "{forced:?}");
+    assert_eq!(summary(&out)["seed"], 9);
+
+    // A folder that is not a run folder is refused too.
+    let other = dir.path().join("other");
+    std::fs::create_dir_all(&other).unwrap();
+    std::fs::write(other.join("notes.txt"), "mine").unwrap();
+    let e = crate::util::fails(&[
+        "train",
+        "--game",
+        "matching-pennies",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        other.to_str().unwrap(),
+    ]);
+    assert!(e.contains("not a run folder"), "{e}");
+    assert!(other.join("notes.txt").exists());
+}
+
+#[test]
+fn solvers_an_experiment_folder_resumes_and_refuses_like_a_training_run() {
+    let dir = tempdir();
+    let cfg = write(dir.path(), "cfg.json", QUICK.as_bytes());
+    let out = dir.path().join("exp");
+    let args = |seeds: &'static str, force: bool| {
+        let mut a = vec![
+            "experiment",
+            "toy",
+            "--game",
+            "matching-pennies",
+            "--methods",
+            "self-play",
+            "--seeds",
+            seeds,
+            "--iterations",
+            "2",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        if force {
+            a.push("--force");
+        }
+        a.into_iter().map(String::from).collect::<Vec<String>>()
+    };
+    ok(&strs(&args("2", false)));
+    let results = std::fs::read_to_string(out.join("results.json")).unwrap();
+    let e = crate::util::fails(&strs(&args("2", false)));
+    assert!(e.contains("finished run"), "{e}");
+    let e = crate::util::fails(&strs(&args("3", false)));
+    assert!(
+        e.contains("different arguments") && e.contains("seeds: 2 then, 3 now"),
+        "{e}"
+    );
+    // Interrupted after its runs: the finished runs are not run again.
+    std::fs::remove_file(out.join("results.json")).unwrap();
+    let out2 = crate::util::run(&strs(&args("2", false)));
+    let stderr = String::from_utf8_lossy(&out2.stderr);
+    assert!(out2.status.success(), "{stderr}");
+    assert!(stderr.contains("2 of 2 runs done"), "{stderr}");
+    let v = |t: &str| -> serde_json::Value { serde_json::from_str(t).unwrap() };
+    let again = std::fs::read_to_string(out.join("results.json")).unwrap();
+    assert_eq!(v(&again)["runs"], v(&results)["runs"]);
+    ok(&strs(&args("3", true)));
+    let forced = v(&std::fs::read_to_string(out.join("results.json")).unwrap());
+    assert_eq!(forced["runs"].as_array().unwrap().len(), 3);
+}
+
+#[test]
+fn solvers_single_output_files_are_not_replaced_without_force() {
+    let dir = tempdir();
+    let bot = dir.path().join("bot.wasm");
+    let new_bot = |force: bool| {
+        let mut a = vec![
+            "new-bot",
+            "--game",
+            "matching-pennies",
+            "--out",
+            bot.to_str().unwrap(),
+        ];
+        if force {
+            a.push("--force");
+        }
+        a.into_iter().map(String::from).collect::<Vec<String>>()
+    };
+    crate::util::run(&strs(&new_bot(false)));
+    assert!(bot.exists());
+    let e = crate::util::fails(&strs(&new_bot(false)));
+    assert!(e.contains("already exists") && e.contains("--force"), "{e}");
+    let forced = crate::util::run(&strs(&new_bot(true)));
+    assert!(forced.status.success(), "{forced:?}");
+    let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert_eq!(names.len(), 1, "no temporary file is left: {names:?}");
+}
+
+/// Borrowed arguments for `ok` and `fails`.
+fn strs(a: &[String]) -> Vec<&str> {
+    a.iter().map(String::as_str).collect()
+}

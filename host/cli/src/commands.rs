@@ -5,7 +5,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, ValueEnum};
 use patrol_games::Game;
+use patrol_learn::bounds;
 use patrol_learn::init::{ACTOR_OUTPUT_GAIN, init_params};
+use patrol_learn::output::{RunFolder, RunStatus, check_new_file, write_atomic};
 use patrol_learn::{MatchConfig, play_match};
 use patrol_runtime::{
     Activation, BotMeta, Guest, Head, Layout, Limits, Mode, Runtime, RuntimeConfig, Spec, bot,
@@ -33,29 +35,85 @@ pub enum ModeArg {
 }
 
 impl RunOpts {
-    pub fn runtime(&self) -> Result<Runtime> {
+    /// A runtime whose instance pool holds what `threads` match workers use at once.
+    pub fn runtime(&self, threads: usize) -> Result<Runtime> {
         let mode = match self.mode {
             ModeArg::Deterministic => Mode::Deterministic,
             ModeArg::Timed => Mode::Timed,
             ModeArg::Trusted => Mode::Trusted,
         };
-        Runtime::new(RuntimeConfig {
-            mode,
-            ..RuntimeConfig::default()
-        })
-        .map_err(|e| anyhow!(e))
+        runtime_for(mode, threads)
     }
 
     pub fn limits(&self) -> Result<Limits> {
         match &self.limits {
             None => Ok(Limits::default()),
             Some(p) => {
-                let text = std::fs::read_to_string(p)
-                    .with_context(|| format!("cannot read limits file `{}`", p.display()))?;
+                let text = read_fields_file(p, "limits file")?;
                 Limits::from_json(&text).map_err(|e| anyhow!("limits file `{}`: {e}", p.display()))
             }
         }
     }
+}
+
+/// A runtime in `mode` whose pooling allocator holds the guest instances of `threads`
+/// workers ([`bounds::pool_instances_for`]): the default pool of 64 would run out at 32
+/// match workers.
+pub fn runtime_for(mode: Mode, threads: usize) -> Result<Runtime> {
+    let defaults = RuntimeConfig::default();
+    Runtime::new(RuntimeConfig {
+        mode,
+        pool_instances: defaults
+            .pool_instances
+            .max(bounds::pool_instances_for(threads)),
+        ..defaults
+    })
+    .map_err(|e| anyhow!(e))
+}
+
+/// Reads a settings file (limits, a solver config, a toy game) and checks its shape: a JSON
+/// file must hold one object of fields (serde would otherwise take an array's items as the
+/// fields in order). TOML files are tables by construction. Returns the text.
+pub fn read_fields_file(path: &Path, what: &str) -> Result<String> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read the {what} `{}`", path.display()))?;
+    let is_toml = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("toml"));
+    if !is_toml {
+        // A syntax error is left to the reader, which says where it is.
+        if let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) {
+            let got = match v {
+                serde_json::Value::Object(_) => return Ok(text),
+                serde_json::Value::Array(_) => "an array",
+                serde_json::Value::String(_) => "a string",
+                serde_json::Value::Number(_) => "a number",
+                serde_json::Value::Bool(_) => "a boolean",
+                serde_json::Value::Null => "null",
+            };
+            bail!(
+                "the {what} `{}` must be a JSON object of fields, got {got}",
+                path.display()
+            );
+        }
+    }
+    Ok(text)
+}
+
+/// `--threads`: at least 1, at most [`bounds::MAX_THREADS`].
+pub fn parse_threads(text: &str) -> std::result::Result<usize, String> {
+    let n: usize = text
+        .parse()
+        .map_err(|_| format!("`{text}` is not a thread count"))?;
+    bounds::threads(Some(n), "--threads").map_err(|e| e.to_string())
+}
+
+/// `--episodes`: at least 1, at most [`bounds::MAX_EPISODES`].
+pub fn parse_episodes(text: &str) -> std::result::Result<u64, String> {
+    let n: u64 = text
+        .parse()
+        .map_err(|_| format!("`{text}` is not a number of episodes"))?;
+    bounds::episodes(n, "--episodes").map_err(|e| e.to_string())
 }
 
 /// The component of the built-in guest `name` (as in `builtin:NAME`).
@@ -91,7 +149,7 @@ pub struct InspectArgs {
 }
 
 pub fn inspect(a: InspectArgs) -> Result<()> {
-    let runtime = a.run.runtime()?;
+    let runtime = a.run.runtime(1)?;
     let guest = load_guest(&runtime, &a.file, a.run.limits()?)?;
     let report = inspect_json(&guest);
     print_json(&report)
@@ -147,7 +205,7 @@ pub fn parse_floats(text: &str) -> Result<Vec<f32>> {
 }
 
 pub fn act(a: ActArgs) -> Result<()> {
-    let runtime = a.run.runtime()?;
+    let runtime = a.run.runtime(1)?;
     let guest = load_guest(&runtime, &a.file, a.run.limits()?)?;
     let obs = parse_floats(&a.obs).context("bad --obs")?;
     let mut inst = guest.instantiate()?;
@@ -196,9 +254,12 @@ pub struct NewBotArgs {
     /// The name the bot gives itself.
     #[arg(long, default_value = "mlp")]
     pub name: String,
-    /// Where to write the bot file.
+    /// Where to write the bot file (an existing file is refused without --force).
     #[arg(long)]
     pub out: PathBuf,
+    /// Replace the --out file if it exists.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// The layout and spec for a new bot from the arguments.
@@ -244,7 +305,10 @@ fn new_bot_layout(a: &NewBotArgs) -> Result<(String, Layout)> {
             anyhow!("give --game, or --obs-size with --discrete N or --box DIM:LOW:HIGH")
         })?;
         let head = match (a.discrete, &a.box_space) {
-            (Some(n), None) => Head::Categorical { n },
+            (Some(n), None) => {
+                check_param_count(obs, &hidden, u128::from(n), false, a.obs_normalization)?;
+                Head::Categorical { n }
+            }
             (None, Some(b)) => {
                 let parts: Vec<&str> = b.split(':').collect();
                 let bad = || anyhow!("--box `{b}` is not DIM:LOW:HIGH, e.g. 2:-1:1");
@@ -254,6 +318,10 @@ fn new_bot_layout(a: &NewBotArgs) -> Result<(String, Layout)> {
                 let dim: usize = parts[0].parse().map_err(|_| bad())?;
                 let low: f32 = parts[1].parse().map_err(|_| bad())?;
                 let high: f32 = parts[2].parse().map_err(|_| bad())?;
+                if !(low.is_finite() && high.is_finite() && low < high) {
+                    bail!("--box `{b}`: LOW and HIGH must be finite with LOW < HIGH");
+                }
+                check_param_count(obs, &hidden, dim as u128, true, a.obs_normalization)?;
                 Head::Gaussian {
                     low: vec![low; dim],
                     high: vec![high; dim],
@@ -263,6 +331,11 @@ fn new_bot_layout(a: &NewBotArgs) -> Result<(String, Layout)> {
         };
         (String::new(), obs, head)
     };
+    let (outputs, gaussian) = match &head {
+        Head::Categorical { n } => (u128::from(*n), false),
+        Head::Gaussian { low, .. } => (low.len() as u128, true),
+    };
+    check_param_count(obs_size, &hidden, outputs, gaussian, a.obs_normalization)?;
     let mut layout = if hidden.is_empty() {
         Layout {
             obs_size,
@@ -276,6 +349,43 @@ fn new_bot_layout(a: &NewBotArgs) -> Result<(String, Layout)> {
     };
     layout.obs_normalization = a.obs_normalization;
     Ok((game_name, layout))
+}
+
+/// Refuses a network with no outputs, or more parameters than one guest call may carry
+/// (the default `max_list_len` of [`Limits`]), before anything is allocated for it.
+fn check_param_count(
+    obs_size: u32,
+    hidden: &[u32],
+    outputs: u128,
+    gaussian: bool,
+    obs_normalization: bool,
+) -> Result<()> {
+    if outputs == 0 {
+        bail!("the action space has no actions; give at least 1 (--discrete N, --box DIM:..)");
+    }
+    let mut inputs = u128::from(obs_size);
+    let mut count = if obs_normalization { 2 * inputs } else { 0 };
+    if hidden.is_empty() {
+        // A bias-only policy: one bias per output.
+        count += outputs;
+    } else {
+        for &h in hidden.iter().chain([&0]) {
+            let out = if h == 0 { outputs } else { u128::from(h) };
+            count += (inputs + 1) * out;
+            inputs = out;
+        }
+    }
+    if gaussian {
+        count += outputs;
+    }
+    let max = Limits::default().max_list_len as u128;
+    if count > max {
+        bail!(
+            "that network has {count} parameters, more than the {max} a guest call may carry \
+             (the limits' max_list_len); use a smaller observation, action space or --hidden"
+        );
+    }
+    Ok(())
 }
 
 /// Makes a freshly initialised MLP bot file's bytes.
@@ -308,7 +418,8 @@ pub fn make_bot(
 
 pub fn new_bot(a: NewBotArgs) -> Result<()> {
     let (game, layout) = new_bot_layout(&a)?;
-    let runtime = Runtime::new(RuntimeConfig::default()).map_err(|e| anyhow!(e))?;
+    check_new_file(&a.out, "--out", a.force)?;
+    let runtime = runtime_for(Mode::Deterministic, 1)?;
     let bytes = make_bot(
         &runtime,
         &a.name,
@@ -316,8 +427,7 @@ pub fn new_bot(a: NewBotArgs) -> Result<()> {
         (game, a.player, "init".into(), a.seed),
         None,
     )?;
-    std::fs::write(&a.out, &bytes)
-        .with_context(|| format!("cannot write the bot to `{}`", a.out.display()))?;
+    write_atomic(&a.out, &bytes).context("cannot write the bot")?;
     // Prove the file loads before saying it was written.
     let guest = runtime.load_file(&a.out, Limits::default())?;
     eprintln!(
@@ -390,9 +500,9 @@ pub struct Pairing {
 
 impl Pairing {
     /// The game and both guests, loaded with `run`'s runtime and limits.
-    fn load(&self, run: &RunOpts) -> Result<(Box<dyn Game>, Guest, Guest)> {
+    fn load(&self, run: &RunOpts, threads: usize) -> Result<(Box<dyn Game>, Guest, Guest)> {
         let game = patrol_games::load_game(&self.game)?;
-        let runtime = run.runtime()?;
+        let runtime = run.runtime(threads)?;
         let limits = run.limits()?;
         let p1 = load_guest(&runtime, &self.p1, limits.clone())?;
         let p2 = load_guest(&runtime, &self.p2, limits)?;
@@ -404,12 +514,15 @@ impl Pairing {
 pub struct MatchArgs {
     #[command(flatten)]
     pub pair: Pairing,
-    #[arg(long, default_value_t = 100)]
+    /// Episodes to play, 1 to 10^12 (results are folded as they come: memory does not grow
+    /// with the count).
+    #[arg(long, default_value_t = 100, value_parser = parse_episodes)]
     pub episodes: u64,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Worker threads (default: all cores). Results do not depend on it.
-    #[arg(long)]
+    /// Worker threads, 1 to 256 (default: all cores, at most 256). Results do not depend on
+    /// it.
+    #[arg(long, value_parser = parse_threads)]
     pub threads: Option<usize>,
     /// Print JSON instead of a table.
     #[arg(long)]
@@ -419,10 +532,8 @@ pub struct MatchArgs {
 }
 
 pub fn play(a: MatchArgs) -> Result<()> {
-    let (game, p1, p2) = a.pair.load(&a.run)?;
-    if a.episodes == 0 {
-        bail!("--episodes must be at least 1");
-    }
+    let threads = bounds::threads(a.threads, "--threads")?;
+    let (game, p1, p2) = a.pair.load(&a.run, threads)?;
     let report = play_match(
         game.as_ref(),
         &p1,
@@ -430,7 +541,7 @@ pub fn play(a: MatchArgs) -> Result<()> {
         &MatchConfig {
             episodes: a.episodes,
             seed: a.seed,
-            threads: a.threads,
+            threads: Some(threads),
             ..MatchConfig::default()
         },
     )?;
@@ -444,18 +555,32 @@ pub fn play(a: MatchArgs) -> Result<()> {
 
 #[derive(Args)]
 pub struct DemoArgs {
-    /// Where to write the demo's files (default: a `patrol-demo` folder here).
+    /// Where to write the demo's files (default: a `patrol-demo` folder here). A run folder:
+    /// an interrupted demo continues, a finished one is refused without --force.
     #[arg(long, default_value = "patrol-demo")]
     pub out: PathBuf,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Discard a finished demo (or a folder that is not one) in --out and run it again.
+    #[arg(long)]
+    pub force: bool,
 }
 
+/// The demo's own files in its run folder (the training run has its own folder inside).
+const DEMO_OUTPUTS: [&str; 3] = ["demo-bot.wasm", "demo-match.json", "demo.done"];
+
 pub fn demo(a: DemoArgs) -> Result<()> {
-    std::fs::create_dir_all(&a.out)
-        .with_context(|| format!("cannot create `{}`", a.out.display()))?;
+    let (folder, status) = RunFolder::open(
+        &a.out,
+        "demo",
+        &json!({"seed": a.seed}),
+        "demo.done",
+        &DEMO_OUTPUTS,
+        a.force,
+    )?;
     let game: Box<dyn Game> = patrol_games::load_game("matching-pennies")?;
-    let runtime = Runtime::new(RuntimeConfig::default()).map_err(|e| anyhow!(e))?;
+    let threads = bounds::threads(None, "threads")?;
+    let runtime = runtime_for(Mode::Deterministic, threads)?;
     let side = &game.spec().players[0];
     let n = side.action_space.size() as u32;
     let layout = Layout::mlp(
@@ -471,8 +596,8 @@ pub fn demo(a: DemoArgs) -> Result<()> {
         (game.spec().name.clone(), 1, "init".into(), a.seed),
         None,
     )?;
-    let path = a.out.join("demo-bot.wasm");
-    std::fs::write(&path, &bytes)?;
+    let path = folder.path("demo-bot.wasm");
+    folder.write("demo-bot.wasm", &bytes)?;
     println!("1. created {} ({} bytes)", path.display(), bytes.len());
     let guest = runtime.load_file(&path, Limits::default())?;
     println!(
@@ -487,18 +612,26 @@ pub fn demo(a: DemoArgs) -> Result<()> {
         &MatchConfig {
             episodes: 1000,
             seed: a.seed,
+            threads: Some(threads),
             ..MatchConfig::default()
         },
     )?;
     println!("3. played it against builtin:uniform:\n{}", report.table());
-    let json_path = a.out.join("demo-match.json");
-    std::fs::write(&json_path, serde_json::to_string_pretty(&report)?)?;
-    println!("wrote {}", json_path.display());
-    let train_out = a.out.join("patrol-euclid-2s");
+    folder.write(
+        "demo-match.json",
+        serde_json::to_string_pretty(&report)?.as_bytes(),
+    )?;
+    println!("wrote {}", folder.path("demo-match.json").display());
+    let train_out = folder.path("patrol-euclid-2s");
     println!(
         "4. trains both sides of euclid-2s (f = x^2 - y^2 - 2x, NE (1, 0)) with PATROL into {}:",
         train_out.display()
     );
+    if status == RunStatus::Unfinished && train_out.join(crate::train::TRAIN_DONE).exists() {
+        // Interrupted after its training finished: that run stands.
+        eprintln!("(trained before this demo was interrupted)");
+        return folder.write("demo.done", b"");
+    }
     crate::train::train(crate::train::TrainArgs {
         game: "euclid-2s".into(),
         method: "patrol".into(),
@@ -508,7 +641,9 @@ pub fn demo(a: DemoArgs) -> Result<()> {
         config: None,
         iterations: None,
         hidden: "64,64".into(),
-    })
+        force: a.force,
+    })?;
+    folder.write("demo.done", b"")
 }
 
 #[derive(Args)]
@@ -550,18 +685,22 @@ pub struct ReplayArgs {
     pub pair: Pairing,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// The HTML page to write (open it in any browser; it needs no network).
+    /// The HTML page to write (open it in any browser; it needs no network). An existing
+    /// file is refused without --force.
     #[arg(long)]
     pub out: PathBuf,
     /// Also write the replay as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Replace the --out and --json files if they exist.
+    #[arg(long)]
+    pub force: bool,
     #[command(flatten)]
     pub run: RunOpts,
 }
 
 pub fn replay(a: ReplayArgs) -> Result<()> {
-    let (mut game, g1, g2) = a.pair.load(&a.run)?;
+    let (mut game, g1, g2) = a.pair.load(&a.run, 1)?;
     let mut i1 = patrol_learn::matches::instantiate_for(&g1, game.as_ref(), 0)?;
     let mut i2 = patrol_learn::matches::instantiate_for(&g2, game.as_ref(), 1)?;
     let mut frames = Vec::new();
@@ -578,6 +717,10 @@ pub fn replay(a: ReplayArgs) -> Result<()> {
             a.pair.game
         );
     }
+    check_new_file(&a.out, "--out", a.force)?;
+    if let Some(j) = &a.json {
+        check_new_file(j, "--json", a.force)?;
+    }
     let replay = patrol_games::replay::Replay {
         game: a.pair.game.clone(),
         seed: a.seed,
@@ -587,12 +730,10 @@ pub fn replay(a: ReplayArgs) -> Result<()> {
         returns: result.returns,
         steps: result.steps,
     };
-    std::fs::write(&a.out, patrol_games::replay::to_html(&replay))
-        .with_context(|| format!("cannot write `{}`", a.out.display()))?;
     if let Some(j) = &a.json {
-        std::fs::write(j, serde_json::to_string(&replay)?)
-            .with_context(|| format!("cannot write `{}`", j.display()))?;
+        write_atomic(j, serde_json::to_string(&replay)?.as_bytes())?;
     }
+    write_atomic(&a.out, patrol_games::replay::to_html(&replay).as_bytes())?;
     eprintln!(
         "wrote {} ({} frames, {} steps, {:?})",
         a.out.display(),

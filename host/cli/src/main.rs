@@ -5,15 +5,40 @@ mod bench_games;
 mod commands;
 mod train;
 
-use clap::{Parser, Subcommand};
+use clap::error::ErrorKind;
+use clap::{CommandFactory, Parser, Subcommand};
 
 /// Train, certify and play robust bots for two-player zero-sum games (PATROL, USENIX
 /// Security 2023). Bots and attackers are sandboxed WebAssembly components.
 #[derive(Parser)]
-#[command(name = "patrol", version, about, long_about = None)]
+#[command(name = "patrol", version, about, long_about = None, after_help = after_help())]
 struct Cli {
     #[command(subcommand)]
     command: Command,
+}
+
+/// The promises every command keeps, shown under `patrol --help`; the bounds are
+/// `patrol_learn::bounds`'.
+fn after_help() -> String {
+    use patrol_learn::bounds::*;
+    format!(
+        "\
+Outputs: every file is written to a temporary name beside it and renamed into place, so an
+interrupted command leaves old files whole. A run folder (train, experiment toy and demo
+--out DIR) records its arguments in DIR/run.json: the same command on an unfinished run
+resumes it from its checkpoint; a finished run, a folder made with other arguments, or a
+non-empty folder that is not a run folder is refused unless --force is given (which
+discards that command's files in DIR and starts again). A single output file (new-bot
+--out, replay --out/--json) that exists is refused unless --force is given.
+
+Bounds: --threads, ppo.threads and a2c.threads 1 to {MAX_THREADS}; match --episodes and
+eval_episodes 1 to {MAX_EPISODES}; envs x steps_per_env at most {MAX_BATCH_ROWS} rows;
+pairs (K) at most {MAX_PAIRS}; iterations (I) at most {MAX_ITERATIONS}; an experiment at
+most {MAX_RUNS} runs.
+
+Exit status: 0 on success (and for --help and --version); 1 on any error, reported as one
+line on stderr that starts with `error:`."
+    )
 }
 
 #[derive(Subcommand)]
@@ -50,8 +75,19 @@ enum Command {
     Experiment(train::ExperimentArgs),
 }
 
+/// Exit codes, as the README promises: 0 for success (and for `--help` and `--version`), 1 for
+/// any error, which is one line on stderr that starts with `error:`.
 fn main() {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => match e.kind() {
+            ErrorKind::DisplayHelp | ErrorKind::DisplayVersion => e.exit(),
+            _ => {
+                eprintln!("error: {}", argument_error(&e));
+                std::process::exit(1);
+            }
+        },
+    };
     let result = match cli.command {
         Command::Inspect(a) => commands::inspect(a),
         Command::Act(a) => commands::act(a),
@@ -75,5 +111,46 @@ fn main() {
             .join(": ");
         eprintln!("error: {}", msg.replace('\n', " "));
         std::process::exit(1);
+    }
+}
+
+/// A clap error in one line: what was wrong, and where the command's help is.
+fn argument_error(e: &clap::Error) -> String {
+    let text = e.render().to_string();
+    // The first paragraph, in one line (a missing-arguments error lists them below it).
+    let what = text
+        .trim_start()
+        .lines()
+        .map(str::trim)
+        .take_while(|l| !l.is_empty())
+        .collect::<Vec<_>>()
+        .join(" ");
+    let what = what
+        .strip_prefix("error:")
+        .unwrap_or(&what)
+        .trim()
+        .to_string();
+    let mut lines = text.lines().map(str::trim);
+    // The (sub)command the arguments name (`patrol match`, `patrol experiment toy`).
+    let mut cmd = Cli::command();
+    let mut names = vec!["patrol".to_string()];
+    for arg in std::env::args().skip(1) {
+        let Some(sub) = cmd.find_subcommand(&arg).cloned() else {
+            continue;
+        };
+        names.push(sub.get_name().to_string());
+        cmd = sub;
+    }
+    let command = names.join(" ");
+    // clap's own hint for a misspelling (`tip: a similar argument exists: '--seed'`).
+    let tip = lines
+        .find_map(|l| l.strip_prefix("tip:"))
+        .map(|t| format!(" ({})", t.trim()))
+        .unwrap_or_default();
+    match e.kind() {
+        ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand | ErrorKind::MissingSubcommand => {
+            format!("`{command}` needs a command; see `{command} --help`")
+        }
+        _ => format!("{what}{tip}; see `{command} --help`"),
     }
 }

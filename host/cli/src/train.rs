@@ -1,7 +1,6 @@
 //! `patrol train` (one run of PATROL or a baseline, saved as bots) and `patrol experiment toy`
 //! (the paper's Experiment I).
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::Instant;
@@ -11,14 +10,19 @@ use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use patrol_games::toy::{Toy, ToyKind, load_toy, paper_toy_games};
 use patrol_learn::Learner;
+use patrol_learn::bounds::MAX_RUNS;
 use patrol_learn::init::{ACTOR_OUTPUT_GAIN, init_params};
 use patrol_learn::matches::{derive_seed, instantiate_for};
+use patrol_learn::output::{RunFolder, RunStatus, write_atomic};
 use patrol_learn::solvers::toy::{self, ToyRecord, experiment_config, strategy, toy_layout};
-use patrol_learn::solvers::{IterationLog, Method, Populations, Problem, SolverConfig, solve};
-use patrol_runtime::{Activation, BotMeta, Head, Layout, Limits, Runtime, RuntimeConfig, bot};
+use patrol_learn::solvers::{
+    Checkpoints, IterationLog, Method, Populations, Problem, RunState, SolverConfig,
+    solve_resumable,
+};
+use patrol_runtime::{Activation, BotMeta, Head, Layout, Limits, Mode, Runtime, bot};
 use serde_json::json;
 
-use crate::commands::{builtin_bytes, make_bot};
+use crate::commands::{builtin_bytes, make_bot, parse_threads, read_fields_file, runtime_for};
 
 #[derive(Args)]
 pub struct TrainArgs {
@@ -31,7 +35,10 @@ pub struct TrainArgs {
     pub method: String,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// The folder to write p1.wasm, p2.wasm, curve.jsonl and summary.json into.
+    /// The run folder to write p1.wasm, p2.wasm, curve.jsonl and summary.json into (with
+    /// run.json, the arguments, and checkpoint.json, the state after the last iteration).
+    /// The same command on an interrupted run continues it from its checkpoint; a finished
+    /// run, or a folder made with other arguments, is refused without --force.
     #[arg(long)]
     pub out: PathBuf,
     /// A trainable guest (component or bot file, or `builtin:NAME`) to train instead of the
@@ -49,7 +56,22 @@ pub struct TrainArgs {
     /// Hidden layers of the built-in MLP for games that are not toy games.
     #[arg(long, default_value = "64,64")]
     pub hidden: String,
+    /// Discard what --out holds (a finished run, a run with other arguments) and start
+    /// afresh.
+    #[arg(long)]
+    pub force: bool,
 }
+
+/// The file `train` writes last: a run folder with it is finished.
+pub const TRAIN_DONE: &str = "summary.json";
+/// Every file `train` writes into its run folder.
+const TRAIN_OUTPUTS: [&str; 5] = [
+    "checkpoint.json",
+    "curve.jsonl",
+    "p1.wasm",
+    "p2.wasm",
+    TRAIN_DONE,
+];
 
 /// The solver settings: the `--config` file if given, else Experiment I's settings for a
 /// toy game of `toy` kind, else the defaults; `--iterations` overrides I.
@@ -60,8 +82,7 @@ fn read_config(
 ) -> Result<SolverConfig> {
     let mut cfg = match (path, toy) {
         (Some(p), _) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("cannot read the config `{}`", p.display()))?;
+            let text = read_fields_file(p, "config")?;
             serde_json::from_str(&text)
                 .with_context(|| format!("`{}` is not a solver config", p.display()))?
         }
@@ -89,6 +110,8 @@ fn head_of(space: &patrol_games::ActionSpace) -> Head {
 struct PolicySource {
     /// The component the bots are saved from (`None`: the built-in MLP via `make_bot`).
     bytes: Option<Vec<u8>>,
+    /// Its sha256, recorded with the run's arguments.
+    sha256: Option<String>,
     layouts: [Layout; 2],
     starts: [Vec<Vec<f32>>; 2],
 }
@@ -162,6 +185,7 @@ fn policy_source(
         };
         return Ok(PolicySource {
             bytes: Some(bytes),
+            sha256: Some(guest.sha256().to_string()),
             layouts,
             starts,
         });
@@ -202,6 +226,7 @@ fn policy_source(
     };
     Ok(PolicySource {
         bytes: None,
+        sha256: None,
         layouts,
         starts,
     })
@@ -248,8 +273,7 @@ fn save_bot(
             bot::write_bot(component, &meta, params).map_err(|e| anyhow!(e))?
         }
     };
-    std::fs::write(path, &bytes)
-        .with_context(|| format!("cannot write the bot `{}`", path.display()))?;
+    write_atomic(path, &bytes).context("cannot write the bot")?;
     let guest = runtime.load_file(path, Limits::default())?;
     let mut inst = guest.instantiate()?;
     if inst.params()? != params {
@@ -281,22 +305,70 @@ pub fn train(a: TrainArgs) -> Result<()> {
         toy.as_ref().map(Toy::kind),
         a.iterations,
     )?;
-    std::fs::create_dir_all(&a.out)
-        .with_context(|| format!("cannot create `{}`", a.out.display()))?;
-    let runtime = Runtime::new(RuntimeConfig::default()).map_err(|e| anyhow!(e))?;
+    let runtime = runtime_for(Mode::Deterministic, 1)?;
     let src = policy_source(&a, &runtime, game.as_ref(), toy.as_ref(), &cfg)?;
+    // What the run's results depend on (not --out, not --force, not the thread count).
+    let mut recorded = cfg.clone();
+    recorded.ppo.threads = None;
+    recorded.a2c.threads = None;
+    let args = json!({
+        "game": a.game,
+        "method": method,
+        "seed": a.seed,
+        "policy": a.policy.as_ref().map(|p| p.display().to_string()),
+        "policy_sha256": src.sha256,
+        "hidden": a.hidden,
+        "config": recorded,
+    });
+    let (folder, status) =
+        RunFolder::open(&a.out, "train", &args, TRAIN_DONE, &TRAIN_OUTPUTS, a.force)?;
     let problem = Problem {
         game: game.as_ref(),
         layouts: src.layouts.clone(),
         starts: src.starts.clone(),
     };
-    let curve_path = a.out.join("curve.jsonl");
-    let mut curve = std::io::BufWriter::new(
-        std::fs::File::create(&curve_path)
-            .with_context(|| format!("cannot create `{}`", curve_path.display()))?,
-    );
+    let checkpoint_path = folder.path("checkpoint.json");
+    let curve_path = folder.path("curve.jsonl");
+    // An interrupted run: its state after the last iteration it finished, and the curve up
+    // to there (a curve line is written before the checkpoint of its iteration).
+    let (from, curve) = if status == RunStatus::Unfinished && checkpoint_path.exists() {
+        let state: RunState = serde_json::from_str(
+            &std::fs::read_to_string(&checkpoint_path)
+                .with_context(|| format!("cannot read `{}`", checkpoint_path.display()))?,
+        )
+        .with_context(|| {
+            format!(
+                "`{}` is damaged; pass --force to start the run again",
+                checkpoint_path.display()
+            )
+        })?;
+        let text = std::fs::read_to_string(&curve_path).unwrap_or_default();
+        let lines: Vec<String> = text.lines().map(str::to_string).collect();
+        if lines.len() < state.log.len() {
+            bail!(
+                "`{}` has {} lines but the checkpoint is at iteration {}; pass --force to \
+                 start the run again",
+                curve_path.display(),
+                lines.len(),
+                state.iteration
+            );
+        }
+        eprintln!(
+            "resuming {} from iteration {} of {}",
+            a.out.display(),
+            state.iteration,
+            cfg.iterations
+        );
+        let keep = state.log.len();
+        (Some(state), lines.into_iter().take(keep).collect())
+    } else {
+        (None, Vec::new())
+    };
+    let curve = Mutex::new(curve);
     let pb = bar(cfg.iterations as u64, &format!("{method} on {}", a.game));
-    let mut write_err = None;
+    if let Some(s) = &from {
+        pb.set_position(s.iteration as u64);
+    }
     let mut on_iteration = |log: &IterationLog, pops: &Populations| {
         let mut line = serde_json::to_value(log).unwrap_or_default();
         if let Some(t) = &toy {
@@ -308,9 +380,10 @@ pub fn train(a: TrainArgs) -> Result<()> {
                     .collect::<Vec<_>>()
             }));
         }
-        if let Err(e) = writeln!(curve, "{line}") {
-            write_err.get_or_insert(e);
-        }
+        curve
+            .lock()
+            .expect("no panics while holding the curve")
+            .push(line.to_string());
         pb.set_position(log.iteration as u64);
         if let (Some(lo), Some(hi)) = (log.maximin, log.minimax) {
             pb.set_message(format!(
@@ -319,16 +392,32 @@ pub fn train(a: TrainArgs) -> Result<()> {
             ));
         }
     };
-    let sol = solve(method, &problem, &cfg, a.seed, &mut on_iteration)?;
+    // After every iteration: the curve so far, then the state to resume from.
+    let mut save = |state: &RunState| -> Result<()> {
+        let mut text = curve
+            .lock()
+            .expect("no panics while holding the curve")
+            .join("\n");
+        text.push('\n');
+        folder.write("curve.jsonl", text.as_bytes())?;
+        folder.write("checkpoint.json", serde_json::to_string(state)?.as_bytes())
+    };
+    let mut checkpoints = Checkpoints {
+        from,
+        save: Some(&mut save),
+    };
+    let sol = solve_resumable(
+        method,
+        &problem,
+        &cfg,
+        a.seed,
+        &mut on_iteration,
+        &mut checkpoints,
+    )?;
     pb.finish_and_clear();
-    if let Some(e) = write_err {
-        return Err(anyhow!(e).context(format!("cannot write `{}`", curve_path.display())));
-    }
-    curve.flush()?;
-    drop(curve);
     let mut bots = Vec::new();
     for side in 0..2 {
-        let path = a.out.join(format!("p{}.wasm", side + 1));
+        let path = folder.path(&format!("p{}.wasm", side + 1));
         let sha = save_bot(
             &runtime,
             &src,
@@ -375,9 +464,11 @@ pub fn train(a: TrainArgs) -> Result<()> {
         "bots": bots,
         "toy": analysis,
     });
-    let summary_path = a.out.join("summary.json");
-    std::fs::write(&summary_path, serde_json::to_string_pretty(&summary)?)
-        .with_context(|| format!("cannot write `{}`", summary_path.display()))?;
+    // Last: a folder with a summary is a finished run.
+    folder.write(
+        TRAIN_DONE,
+        serde_json::to_string_pretty(&summary)?.as_bytes(),
+    )?;
     eprintln!(
         "{method} on {}: {} samples in {:.1} s; wrote {}",
         a.game,
@@ -409,9 +500,15 @@ pub enum ExperimentKind {
 
 #[derive(Args)]
 pub struct ToyExperimentArgs {
-    /// The folder to write results.json, results.md and fig2.svg into.
+    /// The run folder to write results.json, results.md and fig2.svg into (with run.json,
+    /// the arguments, and checkpoint.json, the runs done so far). The same command on an
+    /// interrupted experiment continues it; a finished one, or a folder made with other
+    /// arguments, is refused without --force.
     #[arg(long)]
     pub out: PathBuf,
+    /// Discard what --out holds and start afresh.
+    #[arg(long)]
+    pub force: bool,
     /// A user-defined toy game file (JSON or TOML, matrix or Euclidean); repeatable.
     #[arg(long = "game-file", value_name = "FILE")]
     pub game_files: Vec<PathBuf>,
@@ -431,10 +528,16 @@ pub struct ToyExperimentArgs {
     /// runs with the settings for its kind (matrix or Euclidean), recorded in results.json.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
-    /// Runs in parallel (each run is single-threaded).
-    #[arg(long, default_value_t = 2)]
+    /// Runs in parallel (each run is single-threaded), 1 to 256.
+    #[arg(long, default_value_t = 2, value_parser = parse_threads)]
     pub threads: usize,
 }
+
+/// The file `experiment toy` writes last: a run folder with it is finished.
+const EXPERIMENT_DONE: &str = "results.json";
+/// Every file `experiment toy` writes into its run folder.
+const EXPERIMENT_OUTPUTS: [&str; 4] =
+    ["checkpoint.json", "results.md", "fig2.svg", EXPERIMENT_DONE];
 
 pub fn experiment(a: ExperimentArgs) -> Result<()> {
     match a.which {
@@ -453,6 +556,7 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
         if text.contains('"') {
             bail!("--game-file `{text}`: a path with a double quote is not supported");
         }
+        read_fields_file(f, "toy game file")?;
         games.push(format!("toy(file=\"{text}\")"));
     }
     // Each game's settings: `--config` (read once) for all, else Experiment I's for its kind.
@@ -474,6 +578,18 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
         None => Method::ALL.to_vec(),
         Some(m) => m.split(',').map(Method::parse).collect::<Result<_>>()?,
     };
+    let count = (games.len() as u64)
+        .checked_mul(methods.len() as u64)
+        .and_then(|n| n.checked_mul(a.seeds))
+        .filter(|&n| n <= MAX_RUNS);
+    if count.is_none() || a.seeds == 0 {
+        bail!(
+            "{} games × {} methods × --seeds {} is not 1 to {MAX_RUNS} runs; give fewer seeds",
+            games.len(),
+            methods.len(),
+            a.seeds
+        );
+    }
     let mut runs = Vec::new();
     for (g, cfg) in games.iter().zip(&configs) {
         for m in &methods {
@@ -482,13 +598,59 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
             }
         }
     }
-    std::fs::create_dir_all(&a.out)
-        .with_context(|| format!("cannot create `{}`", a.out.display()))?;
+    let args = json!({
+        "games": games,
+        "methods": methods,
+        "seeds": a.seeds,
+        "configs": configs,
+    });
+    let (folder, status) = RunFolder::open(
+        &a.out,
+        "experiment toy",
+        &args,
+        EXPERIMENT_DONE,
+        &EXPERIMENT_OUTPUTS,
+        a.force,
+    )?;
+    // An interrupted experiment: the runs it finished.
+    let checkpoint = folder.path("checkpoint.json");
+    let done: Vec<ToyRecord> = if status == RunStatus::Unfinished && checkpoint.exists() {
+        let text = std::fs::read_to_string(&checkpoint)
+            .with_context(|| format!("cannot read `{}`", checkpoint.display()))?;
+        serde_json::from_str(&text).with_context(|| {
+            format!(
+                "`{}` is damaged; pass --force to start again",
+                checkpoint.display()
+            )
+        })?
+    } else {
+        Vec::new()
+    };
+    let key = |g: &str, m: Method, s: u64| (g.to_string(), m, s);
+    let finished: std::collections::HashMap<_, ToyRecord> = done
+        .into_iter()
+        .map(|r| (key(&r.game, r.method, r.seed), r))
+        .collect();
+    let todo: Vec<_> = runs
+        .iter()
+        .filter(|(g, m, s, _)| !finished.contains_key(&key(g, *m, *s)))
+        .cloned()
+        .collect();
+    if !finished.is_empty() {
+        eprintln!(
+            "resuming {}: {} of {} runs done",
+            a.out.display(),
+            finished.len(),
+            runs.len()
+        );
+    }
     let t0 = Instant::now();
     let pb = bar(runs.len() as u64, "experiment I");
-    let pb_ref = Mutex::new(&pb);
-    let records = toy::experiment(&runs, a.threads, &|r: &ToyRecord| {
-        let pb = pb_ref.lock().expect("no panics while holding the bar");
+    pb.set_position(finished.len() as u64);
+    let so_far = Mutex::new((&pb, finished.values().cloned().collect::<Vec<_>>(), None));
+    let new_records = toy::experiment(&todo, a.threads, &|r: &ToyRecord| {
+        let mut guard = so_far.lock().expect("no panics while holding the records");
+        let (pb, records, failed) = &mut *guard;
         pb.inc(1);
         pb.set_message(format!(
             "{} {} seed {}: {}",
@@ -497,7 +659,28 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
             r.seed,
             if r.converged { "at NE" } else { "not at NE" }
         ));
+        records.push(r.clone());
+        let saved = serde_json::to_string(records)
+            .map_err(anyhow::Error::from)
+            .and_then(|text| folder.write("checkpoint.json", text.as_bytes()));
+        if let Err(e) = saved {
+            failed.get_or_insert(e);
+        }
     })?;
+    if let Some(e) = so_far.into_inner().expect("no panics").2 {
+        return Err(e);
+    }
+    // Every run in the order of `runs`, the resumed ones from the checkpoint.
+    let mut new_records = new_records.into_iter();
+    let records: Vec<ToyRecord> = runs
+        .iter()
+        .map(|(g, m, s, _)| match finished.get(&key(g, *m, *s)) {
+            Some(r) => Ok(r.clone()),
+            None => new_records
+                .next()
+                .ok_or_else(|| anyhow!("run {m} on `{g}` seed {s} has no record")),
+        })
+        .collect::<Result<_>>()?;
     pb.finish_and_clear();
     let wall = t0.elapsed().as_secs_f64();
     let samples: u64 = records.iter().map(|r| r.samples).sum();
@@ -512,11 +695,7 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
         "total_samples": samples,
         "runs": records,
     });
-    let write = |name: &str, text: String| -> Result<()> {
-        let p = a.out.join(name);
-        std::fs::write(&p, text).with_context(|| format!("cannot write `{}`", p.display()))
-    };
-    write("results.json", serde_json::to_string_pretty(&results)?)?;
+    let write = |name: &str, text: String| folder.write(name, text.as_bytes());
     let mut md = toy::markdown(&records);
     md.push_str(&format!(
         "\n{} runs, {samples} samples, {wall:.1} s wall time on {} threads.\n",
@@ -525,6 +704,8 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
     ));
     write("results.md", md)?;
     write("fig2.svg", toy::svg(&records))?;
+    // Last: a folder with results.json is a finished experiment.
+    write(EXPERIMENT_DONE, serde_json::to_string_pretty(&results)?)?;
     let ok = records.iter().filter(|r| r.converged).count();
     eprintln!(
         "{} runs ({ok} at the NE) in {wall:.1} s; wrote {}",
