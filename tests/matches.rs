@@ -178,17 +178,19 @@ fn unknown_game_and_unknown_builtin_are_clear() {
 #[test]
 fn matches_run_with_more_threads_than_the_default_pool_holds() {
     // 40 workers hold 80 guest instances, more than the runtime's default pool of 64: the
-    // pool is sized from the thread count, and the result does not depend on it.
+    // pool is sized from the thread count, and the result does not depend on it. Episodes
+    // of the macro simulator are long enough (~5 ms) that all 40 workers hold their
+    // instances at once, on any number of cores; with the default pool this failed.
     let args = |threads: &'static str| {
         [
             "--game",
-            "matching-pennies",
+            "starcraft",
             "--p1",
             "builtin:uniform",
             "--p2",
             "builtin:uniform",
             "--episodes",
-            "1000",
+            "640",
             "--seed",
             "4",
             "--threads",
@@ -198,7 +200,7 @@ fn matches_run_with_more_threads_than_the_default_pool_holds() {
     let many = match_json(&args("40"));
     let one = match_json(&args("1"));
     assert_eq!(many, one);
-    assert_eq!(many["episodes"], 1000);
+    assert_eq!(many["episodes"], 640);
 }
 
 #[test]
