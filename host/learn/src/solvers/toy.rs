@@ -850,6 +850,25 @@ mod tests {
     }
 
     #[test]
+    fn a_run_trains_in_one_pool_of_its_configured_threads() {
+        // Every iteration of the run happens inside the one pool the solver builds (before,
+        // each training call built its own, and the run itself stayed on the caller).
+        let mut cfg = quick(2, 1e-3);
+        cfg.ppo.threads = Some(3);
+        for m in [Method::Patrol, Method::SelfPlay] {
+            let mut seen = Vec::new();
+            run_toy("euclid-2s", m, 1, &cfg, &mut |_, _| {
+                seen.push((
+                    rayon::current_thread_index().is_some(),
+                    rayon::current_num_threads(),
+                ))
+            })
+            .unwrap();
+            assert_eq!(seen, vec![(true, 3); 3], "{m}");
+        }
+    }
+
+    #[test]
     fn every_method_gets_the_same_training_budget() {
         let cfg = quick(3, 3e-4);
         let mut budgets = Vec::new();
