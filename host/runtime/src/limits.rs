@@ -141,7 +141,8 @@ pub struct RuntimeConfig {
     pub pooling: bool,
     /// How many guest instances may be alive at once with pooling (default 64, at most
     /// [`RuntimeConfig::MAX_POOL_INSTANCES`]). A match holds two per worker thread: size it
-    /// from the thread count ([`RuntimeConfig::for_threads`]).
+    /// from the thread count (the CLI uses `2 * threads + 2`). A full pool is an
+    /// [`ErrorKind::Host`](crate::ErrorKind::Host) error, not the guest's.
     pub pool_instances: u32,
     /// The largest memory cap any guest may have with pooling, in bytes (default 1 GiB).
     pub pool_max_memory_bytes: u64,
@@ -175,18 +176,6 @@ impl Default for RuntimeConfig {
 impl RuntimeConfig {
     /// The most instances a pool may hold (each reserves address space for its memories).
     pub const MAX_POOL_INSTANCES: u32 = 10_000;
-
-    /// The default settings with a pool big enough for `threads` workers that each hold up
-    /// to `per_thread` live instances at once, plus a few for loading.
-    pub fn for_threads(threads: usize, per_thread: usize) -> RuntimeConfig {
-        let need = threads.saturating_mul(per_thread).saturating_add(8);
-        RuntimeConfig {
-            pool_instances: u32::try_from(need)
-                .unwrap_or(u32::MAX)
-                .clamp(64, Self::MAX_POOL_INSTANCES),
-            ..RuntimeConfig::default()
-        }
-    }
 
     /// Every setting within its range; each one that is not is named.
     pub fn check(&self) -> Result<(), ConfigError> {
