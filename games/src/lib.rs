@@ -14,6 +14,7 @@
 //!
 //! Games know nothing of WASM or learning; the host connects them to policies.
 
+pub mod limits;
 pub mod physics;
 pub mod registry;
 pub mod replay;
@@ -21,8 +22,11 @@ pub mod starcraft;
 pub mod toy;
 
 #[cfg(test)]
+mod limits_tests;
+#[cfg(test)]
 mod tests;
 
+pub use limits::Limits;
 pub use registry::{Entry, GameInfo, Params, load_game, registered_games};
 
 use serde::{Deserialize, Serialize};

@@ -5,7 +5,7 @@
 
 use std::collections::BTreeMap;
 
-use crate::{Game, GameError, GameSpec};
+use crate::{Game, GameError, GameSpec, Limits};
 
 /// The parameters of a game description, by key. Keys are unique.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -51,6 +51,39 @@ impl Params {
         }
     }
 
+    /// A number used as an `f32`, or `default` when absent: finite *after* the conversion
+    /// (`1e300` is a finite `f64` but infinite in `f32`) and within `[lo, hi]`.
+    pub fn f32_in(&self, key: &str, default: f32, lo: f32, hi: f32) -> Result<f32, GameError> {
+        let Some(text) = self.get(key) else {
+            return Ok(default);
+        };
+        // NaN fails the range check, and so does an infinity: the range is finite.
+        match text.trim().parse::<f64>() {
+            Ok(v) if (lo..=hi).contains(&(v as f32)) => Ok(v as f32),
+            _ => Err(self.error(format!(
+                "parameter `{key}={text}` must be a number in [{lo}, {hi}]"
+            ))),
+        }
+    }
+
+    /// A whole number used as a `u32`, or `default` when absent, within `lo..=hi`.
+    pub fn u32_in(&self, key: &str, default: u32, lo: u32, hi: u32) -> Result<u32, GameError> {
+        let out_of_range = || {
+            let text = self.get(key).unwrap_or_default();
+            self.error(format!(
+                "parameter `{key}={text}` must be a whole number in {lo}..={hi}"
+            ))
+        };
+        let Some(text) = self.get(key) else {
+            return Ok(default);
+        };
+        let v: u64 = text.trim().parse().map_err(|_| out_of_range())?;
+        u32::try_from(v)
+            .ok()
+            .filter(|v| (lo..=hi).contains(v))
+            .ok_or_else(out_of_range)
+    }
+
     /// A boolean (`true`/`false`/`1`/`0`), or `default` when absent.
     pub fn bool_or(&self, key: &str, default: bool) -> Result<bool, GameError> {
         match self.get(key).map(str::trim) {
@@ -86,18 +119,41 @@ impl Params {
     /// An error about this description.
     pub fn error(&self, reason: impl Into<String>) -> GameError {
         GameError::BadDescription {
-            input: self.input.clone(),
+            input: excerpt(&self.input),
             reason: reason.into(),
         }
+    }
+}
+
+/// The input as an error quotes it: whole when short, else its start and its length, so an
+/// error about a 100 kB description stays one readable line.
+pub(crate) fn excerpt(input: &str) -> String {
+    const SHOWN: usize = 120;
+    if input.chars().count() <= SHOWN {
+        input.to_string()
+    } else {
+        let start: String = input.chars().take(SHOWN).collect();
+        format!("{start}... ({} bytes)", input.len())
     }
 }
 
 /// Splits `name(k=v, ...)` into the name and its parameters.
 pub fn parse_description(input: &str) -> Result<(String, Params), GameError> {
     let bad = |reason: &str| GameError::BadDescription {
-        input: input.to_string(),
+        input: excerpt(input),
         reason: reason.to_string(),
     };
+    let limit = Limits::DEFAULT.max_description_bytes;
+    if input.len() > limit {
+        return Err(GameError::BadDescription {
+            input: excerpt(input),
+            reason: format!(
+                "the description is {} bytes long, more than the limit of {limit}; put a large \
+                 game in a file and load it with file=PATH",
+                input.len()
+            ),
+        });
+    }
     let text = input.trim();
     let (name, inner) = match text.find('(') {
         None => (text, None),

@@ -63,7 +63,7 @@ use super::{
     BestResponse, CONVENTION, ExploitabilityReport, NashDistance, NashReport, Phase, Strategy,
     ToyAction, ToyKind,
 };
-use crate::{Action, ActionSpace, Game, GameError, GameSpec, Outcome, PlayerSpec, Step};
+use crate::{Action, ActionSpace, Game, GameError, GameSpec, Limits, Outcome, PlayerSpec, Step};
 
 /// A built-in game of the paper's Table 1.
 #[derive(Debug)]
@@ -226,6 +226,9 @@ impl Expr {
         if text.trim().is_empty() {
             return Err(format!("the expression f is empty; {SYNTAX}"));
         }
+        // evalexpr's parser, evaluator and tree drop all recurse once per level of nesting
+        // (and its parser is quadratic in it): bound the text before it sees it.
+        check_size(text, &Limits::DEFAULT)?;
         let mut tree = build_operator_tree::<DefaultNumericTypes>(text)
             .map_err(|e| format!("cannot parse f = `{text}`: {e}; {SYNTAX}"))?;
         if let Some(id) = tree.iter_write_variable_identifiers().next() {
@@ -284,16 +287,93 @@ impl Expr {
 }
 
 /// Turns every integer constant into a float, so `1/2` is `0.5` and no integer arithmetic
-/// (truncating division, overflow) can happen.
+/// (truncating division, overflow) can happen. (evalexpr's iterator keeps its own stack, so
+/// this does not recurse.)
 fn floatify(node: &mut Node<DefaultNumericTypes>) {
-    if let Operator::Const { value } = node.operator_mut()
-        && let Value::Int(i) = *value
-    {
-        *value = Value::Float(i as f64);
+    for op in node.iter_operators_mut() {
+        if let Operator::Const { value } = op
+            && let Value::Int(i) = *value
+        {
+            *value = Value::Float(i as f64);
+        }
     }
-    for child in node.children_mut() {
-        floatify(child);
+}
+
+/// Refuses an expression longer than [`Limits::max_expression_bytes`], with a string
+/// literal, or nested deeper than [`Limits::max_expression_depth`], in one pass over the
+/// text.
+///
+/// The depth is an upper bound on the depth of the operator tree evalexpr would build:
+/// every node on a path from its root to a leaf is the root of a pair of parentheses on
+/// that path, an operator, comma or function call inside one of those pairs, or the leaf.
+/// So each parenthesised group counts `1 + its own operators + its deepest group`.
+pub(crate) fn check_size(text: &str, limits: &Limits) -> Result<(), String> {
+    if text.len() > limits.max_expression_bytes {
+        return Err(format!(
+            "the expression f is {} bytes long, more than the limit of {}; simplify it",
+            text.len(),
+            limits.max_expression_bytes
+        ));
     }
+    if text.contains('"') {
+        return Err(format!(
+            "the expression f contains a string literal (`\"`); f is numeric; {SYNTAX}"
+        ));
+    }
+    // Per open group: (operators seen in it, the deepest closed group inside it).
+    let mut groups: Vec<(usize, usize)> = vec![(0, 0)];
+    let mut max_parens = 0;
+    let mut prev: Option<char> = None;
+    for c in text.chars() {
+        let top = groups.len() - 1;
+        match c {
+            '(' => {
+                // `name(` is a function node above the group.
+                if prev.is_some_and(|p| p.is_alphanumeric() || matches!(p, '_' | ':' | '.')) {
+                    groups[top].0 += 1;
+                }
+                groups.push((0, 0));
+                max_parens = max_parens.max(groups.len() - 1);
+            }
+            ')' => {
+                // An unmatched `)` is the parser's error to report; the bound stays sound.
+                if top > 0 {
+                    let (ops, inner) = groups.pop().expect("top > 0");
+                    let depth = 1 + ops + inner;
+                    groups[top - 1].1 = groups[top - 1].1.max(depth);
+                }
+            }
+            '+' | '-' | '*' | '/' | '%' | '^' | ',' | ';' | '=' | '!' | '<' | '>' | '&' | '|' => {
+                groups[top].0 += 1;
+            }
+            _ => {}
+        }
+        if !c.is_whitespace() {
+            prev = Some(c);
+        }
+    }
+    // Groups left open (a parse error) still count, and the leaf adds one.
+    let depth = groups
+        .iter()
+        .rev()
+        .fold(0, |inner, &(ops, closed)| 1 + ops + closed.max(inner))
+        + 1;
+    if max_parens > limits.max_expression_depth {
+        return Err(format!(
+            "the expression f nests {max_parens} parentheses deep, more than the limit of {}; \
+             simplify it",
+            limits.max_expression_depth
+        ));
+    }
+    if depth > limits.max_expression_depth {
+        return Err(format!(
+            "the expression f nests {depth} levels deep (each pair of parentheses, function \
+             call and operator adds one), more than the limit of {}; simplify it, for example \
+             by grouping a long sum as (a + b) + (c + d)",
+            limits.max_expression_depth
+        ));
+    }
+    Ok(())
 }
 
 /// The variables `x` and `y`, without a hash map: evaluation is on the hot path of rollouts.

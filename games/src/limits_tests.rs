@@ -1,0 +1,113 @@
+//! Regression tests for issue 19 ("Hardening"): each input class that used to abort, hang,
+//! overflow or load nonsense is refused with an error naming the bound. Deep inputs run on a
+//! thread with a small stack, so a recursion that escaped the bounds aborts the test binary
+//! instead of passing by luck on the main thread's 8 MiB.
+
+use crate::toy::EuclidGame;
+use crate::{GameError, Limits, load_game};
+
+/// A stack smaller than any thread an embedding program is likely to run games on.
+const SMALL_STACK: usize = 256 * 1024;
+
+fn on_small_stack<T: Send + 'static>(f: impl FnOnce() -> T + Send + 'static) -> T {
+    std::thread::Builder::new()
+        .stack_size(SMALL_STACK)
+        .spawn(f)
+        .unwrap()
+        .join()
+        .unwrap()
+}
+
+fn expression_error(f: String) -> String {
+    on_small_stack(move || {
+        EuclidGame::from_expression("t", None, &f, [-1.0, 1.0], [-1.0, 1.0], None).unwrap_err()
+    })
+}
+
+fn nested(open: &str, n: usize, inner: &str, close: &str) -> String {
+    format!("{}{inner}{}", open.repeat(n), close.repeat(n))
+}
+
+#[test]
+fn deep_euclid_expression_is_refused_not_a_stack_overflow() {
+    let limits = Limits::DEFAULT;
+    // The issue's case: 50,000 parentheses in a 100 kB argument, through the registry.
+    let desc = format!(
+        "euclid(f=\"{}\", x=[-1,1], y=[-1,1])",
+        nested("(", 50_000, "x", ")")
+    );
+    let e = on_small_stack(move || load_game(&desc).err().unwrap().to_string());
+    assert!(
+        e.contains("100001 bytes long") && e.contains("limit"),
+        "{e}"
+    );
+    assert!(e.len() < 600, "one readable line, not the input: {e}");
+    // Within the byte limit, each way of nesting is counted.
+    let e = expression_error(nested("(", 2000, "x", ")"));
+    assert!(
+        e.contains("nests 2000 parentheses deep, more than the limit of 256"),
+        "{e}"
+    );
+    let e = expression_error(nested("math::sin(", 300, "x", ")"));
+    assert!(e.contains("nests 300 parentheses deep"), "{e}");
+    for chain in [
+        format!("x{}", "+x".repeat(2000)), // left-deep: evalexpr's eval recursion
+        format!("{}x", "-".repeat(4000)),  // unary chain: its parser's recursion
+        format!("{}x", "x^".repeat(2000)), // right-associative chain
+        format!("{}x", "!".repeat(4000)),
+        nested("(-", 150, "x", ")"), // 150 parentheses, 300 levels
+    ] {
+        assert!(
+            chain.len() <= limits.max_expression_bytes,
+            "{}",
+            chain.len()
+        );
+        let e = expression_error(chain);
+        assert!(
+            e.contains("levels deep") && e.contains("limit of 256"),
+            "{e}"
+        );
+    }
+    let e = expression_error(format!("x{}", " ".repeat(5000)));
+    assert!(e.contains("5001 bytes long"), "{e}");
+}
+
+#[test]
+fn expressions_at_the_depth_limit_parse_and_evaluate_on_a_small_stack() {
+    // Just inside the bound in every shape: the documented default must be safe, not only
+    // the refusals. 250 levels leave room for the root and the leaf.
+    let sum = format!("x{}", "+x".repeat(250));
+    for f in [
+        nested("(", 250, "x", ")"),
+        sum.clone(),
+        format!("{}x", "-".repeat(250)),
+        format!("{}x", "1^".repeat(250)),
+        nested("math::abs(", 120, "x", ")"),
+        nested("(-", 120, "x", ")"),
+    ] {
+        let got = on_small_stack(move || {
+            let g = EuclidGame::from_expression("t", None, &f, [-1.0, 1.0], [-1.0, 1.0], None)
+                .map_err(|e| format!("{f}: {e}"))?;
+            g.try_f(0.5, 0.25)
+        });
+        assert!(got.is_ok(), "{got:?}");
+    }
+    // A 1000-term sum split into groups fits, as the error suggests; in one chain it does not.
+    let grouped = vec![format!("({})", vec!["x"; 100].join("+")); 10].join("+");
+    let g = EuclidGame::from_expression("t", None, &grouped, [-1.0, 1.0], [-1.0, 1.0], None);
+    assert_eq!(g.unwrap().try_f(0.5, 0.0), Ok(500.0));
+    assert!(expression_error(vec!["x"; 1000].join("+")).contains("levels deep"));
+}
+
+#[test]
+fn long_descriptions_are_refused_with_a_short_message() {
+    let limit = Limits::DEFAULT.max_description_bytes;
+    let desc = format!("matrix(payoff=[[{}0]])", "0,".repeat(limit / 2));
+    let e = load_game(&desc).err().unwrap();
+    assert!(matches!(e, GameError::BadDescription { .. }), "{e}");
+    let e = e.to_string();
+    assert!(
+        e.contains("more than the limit of 131072") && e.len() < 500,
+        "{e}"
+    );
+}
