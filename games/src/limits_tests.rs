@@ -100,6 +100,54 @@ fn expressions_at_the_depth_limit_parse_and_evaluate_on_a_small_stack() {
 }
 
 #[test]
+fn replay_page_survives_any_label() {
+    use crate::replay::{Replay, to_html};
+    // `<!--<script>` made the page blank: the HTML parser entered its "script data escaped"
+    // state and the page's own `</script>` no longer ended the data element.
+    let labels = [
+        "<!--<script>",
+        "</script>",
+        "</SCRIPT >",
+        "a & b > c",
+        "line\u{2028}sep\u{2029}",
+        "{{DATA}}",
+        "{{TITLE}}",
+        "back\\slash \"quote\"",
+    ];
+    for label in labels {
+        let r = Replay {
+            game: format!("sumo-ants {label}"),
+            seed: 7,
+            players: [label.to_string(), format!("x{label}")],
+            frames: vec![serde_json::json!({"kind": "timeline", "t": 0.0, "events": [label]})],
+            outcome: None,
+            returns: [0.0, 0.0],
+            steps: 0,
+        };
+        let html = to_html(&r);
+        let open = "<script type=\"application/json\" id=\"replay\">";
+        let start = html.find(open).unwrap() + open.len();
+        let end = start + html[start..].find("</script>").unwrap();
+        let data = &html[start..end];
+        for bad in ['<', '>', '&', '\u{2028}', '\u{2029}'] {
+            assert!(
+                !data.contains(bad),
+                "{label:?}: {bad:?} in the inlined JSON"
+            );
+        }
+        let back: Replay = serde_json::from_str(data).unwrap();
+        assert_eq!(back, r, "{label:?}");
+        // The page's own two scripts, and nothing a label could have opened.
+        assert_eq!(html.matches("<script").count(), 2, "{label:?}");
+        assert!(!html.contains("<!--"), "{label:?}");
+        if !label.contains(['<', '>', '&', '"']) {
+            let title = format!("<title>sumo-ants {label} — {label} vs x{label} (seed 7)</title>");
+            assert!(html.contains(&title), "{label:?}");
+        }
+    }
+}
+
+#[test]
 fn long_descriptions_are_refused_with_a_short_message() {
     let limit = Limits::DEFAULT.max_description_bytes;
     let desc = format!("matrix(payoff=[[{}0]])", "0,".repeat(limit / 2));

@@ -89,15 +89,45 @@ pub fn record_scripted(
 
 /// A self-contained HTML page that animates the replay.
 pub fn to_html(replay: &Replay) -> String {
-    // Inlined in a <script type="application/json">: `</` must not close the element.
-    let data = serde_json::to_string(replay)
-        .unwrap_or_else(|_| "null".into())
-        .replace("</", "<\\/");
+    let data = script_json(&serde_json::to_string(replay).unwrap_or_else(|_| "null".into()));
     let title = html_escape(&format!(
         "{} — {} vs {} (seed {})",
         replay.game, replay.players[0], replay.players[1], replay.seed
     ));
-    PAGE.replace("{{TITLE}}", &title).replace("{{DATA}}", &data)
+    // One pass over the template: the title and the data are never searched for markers,
+    // so a label reading `{{DATA}}` or `{{TITLE}}` stays a label.
+    let (before, after) = PAGE
+        .split_once("{{DATA}}")
+        .expect("the page has a data slot");
+    let mut page = before.replace("{{TITLE}}", &title);
+    page.push_str(&data);
+    page.push_str(&after.replace("{{TITLE}}", &title));
+    page
+}
+
+/// JSON made safe to inline in a `<script>` element, whatever strings it holds (labels,
+/// game names and frames come from guests and users).
+///
+/// Inside `<script>` the HTML parser does not read JSON: `</script` ends the element, and
+/// `<!--` followed by `<script` switches it into a state where the real `</script>` no
+/// longer ends it, so the page's code never runs. Escaping every `<` (and `>`, `&` for good
+/// measure) as a JSON `\u` escape leaves the parser nothing to see, and `JSON.parse` reads
+/// back the same strings. U+2028 and U+2029 are escaped too: valid in JSON, they end a line
+/// in older JavaScript engines. These characters only occur inside JSON strings, where the
+/// escapes mean the same characters.
+pub fn script_json(json: &str) -> String {
+    let mut out = String::with_capacity(json.len());
+    for c in json.chars() {
+        match c {
+            '<' => out.push_str("\\u003c"),
+            '>' => out.push_str("\\u003e"),
+            '&' => out.push_str("\\u0026"),
+            '\u{2028}' => out.push_str("\\u2028"),
+            '\u{2029}' => out.push_str("\\u2029"),
+            c => out.push(c),
+        }
+    }
+    out
 }
 
 fn html_escape(s: &str) -> String {
