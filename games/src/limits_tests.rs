@@ -4,7 +4,7 @@
 //! instead of passing by luck on the main thread's 8 MiB.
 
 use crate::toy::EuclidGame;
-use crate::{GameError, Limits, load_game};
+use crate::{Game, GameError, Limits, load_game};
 
 /// A stack smaller than any thread an embedding program is likely to run games on.
 const SMALL_STACK: usize = 256 * 1024;
@@ -145,6 +145,49 @@ fn replay_page_survives_any_label() {
             assert!(html.contains(&title), "{label:?}");
         }
     }
+}
+
+#[test]
+fn non_finite_and_out_of_range_parameters_are_refused_by_name() {
+    // `shaping=1e300` is a finite f64 but infinite in f32: it gave `null` returns.
+    for game in [
+        "sumo-ants",
+        "sumo-humans",
+        "you-shall-not-pass",
+        "kick-and-defend",
+        "pong",
+    ] {
+        for key in ["shaping", "max_steps"] {
+            for v in ["1e300", "-1e300", "1e39", "nan", "inf", "1e30"] {
+                let desc = format!("{game}({key}={v})");
+                let e = load_game(&desc).err().unwrap().to_string();
+                assert!(e.contains(&format!("`{key}={v}`")), "{desc}: {e}");
+            }
+        }
+        assert!(load_game(&format!("{game}(shaping=0.5)")).is_ok());
+    }
+    for (desc, key) in [
+        ("sumo-ants(arena=1e300)", "arena"),
+        ("pong(ball_speed=3.5e38)", "ball_speed"),
+        ("kick-and-defend(goal_width=-inf)", "goal_width"),
+        ("starcraft(max_steps=99999999999999999999999)", "max_steps"),
+        ("starcraft(max_steps=4294967296)", "max_steps"),
+        ("starcraft(step_mul=4294967297)", "step_mul"),
+        ("starcraft(max_steps=0)", "max_steps"),
+        ("sumo-ants(max_steps=1000001)", "max_steps"),
+    ] {
+        let e = load_game(desc).err().unwrap().to_string();
+        assert!(
+            e.contains(&format!("`{key}=")) && e.contains("in "),
+            "{desc}: {e}"
+        );
+    }
+    // Built directly, the macro game clamps into the same ranges, so its u32 game clock
+    // cannot overflow.
+    let g = crate::starcraft::StarCraft::new(u32::MAX, u32::MAX, true);
+    assert_eq!(g.spec().max_steps, Limits::DEFAULT.max_episode_steps);
+    let sim = crate::starcraft::Sim::new(u32::MAX, u32::MAX, true, 0);
+    assert_eq!(sim.step_mul, crate::starcraft::MAX_STEP_MUL);
 }
 
 #[test]

@@ -230,12 +230,13 @@ pub fn entries() -> Vec<Entry> {
 }
 
 fn positive(p: &Params, key: &str, default: f64, lo: f64, hi: f64) -> Result<f32, GameError> {
-    let v = p.f64_or(key, default)?;
-    if !(lo..=hi).contains(&v) {
-        return Err(p.error(format!("parameter `{key}={v}` must be in [{lo}, {hi}]")));
-    }
-    Ok(v as f32)
+    p.f32_in(key, default as f32, lo as f32, hi as f32)
 }
+
+/// The largest `|shaping|` weight. A step's potential change is at most a few metres, so a
+/// step's reward stays below ~1e4 and a return over the longest episode (1e6 steps) far
+/// inside `f32`; the competition's own weights are below 1.
+pub const MAX_SHAPING: f32 = 1000.0;
 
 fn load(p: &Params, name: &str) -> Result<Box<dyn Game>, GameError> {
     Ok(Box::new(build_game(p, name)?))
@@ -276,15 +277,17 @@ fn build_game(p: &Params, name: &str) -> Result<PhysicsGame, GameError> {
         }
         _ => unreachable!("only registered names are loaded"),
     };
-    let max_steps = p.u64_or("max_steps", default_steps)?;
-    if max_steps == 0 || max_steps > 1_000_000 {
-        return Err(p.error(format!("`max_steps={max_steps}` must be in 1..=1000000")));
-    }
-    let shaping = p.f64_or("shaping", 0.0)? as f32;
+    let max_steps = p.u32_in(
+        "max_steps",
+        default_steps,
+        1,
+        crate::Limits::DEFAULT.max_episode_steps,
+    )?;
+    let shaping = p.f32_in("shaping", 0.0, -MAX_SHAPING, MAX_SHAPING)?;
     Ok(PhysicsGame::new(
         kind,
         p.input.trim().to_string(),
-        max_steps as u32,
+        max_steps,
         shaping,
     ))
 }

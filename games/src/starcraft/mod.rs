@@ -203,6 +203,10 @@ use crate::{Action, ActionSpace, Game, GameError, GameSpec, PlayerSpec, Step};
 pub const DEFAULT_STEP_MUL: u32 = 32;
 /// Default episode limit in steps (840 steps of 32 loops: 20 game minutes).
 pub const DEFAULT_MAX_STEPS: u32 = 840;
+/// The most game loops per step: 100 game seconds. With at most
+/// [`Limits::max_episode_steps`](crate::Limits::max_episode_steps) steps the game clock
+/// (`u32` loops) cannot overflow: 2240 × 1e6 < 2³².
+pub const MAX_STEP_MUL: u32 = 2240;
 
 /// The StarCraft-style macro game.
 #[derive(Clone, Debug)]
@@ -216,9 +220,12 @@ pub struct StarCraft {
 impl StarCraft {
     /// A game with `step_mul` game loops per step, at most `max_steps` steps, fog of war on or
     /// off.
+    /// Both are clamped into their ranges (`1..=`[`Limits::max_episode_steps`](crate::Limits)
+    /// and `1..=`[`MAX_STEP_MUL`]), which keeps the game clock from overflowing; the registry
+    /// refuses values outside them instead.
     pub fn new(max_steps: u32, step_mul: u32, fog: bool) -> Self {
-        let max_steps = max_steps.max(1);
-        let step_mul = step_mul.max(1);
+        let max_steps = max_steps.clamp(1, crate::Limits::DEFAULT.max_episode_steps);
+        let step_mul = step_mul.clamp(1, MAX_STEP_MUL);
         let player = PlayerSpec {
             obs_size: OBS_SIZE,
             action_space: ActionSpace::Discrete { n: N_ACTIONS },
@@ -473,20 +480,15 @@ const PARAMS: &str = "max_steps=840 (steps per episode), step_mul=32 (game loops
 
 fn load(p: &Params) -> Result<Box<dyn Game>, GameError> {
     p.only(&["max_steps", "step_mul", "fog"])?;
-    let max_steps = p.u64_or("max_steps", DEFAULT_MAX_STEPS as u64)?;
-    let step_mul = p.u64_or("step_mul", DEFAULT_STEP_MUL as u64)?;
-    if max_steps == 0 || max_steps > 1_000_000 {
-        return Err(p.error("`max_steps` must be in 1..=1000000"));
-    }
-    if step_mul == 0 || step_mul > 2240 {
-        return Err(p.error("`step_mul` must be in 1..=2240 game loops"));
-    }
+    let max_steps = p.u32_in(
+        "max_steps",
+        DEFAULT_MAX_STEPS,
+        1,
+        crate::Limits::DEFAULT.max_episode_steps,
+    )?;
+    let step_mul = p.u32_in("step_mul", DEFAULT_STEP_MUL, 1, MAX_STEP_MUL)?;
     let fog = p.bool_or("fog", true)?;
-    Ok(Box::new(StarCraft::new(
-        max_steps as u32,
-        step_mul as u32,
-        fog,
-    )))
+    Ok(Box::new(StarCraft::new(max_steps, step_mul, fog)))
 }
 
 /// The registry entries of this family of games.

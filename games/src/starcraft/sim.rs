@@ -649,8 +649,9 @@ impl Sim {
         let mut sim = Sim {
             frame: 0,
             steps: 0,
-            step_mul: step_mul.max(1),
-            max_steps: max_steps.max(1),
+            // Clamped as `StarCraft::new` documents, so `frame` (u32 loops) cannot overflow.
+            step_mul: step_mul.clamp(1, super::MAX_STEP_MUL),
+            max_steps: max_steps.clamp(1, crate::Limits::DEFAULT.max_episode_steps),
             fog,
             dist,
             sides: [Side::new(m1), Side::new(m2)],
