@@ -42,12 +42,31 @@ pub enum ActionSpace {
 }
 
 impl ActionSpace {
-    /// A box with the same bounds in every dimension.
+    /// A box with the same bounds in every dimension, for a dimension fixed in code (the
+    /// built-in games). A dimension that comes from input goes through
+    /// [`try_uniform_box`](Self::try_uniform_box), which refuses one too large to allocate.
     pub fn uniform_box(dim: usize, low: f32, high: f32) -> Self {
         ActionSpace::Box {
             low: vec![low; dim],
             high: vec![high; dim],
         }
+    }
+
+    /// A box with the same bounds in every dimension, checked first: `dim` at most
+    /// [`Limits::max_box_dimension`], `low` and `high` finite with `low <= high`.
+    pub fn try_uniform_box(dim: usize, low: f32, high: f32) -> Result<Self, String> {
+        let max = Limits::DEFAULT.max_box_dimension;
+        if dim > max {
+            return Err(format!(
+                "a box action space of dimension {dim} is larger than the limit of {max}"
+            ));
+        }
+        if !(low.is_finite() && high.is_finite() && low <= high) {
+            return Err(format!(
+                "a box action space needs finite bounds with low <= high, not [{low}, {high}]"
+            ));
+        }
+        Ok(Self::uniform_box(dim, low, high))
     }
 
     /// The number of discrete actions, or the box's dimension.
@@ -73,6 +92,21 @@ impl ActionSpace {
                 }
             }
             (ActionSpace::Box { low, high }, Action::Box(v)) => {
+                // The space's fields are public (and deserialisable): a box that is not one
+                // would make `clamp` panic, so it is refused here instead.
+                if let Some(i) = (0..low.len().max(high.len())).find(
+                    |&i| !matches!((low.get(i), high.get(i)), (Some(lo), Some(hi)) if lo <= hi),
+                ) {
+                    return Err(GameError::InvalidAction {
+                        player,
+                        reason: format!(
+                            "the game's action space is not a box: dimension {i} has bounds \
+                             {:?} and {:?} (low and high need the same length and low <= high)",
+                            low.get(i),
+                            high.get(i)
+                        ),
+                    });
+                }
                 if v.len() != low.len() {
                     return Err(GameError::InvalidAction {
                         player,

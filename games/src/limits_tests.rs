@@ -4,7 +4,7 @@
 //! instead of passing by luck on the main thread's 8 MiB.
 
 use crate::toy::EuclidGame;
-use crate::{Game, GameError, Limits, load_game};
+use crate::{Action, ActionSpace, Game, GameError, Limits, load_game};
 
 /// A stack smaller than any thread an embedding program is likely to run games on.
 const SMALL_STACK: usize = 256 * 1024;
@@ -188,6 +188,29 @@ fn non_finite_and_out_of_range_parameters_are_refused_by_name() {
     assert_eq!(g.spec().max_steps, Limits::DEFAULT.max_episode_steps);
     let sim = crate::starcraft::Sim::new(u32::MAX, u32::MAX, true, 0);
     assert_eq!(sim.step_mul, crate::starcraft::MAX_STEP_MUL);
+}
+
+#[test]
+fn huge_or_inverted_boxes_are_refused() {
+    // A dimension from input: refused before the 32 GB allocation that aborted.
+    let e = ActionSpace::try_uniform_box(4_000_000_000, -1.0, 1.0).unwrap_err();
+    assert!(e.contains("4000000000") && e.contains("65536"), "{e}");
+    assert!(ActionSpace::try_uniform_box(3, 1.0, -1.0).is_err());
+    assert!(ActionSpace::try_uniform_box(3, f32::NAN, 1.0).is_err());
+    assert_eq!(
+        ActionSpace::try_uniform_box(2, -1.0, 1.0),
+        Ok(ActionSpace::uniform_box(2, -1.0, 1.0))
+    );
+    // A space deserialised from anywhere: `clamp` panicked on low > high or NaN bounds.
+    for (low, high) in [
+        (vec![1.0], vec![0.0]),
+        (vec![f32::NAN], vec![1.0]),
+        (vec![0.0, 0.0], vec![1.0]),
+    ] {
+        let space = ActionSpace::Box { low, high };
+        let e = space.check(0, &Action::Box(vec![0.5])).unwrap_err();
+        assert!(e.to_string().contains("not a box"), "{e}");
+    }
 }
 
 #[test]
