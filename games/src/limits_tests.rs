@@ -3,7 +3,7 @@
 //! thread with a small stack, so a recursion that escaped the bounds aborts the test binary
 //! instead of passing by luck on the main thread's 8 MiB.
 
-use crate::toy::EuclidGame;
+use crate::toy::{EuclidGame, load_toy};
 use crate::{Action, ActionSpace, Game, GameError, Limits, load_game};
 
 /// A stack smaller than any thread an embedding program is likely to run games on.
@@ -211,6 +211,117 @@ fn huge_or_inverted_boxes_are_refused() {
         let e = space.check(0, &Action::Box(vec![0.5])).unwrap_err();
         assert!(e.to_string().contains("not a box"), "{e}");
     }
+}
+
+#[test]
+fn payoff_matrices_beyond_the_bounds_are_refused() {
+    // Entries near ±1e308 overflowed the LP's rescaling (max − min = inf).
+    for m in ["[[1e308,-1e308],[0,1]]", "[[1e13,0],[0,1]]", "[[-1.7e308]]"] {
+        let e = load_toy(&format!("matrix(payoff={m})"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("larger in magnitude than the limit of 1e12"),
+            "{m}: {e}"
+        );
+    }
+    let ok = load_toy("matrix(payoff=[[1e12,-1e12],[-1e12,1e12]])").unwrap();
+    assert!(ok.nash().unwrap().value.abs() < 1e12 * 1e-6);
+    // Too many entries to hold: refused on load, rows or columns alike.
+    let limits = Limits::DEFAULT;
+    for (rows, cols) in [(limits.max_matrix_entries + 1, 1), (1001, 1000)] {
+        let payoff = vec![vec![0.0; cols]; rows];
+        let e = crate::toy::MatrixGame::new("m", payoff).unwrap_err();
+        assert!(e.contains("more than the limit of 1000000 entries"), "{e}");
+    }
+    // Loadable but too large to solve: `nash` ran unbounded on 3000 x 3000.
+    let n = 501;
+    let payoff: Vec<Vec<f64>> = (0..n)
+        .map(|i| (0..n).map(|j| ((i * 7 + j * 13) % 5) as f64).collect())
+        .collect();
+    let toy = crate::toy::Toy::Matrix(crate::toy::MatrixGame::new("big", payoff).unwrap());
+    let e = toy.nash().unwrap_err().to_string();
+    assert!(
+        e.contains("501 x 501 = 251001 entries, more than the 250000"),
+        "{e}"
+    );
+    // Exploitability needs no LP: it still works, without the equilibrium value.
+    let uniform = crate::toy::Strategy::Mixed(vec![1.0 / n as f64; n]);
+    let r = toy.exploitability(&uniform, &uniform).unwrap();
+    assert_eq!(r.nash_value, None);
+}
+
+#[test]
+fn toy_files_are_read_within_bounds() {
+    // `/dev/zero` never ends and a FIFO blocks on open: only regular files are read.
+    for path in ["/dev/zero", "/dev/null", "/"] {
+        let e = load_toy(&format!("toy(file={path})"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("not a regular file"), "{path}: {e}");
+    }
+    let dir = std::env::temp_dir().join(format!("patrol-limits-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let write = |name: &str, text: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        p.to_string_lossy().into_owned()
+    };
+    let path = write(
+        "big.toml",
+        &format!("kind = \"matrix\"\npayoff = [[{}0]]\n", "0,".repeat(64)),
+    );
+    let e = crate::toy::file::read(&path, 100).unwrap_err();
+    assert!(e.contains("more than the limit of 100 bytes"), "{e}");
+    assert!(crate::toy::file::read(&path, 1000).is_ok());
+    // A matrix as tall as the entry limit allows, plus one row.
+    let rows = "[0],".repeat(Limits::DEFAULT.max_matrix_entries);
+    let path = write(
+        "tall.json",
+        &format!("{{\"kind\": \"matrix\", \"payoff\": [{rows}[0]]}}"),
+    );
+    let e = load_toy(&format!("toy(file={path})"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("1000001 rows") && e.contains("limit of 1000000 entries"),
+        "{e}"
+    );
+    // Names are bounded, and a listed value must be a number.
+    let long = "n".repeat(Limits::DEFAULT.max_name_bytes + 1);
+    for (text, want) in [
+        (
+            format!("kind = \"matrix\"\nname = \"{long}\"\npayoff = [[1]]\n"),
+            "field `name`",
+        ),
+        (
+            format!("kind = \"matrix\"\npayoff = [[1, 2]]\ncol_actions = [\"a\", \"{long}\"]\n"),
+            "col_actions[1] is 4097 bytes long",
+        ),
+        (
+            "kind = \"matrix\"\npayoff = [[1]]\n[nash]\nrow = [1]\ncol = [1]\nvalue = nan\n".into(),
+            "value NaN is not a finite number",
+        ),
+    ] {
+        let path = write("named.toml", &text);
+        let e = load_toy(&format!("toy(file={path})"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(want), "{e}");
+    }
+    // A TOML error quotes its line; a megabyte-long line is cut short.
+    let path = write(
+        "line.toml",
+        &format!(
+            "kind = \"matrix\"\npayoff = [[{}x]]\n",
+            "1,".repeat(500_000)
+        ),
+    );
+    let e = load_toy(&format!("toy(file={path})"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("TOML") && e.len() < 2000, "{} bytes", e.len());
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]

@@ -4,7 +4,7 @@
 use serde::Deserialize;
 
 use super::{EuclidGame, MatrixGame, Toy, ToyKind};
-use crate::GameError;
+use crate::{GameError, Limits};
 
 /// Every field any kind of toy game file may have; which ones a kind takes is checked after
 /// reading, so a misplaced field gets a message naming the kind it belongs to.
@@ -48,13 +48,67 @@ pub(crate) fn load(label: &str, path: &str, expect: Option<ToyKind>) -> Result<T
         path: path.to_string(),
         reason,
     };
-    let text = std::fs::read_to_string(path).map_err(|e| {
-        bad(format!(
-            "cannot read it: {e} (a relative path is taken from the current directory)"
-        ))
-    })?;
-    let raw = parse(path, &text).map_err(&bad)?;
+    let text = read(path, Limits::DEFAULT.max_file_bytes).map_err(&bad)?;
+    from_text(label, path, &text, expect)
+}
+
+/// A toy game from the text of a file at `path` (which only picks JSON or TOML by its
+/// extension, and names the file in errors).
+pub(crate) fn from_text(
+    label: &str,
+    path: &str,
+    text: &str,
+    expect: Option<ToyKind>,
+) -> Result<Toy, GameError> {
+    let bad = |reason: String| GameError::BadFile {
+        path: path.to_string(),
+        reason,
+    };
+    let raw = parse(path, text).map_err(&bad)?;
     build(label, raw, expect).map_err(bad)
+}
+
+/// Reads a regular file of at most `max` bytes. Anything else is refused before it is
+/// opened: opening a FIFO blocks until a writer comes, and `/dev/zero` never ends.
+pub(crate) fn read(path: &str, max: u64) -> Result<String, String> {
+    use std::io::Read;
+    let cannot = |e: std::io::Error| {
+        format!("cannot read it: {e} (a relative path is taken from the current directory)")
+    };
+    let meta = std::fs::metadata(path).map_err(cannot)?;
+    if !meta.is_file() {
+        return Err(
+            "it is not a regular file (a directory, device or pipe); give the path \
+                    of a JSON or TOML file"
+                .into(),
+        );
+    }
+    let too_big =
+        |n: u64| format!("it is {n} bytes, more than the limit of {max} bytes for a toy game file");
+    if meta.len() > max {
+        return Err(too_big(meta.len()));
+    }
+    // The length may change between the check and the read: read at most one byte more.
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)
+        .and_then(|f| f.take(max + 1).read_to_end(&mut bytes))
+        .map_err(cannot)?;
+    if bytes.len() as u64 > max {
+        return Err(too_big(bytes.len() as u64));
+    }
+    String::from_utf8(bytes).map_err(|e| format!("it is not UTF-8 text: {e}"))
+}
+
+/// Refuses a name or description longer than [`Limits::max_name_bytes`].
+fn check_text(field: &str, text: &Option<String>) -> Result<(), String> {
+    let max = Limits::DEFAULT.max_name_bytes;
+    match text {
+        Some(t) if t.len() > max => Err(format!(
+            "field `{field}` is {} bytes long, more than the limit of {max}",
+            t.len()
+        )),
+        _ => Ok(()),
+    }
 }
 
 /// Reads the text as JSON or TOML: by extension, else JSON when it starts with `{`.
@@ -79,7 +133,8 @@ fn parse(path: &str, text: &str) -> Result<RawFile, String> {
             format!(
                 "not a valid toy game file in TOML: {}; expected e.g. kind = \"matrix\" and \
                  payoff = [[1, -1], [-1, 1]]",
-                e.to_string().trim_end()
+                // toml quotes the offending line, which may be megabytes long.
+                crate::registry::excerpt(e.to_string().trim_end())
             )
         })
     }
@@ -99,6 +154,8 @@ fn build(label: &str, raw: RawFile, expect: Option<ToyKind>) -> Result<Toy, Stri
              \"euclidean\" (a function f(x, y) on a box)",
         )?,
     };
+    check_text("name", &raw.name)?;
+    check_text("description", &raw.description)?;
     if let Some(expected) = expect
         && expected != kind
     {

@@ -26,7 +26,7 @@ use serde::{Deserialize, Serialize};
 use super::{
     BestResponse, CONVENTION, ExploitabilityReport, NashReport, Phase, Strategy, ToyAction, ToyKind,
 };
-use crate::{Action, ActionSpace, Game, GameError, GameSpec, Outcome, PlayerSpec, Step};
+use crate::{Action, ActionSpace, Game, GameError, GameSpec, Limits, Outcome, PlayerSpec, Step};
 
 /// How far a probability vector's sum may be from 1.
 pub const SUM_TOLERANCE: f64 = 1e-6;
@@ -92,6 +92,19 @@ impl MatrixGame {
     /// A matrix game named `name` (its registry description). The error says what is wrong
     /// with the matrix: empty, ragged, or a non-finite entry.
     pub fn new(name: impl Into<String>, payoff: Vec<Vec<f64>>) -> Result<Self, String> {
+        let limits = Limits::DEFAULT;
+        // Sizes first, before any per-entry work: saturating, so no product overflows.
+        let entries = payoff
+            .iter()
+            .fold(0usize, |n, row| n.saturating_add(row.len()));
+        if entries > limits.max_matrix_entries {
+            return Err(format!(
+                "the payoff matrix has {} rows and {entries} entries, more than the limit of {} \
+                 entries; a game this large is not a toy game",
+                payoff.len(),
+                limits.max_matrix_entries
+            ));
+        }
         if payoff.is_empty() {
             return Err(
                 "the payoff matrix is empty; give at least one row with at least one \
@@ -120,9 +133,15 @@ impl MatrixGame {
                     row[j]
                 ));
             }
-        }
-        if payoff.len() > u32::MAX as usize || cols > u32::MAX as usize {
-            return Err("the payoff matrix has too many actions".into());
+            let max = limits.max_payoff_magnitude;
+            if let Some(j) = row.iter().position(|v| v.abs() > max) {
+                return Err(format!(
+                    "payoff entry [{i}][{j}] is {}, larger in magnitude than the limit of {max:e}; \
+                     rescale the payoffs (an equilibrium does not change when every payoff is \
+                     multiplied by the same positive number)",
+                    row[j]
+                ));
+            }
         }
         let name = name.into();
         let player = |n: usize| PlayerSpec {
@@ -160,6 +179,8 @@ impl MatrixGame {
         {
             let Some(names) = names else { continue };
             let n = self.actions[player].len();
+            // A set, not a scan of the names before each: up to a million of them.
+            let mut seen = std::collections::HashSet::new();
             if names.len() != n {
                 return Err(format!(
                     "{key} has {} names but the matrix has {n} {}",
@@ -171,7 +192,14 @@ impl MatrixGame {
                 if name.trim().is_empty() {
                     return Err(format!("{key}[{i}] is an empty name"));
                 }
-                if names[..i].contains(name) {
+                let max = Limits::DEFAULT.max_name_bytes;
+                if name.len() > max {
+                    return Err(format!(
+                        "{key}[{i}] is {} bytes long, more than the limit of {max}",
+                        name.len()
+                    ));
+                }
+                if !seen.insert(name.as_str()) {
                     return Err(format!("{key} names `{name}` twice; names must be unique"));
                 }
             }
@@ -224,6 +252,13 @@ impl MatrixGame {
             return Err(format!(
                 "the listed nash is not an equilibrium: the players together gain {conv} by \
                  deviating (NashConv){ne}"
+            ));
+        }
+        if let Some(listed) = value
+            && !listed.is_finite()
+        {
+            return Err(format!(
+                "the listed nash value {listed} is not a finite number"
             ));
         }
         if let Some(listed) = value
@@ -288,11 +323,17 @@ impl MatrixGame {
         let bad = |reason: String| Err(GameError::InvalidAction { player, reason });
         let n = self.actions[player.min(1)].len();
         if s.len() != n {
+            // Name the actions when there are few; a game may have a million.
+            let names = &self.actions[player.min(1)];
+            let listed = if n <= 16 {
+                format!(" ({})", names.join(", "))
+            } else {
+                String::new()
+            };
             return bad(format!(
-                "the strategy has {} probabilities, player {} has {n} actions ({})",
+                "the strategy has {} probabilities, player {} has {n} actions{listed}",
                 s.len(),
                 player + 1,
-                self.actions[player.min(1)].join(", ")
             ));
         }
         if let Some(i) = s.iter().position(|p| !p.is_finite() || *p < 0.0) {
@@ -360,8 +401,24 @@ impl MatrixGame {
     /// are first rescaled to `[0, 1]`, which keeps the LP well conditioned whatever their
     /// size. The strategies are cleaned (tiny negatives to 0, renormalised) and the value is
     /// recomputed as `p^T A q`.
+    ///
+    /// A matrix of more than [`Limits::max_lp_entries`] entries is refused: the dense simplex
+    /// would run for hours.
     pub fn solve(&self) -> Result<MatrixNash, GameError> {
         let (m, n) = (self.rows(), self.cols());
+        let max = Limits::DEFAULT.max_lp_entries;
+        if m * n > max {
+            return Err(GameError::BadDescription {
+                input: crate::registry::excerpt(&self.spec.name),
+                reason: format!(
+                    "the payoff matrix is {m} x {n} = {} entries, more than the {max} whose \
+                     equilibrium is computed by linear programming (the solve time grows with \
+                     about the cube of the size); reduce the game, for example by removing \
+                     dominated actions",
+                    m * n
+                ),
+            });
+        }
         let max = self
             .payoff
             .iter()

@@ -91,7 +91,7 @@
 //! to change.
 
 pub mod euclid;
-mod file;
+pub(crate) mod file;
 pub mod matrix;
 
 use serde::{Deserialize, Serialize};
@@ -519,14 +519,21 @@ impl Toy {
                         v[i] = 1.0;
                         Ok(Strategy::Mixed(v))
                     }
-                    None => Err(bad(format!(
-                        "strategy `{text}` is neither a probability vector of {} entries \
-                         (e.g. [{}]) nor an action (one of {}, or an index 0..{})",
-                        names.len(),
-                        vec![format!("{:.3}", 1.0 / names.len() as f64); names.len()].join(","),
-                        names.join(", "),
-                        names.len()
-                    ))),
+                    None => {
+                        // A game may have up to a million actions: show the first few.
+                        const SHOWN: usize = 8;
+                        let more = if names.len() > SHOWN { ", ..." } else { "" };
+                        let shown = names.len().min(SHOWN);
+                        Err(bad(format!(
+                            "strategy `{}` is neither a probability vector of {} entries \
+                             (e.g. [{}{more}]) nor an action (one of {}{more}, or an index 0..{})",
+                            crate::registry::excerpt(text),
+                            names.len(),
+                            vec![format!("{:.3}", 1.0 / names.len() as f64); shown].join(","),
+                            names[..shown].join(", "),
+                            names.len()
+                        )))
+                    }
                 }
             }
         }
