@@ -43,6 +43,11 @@
 //!   `round`, and `if(x > y, a, b)`;
 //! - the only variables are `x` and `y`; no assignments.
 //!
+//! An expression longer than [`Limits::max_expression_bytes`](crate::Limits) (4 KiB) or
+//! nested deeper than `max_expression_depth` (256 levels: each pair of parentheses, function
+//! call and operator counts one, so group a long sum as `(a + b) + (c + d)`) is refused
+//! before it is parsed.
+//!
 //! An expression that uses other identifiers, does not parse, or is not a finite number at
 //! the box's corners, edge midpoints and centre is refused with a message. `f` should be
 //! finite on the whole box: a step at a point where it is not is refused with an error.

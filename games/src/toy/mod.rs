@@ -88,7 +88,9 @@
 //!
 //! Unknown fields, fields of the other kind, ragged or empty matrices, non-finite numbers
 //! and expressions that are not finite on the box are refused with a message that says what
-//! to change.
+//! to change. So is anything beyond [`Limits`](crate::Limits): a file that is not a regular
+//! file or is over 64 MiB, a matrix over 1,000,000 entries or with a payoff above 1e12 in
+//! magnitude, a name over 4 KiB; `nash` solves matrices up to 250,000 entries (500 × 500).
 
 pub mod euclid;
 pub(crate) mod file;
