@@ -24,6 +24,8 @@ pub mod toy;
 #[cfg(test)]
 mod limits_tests;
 #[cfg(test)]
+mod proptests;
+#[cfg(test)]
 mod tests;
 
 pub use limits::Limits;
