@@ -136,7 +136,7 @@ impl MatrixGame {
             let max = limits.max_payoff_magnitude;
             if let Some(j) = row.iter().position(|v| v.abs() > max) {
                 return Err(format!(
-                    "payoff entry [{i}][{j}] is {}, larger in magnitude than the limit of {max:e}; \
+                    "payoff entry [{i}][{j}] is {:e}, larger in magnitude than the limit of {max:e}; \
                      rescale the payoffs (an equilibrium does not change when every payoff is \
                      multiplied by the same positive number)",
                     row[j]
