@@ -520,7 +520,12 @@ pub struct NashArgs {
 
 pub fn nash(a: NashArgs) -> Result<()> {
     let toy = patrol_games::toy::load_toy(&a.game)?;
-    print_json(&toy.nash()?)
+    let spinner = lp_spinner(&toy);
+    let report = toy.nash();
+    if let Some(s) = spinner {
+        s.finish_and_clear();
+    }
+    print_json(&report?)
 }
 
 #[derive(Args)]
@@ -541,7 +546,33 @@ pub fn exploitability(a: ExploitabilityArgs) -> Result<()> {
     let toy = patrol_games::toy::load_toy(&a.game)?;
     let s1 = toy.parse_strategy(0, &a.p1)?;
     let s2 = toy.parse_strategy(1, &a.p2)?;
-    print_json(&toy.exploitability(&s1, &s2)?)
+    // The report includes the game's value, from the same LP as `nash`.
+    let spinner = lp_spinner(&toy);
+    let report = toy.exploitability(&s1, &s2);
+    if let Some(s) = spinner {
+        s.finish_and_clear();
+    }
+    print_json(&report?)
+}
+
+/// A spinner on stderr while a matrix game's equilibrium LP runs, for matrices large enough
+/// that it may take a second or more: measured 0.6 s at 200 x 200 and 2 s at 300 x 300 (up
+/// to `patrol_games::Limits::max_lp_entries`, 500 x 500, several seconds). indicatif draws
+/// nothing when stderr is not a terminal.
+fn lp_spinner(toy: &patrol_games::toy::Toy) -> Option<indicatif::ProgressBar> {
+    const SHOW_FROM_ENTRIES: usize = 200 * 200;
+    let m = toy.as_matrix()?;
+    if m.rows() * m.cols() < SHOW_FROM_ENTRIES {
+        return None;
+    }
+    let s = indicatif::ProgressBar::new_spinner();
+    s.set_message(format!(
+        "solving the {} x {} linear program for the equilibrium",
+        m.rows(),
+        m.cols()
+    ));
+    s.enable_steady_tick(std::time::Duration::from_millis(100));
+    Some(s)
 }
 
 #[derive(Args)]
