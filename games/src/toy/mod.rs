@@ -88,10 +88,12 @@
 //!
 //! Unknown fields, fields of the other kind, ragged or empty matrices, non-finite numbers
 //! and expressions that are not finite on the box are refused with a message that says what
-//! to change.
+//! to change. So is anything beyond [`Limits`](crate::Limits): a file that is not a regular
+//! file or is over 64 MiB, a matrix over 1,000,000 entries or with a payoff above 1e12 in
+//! magnitude, a name over 4 KiB; `nash` solves matrices up to 250,000 entries (500 × 500).
 
 pub mod euclid;
-mod file;
+pub(crate) mod file;
 pub mod matrix;
 
 use serde::{Deserialize, Serialize};
@@ -519,14 +521,21 @@ impl Toy {
                         v[i] = 1.0;
                         Ok(Strategy::Mixed(v))
                     }
-                    None => Err(bad(format!(
-                        "strategy `{text}` is neither a probability vector of {} entries \
-                         (e.g. [{}]) nor an action (one of {}, or an index 0..{})",
-                        names.len(),
-                        vec![format!("{:.3}", 1.0 / names.len() as f64); names.len()].join(","),
-                        names.join(", "),
-                        names.len()
-                    ))),
+                    None => {
+                        // A game may have up to a million actions: show the first few.
+                        const SHOWN: usize = 8;
+                        let more = if names.len() > SHOWN { ", ..." } else { "" };
+                        let shown = names.len().min(SHOWN);
+                        Err(bad(format!(
+                            "strategy `{}` is neither a probability vector of {} entries \
+                             (e.g. [{}{more}]) nor an action (one of {}{more}, or an index 0..{})",
+                            crate::registry::excerpt(text),
+                            names.len(),
+                            vec![format!("{:.3}", 1.0 / names.len() as f64); shown].join(","),
+                            names[..shown].join(", "),
+                            names.len()
+                        )))
+                    }
                 }
             }
         }
