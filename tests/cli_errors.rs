@@ -403,3 +403,21 @@ fn new_bot_refuses_networks_it_cannot_build_before_allocating_them() {
         assert!(e.contains(want), "{args:?}: {e}");
     }
 }
+
+#[test]
+fn output_into_a_closed_pipe_ends_quietly() {
+    use std::process::Stdio;
+    // `patrol games --json | true`: the reader is gone before the first write (the child
+    // takes milliseconds to start; its pipe's read end is closed at once).
+    let mut child = crate::util::patrol()
+        .args(["games", "--json"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(stderr.is_empty(), "{stderr}");
+}

@@ -78,6 +78,7 @@ enum Command {
 /// Exit codes, as the README promises: 0 for success (and for `--help` and `--version`), 1 for
 /// any error, which is one line on stderr that starts with `error:`.
 fn main() {
+    reset_sigpipe();
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => match e.kind() {
@@ -152,5 +153,16 @@ fn argument_error(e: &clap::Error) -> String {
             format!("`{command}` needs a command; see `{command} --help`")
         }
         _ => format!("{what}{tip}; see `{command} --help`"),
+    }
+}
+
+/// Rust ignores SIGPIPE, so writing to a closed pipe (`patrol nash ... | head`) made
+/// `println!` panic; with the default disposition the process ends quietly, as other
+/// command-line tools do.
+fn reset_sigpipe() {
+    #[cfg(unix)]
+    // SAFETY: called first in `main`, before any other thread exists; SIG_DFL is valid.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }
