@@ -109,3 +109,22 @@ fn replay_writes_a_self_contained_page() {
     ]);
     assert!(e.contains("nothing to draw"), "{e}");
 }
+
+#[test]
+fn a_replay_longer_than_a_page_can_hold_is_refused_before_playing() {
+    let dir = tempdir();
+    let out = dir.path().join("r.html");
+    let e = fails(&[
+        "replay",
+        "--game",
+        "sumo-ants(max_steps=1000000)",
+        "--p1",
+        "builtin:constant",
+        "--p2",
+        "builtin:constant",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(e.contains("max_steps"), "{e}");
+    assert!(!out.exists());
+}

@@ -232,6 +232,22 @@ pub struct ActArgs {
     pub run: RunOpts,
 }
 
+/// Parses `--hidden 64,64` (empty: no hidden layers); every size must be positive.
+pub fn parse_hidden(text: &str) -> Result<Vec<u32>> {
+    if text.trim().is_empty() {
+        return Ok(Vec::new());
+    }
+    text.split(',')
+        .map(|h| {
+            h.trim()
+                .parse::<u32>()
+                .ok()
+                .filter(|&n| n > 0)
+                .ok_or_else(|| anyhow!("--hidden: `{h}` is not a positive layer size"))
+        })
+        .collect()
+}
+
 /// Parses `1,2,3` or `[1,2,3]`.
 pub fn parse_floats(text: &str) -> Result<Vec<f32>> {
     let t = text.trim();
@@ -314,20 +330,7 @@ pub struct NewBotArgs {
 
 /// The layout and spec for a new bot from the arguments.
 fn new_bot_layout(a: &NewBotArgs) -> Result<(String, Layout)> {
-    let hidden: Vec<u32> = if a.hidden.trim().is_empty() {
-        Vec::new()
-    } else {
-        a.hidden
-            .split(',')
-            .map(|h| {
-                h.trim()
-                    .parse::<u32>()
-                    .ok()
-                    .filter(|&n| n > 0)
-                    .ok_or_else(|| anyhow!("--hidden: `{h}` is not a positive layer size"))
-            })
-            .collect::<Result<_>>()?
-    };
+    let hidden = parse_hidden(&a.hidden)?;
     let activation = match a.activation {
         ActivationArg::Tanh => Activation::Tanh,
         ActivationArg::Relu => Activation::Relu,
@@ -342,13 +345,7 @@ fn new_bot_layout(a: &NewBotArgs) -> Result<(String, Layout)> {
         }
         let game = patrol_games::load_game(g)?;
         let side = &game.spec().players[usize::from(a.player - 1)];
-        let head = match &side.action_space {
-            patrol_games::ActionSpace::Discrete { n } => Head::Categorical { n: *n },
-            patrol_games::ActionSpace::Box { low, high } => Head::Gaussian {
-                low: low.clone(),
-                high: high.clone(),
-            },
-        };
+        let head = patrol_learn::player::head_for(&side.action_space);
         (game.spec().name.clone(), side.obs_size as u32, head)
     } else {
         let obs = a.obs_size.ok_or_else(|| {
@@ -757,8 +754,21 @@ pub struct ReplayArgs {
     pub run: RunOpts,
 }
 
+/// The most steps a replay records (a physics frame is ~1 KB of JSON, written twice: into
+/// the page and, with --json, beside it). The built-in games' defaults are 500-1,000 steps.
+pub const MAX_REPLAY_STEPS: u32 = 20_000;
+
 pub fn replay(a: ReplayArgs) -> Result<()> {
     let (mut game, g1, g2) = a.pair.load(&a.run, 1)?;
+    let steps = game.spec().max_steps;
+    if steps > MAX_REPLAY_STEPS {
+        bail!(
+            "`{}` runs up to {steps} steps, more than a replay records ({MAX_REPLAY_STEPS}); \
+             give the game a smaller max_steps, e.g. `{}(max_steps=1000)`",
+            a.pair.game,
+            a.pair.game.split('(').next().unwrap_or("game")
+        );
+    }
     let mut i1 = patrol_learn::matches::instantiate_for(&g1, game.as_ref(), 0)?;
     let mut i2 = patrol_learn::matches::instantiate_for(&g2, game.as_ref(), 1)?;
     let mut frames = Vec::new();

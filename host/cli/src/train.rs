@@ -19,7 +19,7 @@ use patrol_learn::solvers::{
     Checkpoints, IterationLog, Method, Populations, Problem, RunState, SolverConfig,
     solve_resumable,
 };
-use patrol_runtime::{Activation, BotInfo, Head, Layout, Limits, Mode, Runtime};
+use patrol_runtime::{Activation, BotInfo, Layout, Limits, Mode, Runtime};
 use serde_json::json;
 
 use crate::commands::{builtin_bytes, make_bot, parse_threads, read_fields_file, runtime_for};
@@ -94,16 +94,6 @@ fn read_config(
     }
     cfg.check()?;
     Ok(cfg)
-}
-
-fn head_of(space: &patrol_games::ActionSpace) -> Head {
-    match space {
-        patrol_games::ActionSpace::Discrete { n } => Head::Categorical { n: *n },
-        patrol_games::ActionSpace::Box { low, high } => Head::Gaussian {
-            low: low.clone(),
-            high: high.clone(),
-        },
-    }
 }
 
 /// Where the policies come from: the built-in MLP, or a user's trainable guest.
@@ -193,25 +183,14 @@ fn policy_source(
     let layouts: [Layout; 2] = if toy.is_some() {
         [toy_layout(spec, 0), toy_layout(spec, 1)]
     } else {
-        let hidden: Vec<u32> = a
-            .hidden
-            .split(',')
-            .filter(|h| !h.trim().is_empty())
-            .map(|h| {
-                h.trim()
-                    .parse::<u32>()
-                    .ok()
-                    .filter(|&n| n > 0)
-                    .ok_or_else(|| anyhow!("--hidden: `{h}` is not a positive layer size"))
-            })
-            .collect::<Result<_>>()?;
+        let hidden = crate::commands::parse_hidden(&a.hidden)?;
         let one = |side: usize| {
             let p = &spec.players[side];
             Layout::mlp(
                 p.obs_size as u32,
                 &hidden,
                 Activation::Tanh,
-                head_of(&p.action_space),
+                patrol_learn::player::head_for(&p.action_space),
             )
         };
         [one(0), one(1)]

@@ -99,6 +99,12 @@ pub fn to_runtime_space(s: &patrol_games::ActionSpace) -> patrol_runtime::Action
     }
 }
 
+/// The network head that plays a game's action space (the one conversion; the runtime's
+/// `Head::for_space` of [`to_runtime_space`]).
+pub fn head_for(s: &patrol_games::ActionSpace) -> patrol_runtime::Head {
+    patrol_runtime::Head::for_space(&to_runtime_space(s))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

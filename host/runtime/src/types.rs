@@ -113,6 +113,20 @@ pub enum Head {
     Gaussian { low: Vec<f32>, high: Vec<f32> },
 }
 
+impl Head {
+    /// The head that plays `space`: logits for a discrete space, a Gaussian over a box (the
+    /// inverse of [`Layout::action_space`]).
+    pub fn for_space(space: &ActionSpace) -> Head {
+        match space {
+            ActionSpace::Discrete { n } => Head::Categorical { n: *n },
+            ActionSpace::Box { low, high } => Head::Gaussian {
+                low: low.clone(),
+                high: high.clone(),
+            },
+        }
+    }
+}
+
 /// A trainable guest's network, enough to rebuild it exactly (see `wit/policy.wit`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Layout {

@@ -22,9 +22,9 @@
 //! equilibrium (Euclidean games).
 
 use anyhow::{Context, Result, anyhow};
+use patrol_games::GameSpec;
 use patrol_games::toy::{Strategy, Toy, ToyKind, load_toy};
-use patrol_games::{ActionSpace, GameSpec};
-use patrol_runtime::{Head, Layout};
+use patrol_runtime::Layout;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -45,13 +45,7 @@ pub const EUCLID_TOLERANCE: f64 = 0.02;
 /// The zero-layer policy of a toy game's side: logits, or `[mean, log_std]`.
 pub fn toy_layout(spec: &GameSpec, side: usize) -> Layout {
     let p = &spec.players[side];
-    let head = match &p.action_space {
-        ActionSpace::Discrete { n } => Head::Categorical { n: *n },
-        ActionSpace::Box { low, high } => Head::Gaussian {
-            low: low.clone(),
-            high: high.clone(),
-        },
-    };
+    let head = crate::player::head_for(&p.action_space);
     Layout {
         obs_size: p.obs_size as u32,
         layers: Vec::new(),
