@@ -4,7 +4,9 @@
 //! guest instance or a native policy, behind one trait), sampling, parameter initialisation,
 //! matches with confidence intervals, and the learning core:
 //!
-//! - [`mirror`]: the candle mirror of a trainable guest, parameters both ways, parity check;
+//! - [`native`]: the guest's own network compiled for the host (`NativeMlp`, what rollouts
+//!   run) and the check that a trainable guest computes it (`check_guest`);
+//! - [`mirror`]: the candle mirror of a layout, the autograd reference of the fused update;
 //! - [`net`]: the fused batched forward/backward on the flat parameter vector, Adam, clipping;
 //! - [`rollout`]: seeded parallel rollouts, thread-count independent; [`rollout::NativePolicy`];
 //! - [`ppo`]: PPO with CleanRL's details, GAE, the candle reference loss, JSON-line logs;

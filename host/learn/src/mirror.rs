@@ -1,11 +1,13 @@
 //! The candle mirror of a trainable guest: a candle network built from the guest's own
 //! [`Layout`], with parameters moved both ways between the flat WIT-order vector and candle
 //! [`Var`]s (the observation normaliser's mean/std are constants, the Gaussian log-std is a
-//! `Var`), and a parity check against the guest's `act` run before training starts.
+//! `Var`), and a parity check against a reference distribution (`NativeMlp` in the tests; a
+//! guest itself is checked against `NativeMlp`, the network training runs, by
+//! [`crate::native::check_guest`]).
 //!
 //! Parity tolerance: candle's matmul sums in a different order than the guest's 8-lane dot
 //! product and its `tanh` is the platform's, not `libm::tanhf` (they differ by up to ~4e-6),
-//! so the mirror agrees with the guest to [`PARITY_TOLERANCE`], in the mixed sense
+//! so the mirror agrees with the guest's network to [`PARITY_TOLERANCE`], in the mixed sense
 //! `|mirror - guest| <= tol * max(1, |guest|)` (relative for large outputs, absolute near 0).
 //!
 //! The mirror is the reference the learner's fused update ([`crate::net`]) is tested against:
