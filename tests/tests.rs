@@ -3,6 +3,7 @@
 
 mod util;
 
+mod attacks;
 mod bots;
 mod cli_errors;
 mod matches;

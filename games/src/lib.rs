@@ -259,4 +259,64 @@ pub trait Game: Send {
     fn render_state(&self) -> Option<serde_json::Value> {
         None
     }
+
+    /// What one episode's value is measured in, and the range it lies in: the basis of
+    /// Hoeffding's ε in certificates and of attack values. By default the outcome score
+    /// (win 1, draw 0, loss −1); the toy games override it with their payoff range.
+    fn value_scale(&self) -> ValueScale {
+        ValueScale::OUTCOME
+    }
+}
+
+/// How an episode's value is scored, for certificates and attacks ([`Game::value_scale`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ValueScale {
+    pub kind: ValueKind,
+    /// Player 1's lowest and highest value of one episode.
+    pub low: f64,
+    pub high: f64,
+}
+
+/// What a value is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ValueKind {
+    /// The episode's return (toy games: the payoff).
+    Payoff,
+    /// The outcome score: win 1, draw 0, loss −1.
+    Outcome,
+}
+
+impl ValueScale {
+    /// The outcome score's scale, `[−1, 1]`.
+    pub const OUTCOME: ValueScale = ValueScale {
+        kind: ValueKind::Outcome,
+        low: -1.0,
+        high: 1.0,
+    };
+
+    /// The range of `player`'s (0 or 1) value: player 2's is player 1's negated.
+    pub fn range_for(&self, player: usize) -> [f64; 2] {
+        if player == 0 {
+            [self.low, self.high]
+        } else {
+            [-self.high, -self.low]
+        }
+    }
+
+    /// `player`'s value of a finished episode: its return or its outcome score.
+    pub fn value_of(&self, player: usize, returns: [f64; 2], outcome: Outcome) -> f64 {
+        match self.kind {
+            ValueKind::Payoff => returns[player],
+            ValueKind::Outcome => f64::from(outcome.score(player)),
+        }
+    }
+
+    /// `kind` as text: `payoff` or `outcome`.
+    pub fn kind_name(&self) -> &'static str {
+        match self.kind {
+            ValueKind::Payoff => "payoff",
+            ValueKind::Outcome => "outcome",
+        }
+    }
 }

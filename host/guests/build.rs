@@ -13,6 +13,7 @@ const GUESTS: &[(&str, &str)] = &[
     ("MLP", "patrol_mlp"),
     ("SCRIPTED_CONSTANT", "patrol_scripted_constant"),
     ("SCRIPTED_UNIFORM", "patrol_scripted_uniform"),
+    ("ADAPTIVE", "patrol_adaptive"),
     ("STARCRAFT_RUSH", "patrol_starcraft_rush"),
     ("STARCRAFT_ECONOMY", "patrol_starcraft_economy"),
     ("STARCRAFT_TECH", "patrol_starcraft_tech"),

@@ -68,7 +68,10 @@ use super::{
     BestResponse, CONVENTION, ExploitabilityReport, NashDistance, NashReport, Phase, Strategy,
     ToyAction, ToyKind,
 };
-use crate::{Action, ActionSpace, Game, GameError, GameSpec, Limits, Outcome, PlayerSpec, Step};
+use crate::{
+    Action, ActionSpace, Game, GameError, GameSpec, Limits, Outcome, PlayerSpec, Step, ValueKind,
+    ValueScale,
+};
 
 /// A built-in game of the paper's Table 1.
 #[derive(Debug)]
@@ -843,7 +846,58 @@ impl EuclidGame {
     }
 }
 
+impl EuclidGame {
+    /// `[min f, max f]` over the box, numerically: the best point of a 401 x 401 grid,
+    /// refined by alternating exact 1-D searches ([`minimize`]) along x and y. Exact for
+    /// extremes on the grid or reached along a coordinate from it (the paper's functions:
+    /// corners and edges); for others, within the searches' precision.
+    pub fn f_range(&self) -> [f64; 2] {
+        const N: usize = 401;
+        let at = |b: [f64; 2], k: usize| b[0] + (b[1] - b[0]) * k as f64 / (N - 1) as f64;
+        let extreme = |sign: f64| -> f64 {
+            let g = |x: f64, y: f64| {
+                let v = sign * self.f(x, y);
+                if v.is_nan() { f64::INFINITY } else { v }
+            };
+            let mut best = (self.x[0], self.y[0], g(self.x[0], self.y[0]));
+            for i in 0..N {
+                for j in 0..N {
+                    let (x, y) = (at(self.x, i), at(self.y, j));
+                    let v = g(x, y);
+                    if v < best.2 {
+                        best = (x, y, v);
+                    }
+                }
+            }
+            for _ in 0..4 {
+                let (x, v) = minimize(|t| g(t, best.1), self.x[0], self.x[1], best.0);
+                if v < best.2 {
+                    best = (x, best.1, v);
+                }
+                let (y, v) = minimize(|t| g(best.0, t), self.y[0], self.y[1], best.1);
+                if v < best.2 {
+                    best = (best.0, y, v);
+                }
+            }
+            sign * best.2
+        };
+        [extreme(1.0), extreme(-1.0)]
+    }
+}
+
 impl Game for EuclidGame {
+    /// The payoff `−f` over the box ([`EuclidGame::f_range`]), widened by one part in a
+    /// million for the f32 reward's rounding.
+    fn value_scale(&self) -> ValueScale {
+        let [lo, hi] = self.f_range();
+        let pad = 1e-6 * (1.0 + lo.abs().max(hi.abs()));
+        ValueScale {
+            kind: ValueKind::Payoff,
+            low: -hi - pad,
+            high: -lo + pad,
+        }
+    }
+
     fn spec(&self) -> &GameSpec {
         &self.spec
     }

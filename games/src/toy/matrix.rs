@@ -26,7 +26,10 @@ use serde::{Deserialize, Serialize};
 use super::{
     BestResponse, CONVENTION, ExploitabilityReport, NashReport, Phase, Strategy, ToyAction, ToyKind,
 };
-use crate::{Action, ActionSpace, Game, GameError, GameSpec, Limits, Outcome, PlayerSpec, Step};
+use crate::{
+    Action, ActionSpace, Game, GameError, GameSpec, Limits, Outcome, PlayerSpec, Step, ValueKind,
+    ValueScale,
+};
 
 /// How far a probability vector's sum may be from 1.
 pub const SUM_TOLERANCE: f64 = 1e-6;
@@ -606,6 +609,16 @@ impl Game for MatrixGame {
 
     fn boxed_clone(&self) -> Box<dyn Game> {
         Box::new(self.clone())
+    }
+
+    /// The payoff: player 1's lowest and highest entry (as the f32 reward it is paid in).
+    fn value_scale(&self) -> ValueScale {
+        let entries = || self.payoff.iter().flatten().map(|&v| f64::from(v as f32));
+        ValueScale {
+            kind: ValueKind::Payoff,
+            low: entries().fold(f64::INFINITY, f64::min),
+            high: entries().fold(f64::NEG_INFINITY, f64::max),
+        }
     }
 }
 

@@ -320,12 +320,64 @@ pub struct NewBotArgs {
     /// The name the bot gives itself.
     #[arg(long, default_value = "mlp")]
     pub name: String,
+    /// The bot's parameters instead of a fresh initialisation: a file holding a JSON array of
+    /// numbers in the layout's order (see `patrol inspect` for the count). For toy games'
+    /// bias-only layout (`--hidden ""`) these are the logits, or the Gaussian mean and
+    /// log-std: `[1.3862944, 0]` plays heads with probability 0.8 in matching pennies.
+    #[arg(long, value_name = "FILE")]
+    pub params: Option<PathBuf>,
     /// Where to write the bot file (an existing file is refused without --force).
     #[arg(long)]
     pub out: PathBuf,
     /// Replace the --out file if it exists.
     #[arg(long)]
     pub force: bool,
+}
+
+/// Reads `--params`: a JSON array of finite numbers, exactly as many as `layout` needs.
+fn read_params(path: &Path, layout: &Layout) -> Result<Vec<f32>> {
+    let max = Limits::default().max_list_len;
+    let meta = std::fs::metadata(path)
+        .with_context(|| format!("cannot read the parameters `{}`", path.display()))?;
+    // A JSON number takes at least 2 bytes with its comma; allow generous formatting.
+    if meta.len() > max.saturating_mul(64) {
+        bail!(
+            "the parameters `{}` are {} bytes, more than {max} numbers can take",
+            path.display(),
+            meta.len()
+        );
+    }
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read the parameters `{}`", path.display()))?;
+    let values: Vec<f64> = serde_json::from_str(&text).with_context(|| {
+        format!(
+            "the parameters `{}` must be a JSON array of numbers",
+            path.display()
+        )
+    })?;
+    if values.len() != layout.param_count() {
+        bail!(
+            "the parameters `{}` hold {} numbers but the layout needs {} (check --game,              --player and --hidden)",
+            path.display(),
+            values.len(),
+            layout.param_count()
+        );
+    }
+    values
+        .iter()
+        .enumerate()
+        .map(|(i, &v)| {
+            let f = v as f32;
+            if f.is_finite() {
+                Ok(f)
+            } else {
+                Err(anyhow!(
+                    "the parameters `{}`: number {i} ({v}) is not a finite f32",
+                    path.display()
+                ))
+            }
+        })
+        .collect()
 }
 
 /// The layout and spec for a new bot from the arguments.
@@ -426,6 +478,7 @@ pub fn make_bot(
     layout: &Layout,
     meta: (String, u8, String, u64),
     params: Option<Vec<f32>>,
+    extra: serde_json::Value,
 ) -> Result<Vec<u8>> {
     let (game, player, method, seed) = meta;
     let mlp = runtime.load_bytes("builtin:mlp", patrol_guests::MLP, Limits::default())?;
@@ -435,7 +488,7 @@ pub fn make_bot(
         player,
         method,
         seed,
-        extra: serde_json::Value::Null,
+        extra,
     };
     Ok(mlp.bake(name, layout, &params, info)?)
 }
@@ -444,12 +497,18 @@ pub fn new_bot(a: NewBotArgs) -> Result<()> {
     let (game, layout) = new_bot_layout(&a)?;
     check_new_file(&a.out, "--out", a.force)?;
     let runtime = runtime_for(Mode::default(), 1, default_cache_dir())?;
+    let params = match &a.params {
+        None => None,
+        Some(p) => Some(read_params(p, &layout)?),
+    };
+    let method = if params.is_some() { "given" } else { "init" };
     let bytes = make_bot(
         &runtime,
         &a.name,
         &layout,
-        (game, a.player, "init".into(), a.seed),
-        None,
+        (game, a.player, method.into(), a.seed),
+        params,
+        serde_json::Value::Null,
     )?;
     write_atomic(&a.out, &bytes).context("cannot write the bot")?;
     // Prove the file loads before saying it was written.
@@ -619,6 +678,7 @@ pub fn demo(a: DemoArgs) -> Result<()> {
         &layout,
         (game.spec().name.clone(), 1, "init".into(), a.seed),
         None,
+        serde_json::Value::Null,
     )?;
     let path = folder.path("demo-bot.wasm");
     folder.write("demo-bot.wasm", &bytes)?;

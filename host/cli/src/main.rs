@@ -1,5 +1,6 @@
 //! The `patrol` command line. Thin: it parses arguments and calls the libraries.
 
+mod attack;
 mod bench;
 mod bench_games;
 mod commands;
@@ -73,6 +74,19 @@ enum Command {
     Train(train::TrainArgs),
     /// Re-run an experiment of the paper (`toy`: Experiment I on the toy games).
     Experiment(train::ExperimentArgs),
+    /// Attack a frozen bot: train an adversarial policy with PPO (black box, the victim
+    /// sandboxed), or play a submitted self-adapting adversary; writes the curve, a summary
+    /// and (PPO) the attacker as a bot file.
+    Attack(attack::AttackArgs),
+    /// Certify a bot: its value against its NE partner with Hoeffding's ε, the training gap,
+    /// the lower bound (PATROL bots), the exact worst case (toy games) and an audit of
+    /// attacks; optionally signed and embedded in the bot.
+    Certify(attack::CertifyArgs),
+    /// Check a certificate: the bot's content hash, the signature (--key), and a fresh
+    /// re-estimate of its value. Prints a one-line verdict; exit 0 or 1.
+    Verify(attack::VerifyArgs),
+    /// Write an ed25519 key pair for signing certificates.
+    Keygen(attack::KeygenArgs),
 }
 
 /// Exit codes, as the README promises: 0 for success (and for `--help` and `--version`), 1 for
@@ -102,6 +116,10 @@ fn main() {
         Command::Bench(a) => bench::run(a),
         Command::Train(a) => train::train(a),
         Command::Experiment(a) => train::experiment(a),
+        Command::Attack(a) => attack::attack(a),
+        Command::Certify(a) => attack::certify(a),
+        Command::Verify(a) => attack::verify(a),
+        Command::Keygen(a) => attack::keygen(a),
     };
     if let Err(e) = result {
         // One line: the chain of causes, outermost first.

@@ -11,6 +11,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use patrol_games::toy::{Toy, ToyKind, load_toy, paper_toy_games};
 use patrol_learn::Learner;
 use patrol_learn::bounds::MAX_RUNS;
+use patrol_learn::certify::TrainingRecord;
 use patrol_learn::init::{ACTOR_OUTPUT_GAIN, init_params};
 use patrol_learn::matches::{derive_seed, instantiate_for};
 use patrol_learn::output::{RunFolder, RunStatus, write_atomic};
@@ -19,6 +20,7 @@ use patrol_learn::solvers::{
     Checkpoints, IterationLog, Method, Populations, Problem, RunState, SolverConfig,
     solve_resumable,
 };
+use patrol_runtime::certificate::TrainingGap;
 use patrol_runtime::{Activation, BotInfo, Layout, Limits, Mode, Runtime};
 use serde_json::json;
 
@@ -219,6 +221,7 @@ fn save_bot(
     side: usize,
     params: &[f32],
     meta: (String, String, u64),
+    extra: serde_json::Value,
     path: &Path,
 ) -> Result<String> {
     let (game, method, seed) = meta;
@@ -231,6 +234,7 @@ fn save_bot(
             layout,
             (game, side as u8 + 1, method, seed),
             Some(params.to_vec()),
+            extra,
         )?,
         Some(component) => {
             let guest = runtime.load_bytes("policy", component, Limits::default())?;
@@ -239,7 +243,7 @@ fn save_bot(
                 player: side as u8 + 1,
                 method,
                 seed,
-                extra: serde_json::Value::Null,
+                extra,
             };
             guest.bake(&name, layout, params, info)?
         }
@@ -254,6 +258,14 @@ fn save_bot(
         );
     }
     Ok(guest.sha256().to_string())
+}
+
+/// A training run's id: the sha256 of its recorded arguments (what its results depend on),
+/// the first 128 bits in hex. The same command gives the same id.
+pub fn run_id(args: &serde_json::Value) -> String {
+    use sha2::{Digest, Sha256};
+    let digest = Sha256::digest(args.to_string().as_bytes());
+    hex::encode(&digest[..16])
 }
 
 pub(crate) fn bar(len: u64, what: &str) -> ProgressBar {
@@ -271,11 +283,16 @@ pub fn train(a: TrainArgs) -> Result<()> {
     let method = Method::parse(&a.method)?;
     let game = patrol_games::load_game(&a.game)?;
     let toy = load_toy(&a.game).ok();
-    let cfg = read_config(
+    let mut cfg = read_config(
         a.config.as_deref(),
         toy.as_ref().map(Toy::kind),
         a.iterations,
     )?;
+    // Toy games' payoffs are bounded by their spec: the value table carries Hoeffding's ε.
+    if cfg.reward_range.is_none() && toy.is_some() {
+        let s = game.value_scale();
+        cfg.reward_range = Some(s.high - s.low);
+    }
     let runtime = runtime_for(Mode::default(), 1, crate::commands::default_cache_dir())?;
     let src = policy_source(&a, &runtime, game.as_ref(), toy.as_ref(), &cfg)?;
     // What the run's results depend on (not --out, not --force, not the thread count).
@@ -386,6 +403,17 @@ pub fn train(a: TrainArgs) -> Result<()> {
         &mut checkpoints,
     )?;
     pb.finish_and_clear();
+    // Both bots record the run (its id, the sha256 of its recorded arguments) and PATROL's
+    // final table, so `patrol certify` can find the partner and the gap.
+    let run_id = run_id(&args);
+    let gap = sol.final_table.as_ref().map(|t| TrainingGap {
+        maximin: t.maximin().1,
+        minimax: t.minimax().1,
+        gap: t.gap(),
+        epsilon: t.epsilon,
+        episodes: t.episodes,
+    });
+    let extra = json!({"training": TrainingRecord { run_id: run_id.clone(), gap }});
     let mut bots = Vec::new();
     for side in 0..2 {
         let path = folder.path(&format!("p{}.wasm", side + 1));
@@ -395,6 +423,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
             side,
             &sol.policies[side],
             (a.game.clone(), method.name().into(), a.seed),
+            extra.clone(),
             &path,
         )?;
         bots.push(json!({"player": side + 1, "file": path, "sha256": sha}));
@@ -422,6 +451,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
         "game": a.game,
         "method": method,
         "seed": a.seed,
+        "run_id": run_id,
         "policy": a.policy.as_ref().map(|p| p.display().to_string()).unwrap_or("builtin:mlp".into()),
         "config": cfg,
         "samples": sol.samples,

@@ -5,6 +5,9 @@
 //!   `trainable.configure` with any layer sizes, tanh/relu/identity, and a categorical or
 //!   Gaussian head. This is what `patrol new-bot` and training use by default.
 //! - [`SCRIPTED_CONSTANT`], [`SCRIPTED_UNIFORM`]: scripted guests that fit any game side.
+//! - [`ADAPTIVE`]: `builtin:adaptive`, an adversary that learns inside its sandbox from
+//!   `observe` (fictitious play over a learned payoff table for discrete actions, a (1+1)
+//!   evolution strategy over its own constant action for boxes); the attack audit's default.
 //! - [`STARCRAFT_RUSH`], [`STARCRAFT_ECONOMY`], [`STARCRAFT_TECH`]: the scripted strategies of
 //!   the `starcraft` game (`patrol_games::starcraft::scripted_action`), which fit only it;
 //!   their cross-play is a cycle (rush beats economy, economy beats tech, tech beats rush).

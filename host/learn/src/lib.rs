@@ -19,11 +19,18 @@
 //! - [`output`]: atomic writes, and the one rule for run folders and output files;
 //! - [`bench`](mod@bench): update and rollout throughput against PyTorch's.
 //!
-//! PATROL and its baselines, attacks and certification build on these.
+//! - [`attack`]: the PPO-based attack on a frozen sandboxed bot, and self-adapting
+//!   adversary guests, with their curves and, on toy games, exact values;
+//! - [`certify`]: certificates (the value against the NE partner, the Hoeffding ε, the
+//!   training gap, the exact worst case on toy games, the audit of attacks).
+//!
+//! PATROL and its baselines build on these.
 
 pub mod a2c;
+pub mod attack;
 pub mod bench;
 pub mod bounds;
+pub mod certify;
 pub mod checkpoint;
 pub mod init;
 pub mod learner;

@@ -87,16 +87,20 @@ pub fn instantiate_for(guest: &Guest, game: &dyn Game, player: usize) -> Result<
     let side = &game.spec().players[player];
     let mut inst = guest.instantiate()?;
     inst.fit(side.obs_size as u32, &to_runtime_space(&side.action_space))
-        .with_context(|| {
-            format!(
-                "player {} of `{}` observes {} values and plays {}",
-                player + 1,
-                game.spec().name,
-                side.obs_size,
-                serde_json::to_string(&side.action_space).unwrap_or_default()
-            )
-        })?;
+        .with_context(|| fit_context(game.spec(), player))?;
     Ok(inst)
+}
+
+/// What a side of a game needs, for an error of a guest that does not fit it.
+fn fit_context(spec: &patrol_games::GameSpec, player: usize) -> String {
+    let side = &spec.players[player];
+    format!(
+        "player {} of `{}` observes {} values and plays {}",
+        player + 1,
+        spec.name,
+        side.obs_size,
+        serde_json::to_string(&side.action_space).unwrap_or_default()
+    )
 }
 
 /// Plays one episode. `on_step` sees the game after reset and after every step (replays).
@@ -160,34 +164,19 @@ pub fn play_match(
     instantiate_for(p1, game, 0)?;
     instantiate_for(p2, game, 1)?;
 
-    let chunk = config.chunk.max(1);
-    let prototype = Mutex::new(game.boxed_clone());
     let mut tally = Tally::default();
+    let spec = game.spec().clone();
+    // The pool's closure must be Send: the game goes in behind a mutex.
+    let prototype = Mutex::new(game.boxed_clone());
     let mut run = || {
-        fold_chunks(
-            episodes.div_ceil(chunk),
-            |c| -> Result<Vec<EpisodeResult>> {
-                let start = c * chunk;
-                let end = start.saturating_add(chunk).min(episodes);
-                let mut game = prototype
-                    .lock()
-                    .expect("no panics while cloning")
-                    .boxed_clone();
-                let mut i1 = instantiate_for(p1, game.as_ref(), 0)?;
-                let mut i2 = instantiate_for(p2, game.as_ref(), 1)?;
-                (start..end)
-                    .map(|ep| {
-                        play_episode(
-                            game.as_mut(),
-                            [&mut i1, &mut i2],
-                            derive_seed(config.seed, ep),
-                            &mut |_| {},
-                        )
-                        .with_context(|| format!("episode {ep}"))
-                    })
-                    .collect()
-            },
-            |results| results.iter().for_each(|r| tally.add(r)),
+        let game = prototype.lock().expect("no panics while cloning");
+        play_factories(
+            game.as_ref(),
+            [&|| fitted(p1, &spec, 0), &|| fitted(p2, &spec, 1)],
+            episodes,
+            config.seed,
+            config.chunk,
+            &mut |r| tally.add(r),
         )
     };
     match threads {
@@ -199,6 +188,61 @@ pub fn play_match(
         None => run()?,
     };
     Ok(tally.report(&game.spec().name, [p1.label(), p2.label()], config.seed))
+}
+
+/// The one episode loop of matches and evaluations: `episodes` episodes of `game` between
+/// players from the two factories, in parallel chunks of `chunk` episodes (fresh players per
+/// chunk), episode `i` seeded `derive_seed(seed, i)`, on the current rayon pool. `fold` sees
+/// every result in episode order, so what it computes does not depend on the thread count.
+pub fn play_factories(
+    game: &dyn Game,
+    players: [&crate::rollout::PlayerFactory; 2],
+    episodes: u64,
+    seed: u64,
+    chunk: u64,
+    fold: &mut dyn FnMut(&EpisodeResult),
+) -> Result<()> {
+    let chunk = chunk.max(1);
+    let prototype = Mutex::new(game.boxed_clone());
+    fold_chunks(
+        episodes.div_ceil(chunk),
+        |c| -> Result<Vec<EpisodeResult>> {
+            let start = c * chunk;
+            let end = start.saturating_add(chunk).min(episodes);
+            let mut game = prototype
+                .lock()
+                .expect("no panics while cloning")
+                .boxed_clone();
+            let mut x = players[0]().context("creating player 1")?;
+            let mut y = players[1]().context("creating player 2")?;
+            (start..end)
+                .map(|ep| {
+                    play_episode(
+                        game.as_mut(),
+                        [x.as_mut(), y.as_mut()],
+                        derive_seed(seed, ep),
+                        &mut |_| {},
+                    )
+                    .with_context(|| format!("episode {ep}"))
+                })
+                .collect()
+        },
+        |results| results.iter().for_each(&mut *fold),
+    )
+}
+
+/// `guest` instantiated and fitted for `player` (0 or 1) of the game `spec`, as a boxed
+/// [`Player`]; the error says what the side needs.
+pub fn fitted(
+    guest: &Guest,
+    spec: &patrol_games::GameSpec,
+    player: usize,
+) -> Result<Box<dyn Player>> {
+    let side = &spec.players[player];
+    let mut inst = guest.instantiate()?;
+    inst.fit(side.obs_size as u32, &to_runtime_space(&side.action_space))
+        .with_context(|| fit_context(spec, player))?;
+    Ok(Box::new(inst))
 }
 
 /// Chunks in flight per worker thread in [`fold_chunks`]: enough to keep every worker busy

@@ -10,19 +10,15 @@
 //!   returns-to-go, minimising `Σ (V_η(s_t) - G_t)^2` (Eqn 7), for games whose value depends
 //!   on the state.
 
-use std::sync::Mutex;
-
-use anyhow::{Context, Result};
+use anyhow::Result;
 use patrol_games::Game;
 use patrol_runtime::{Head, Layout};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::init::init_params;
-use crate::matches::{derive_seed, play_episode};
 use crate::net::{Adam, NetLayout, Workspace};
 use crate::rollout::PlayerFactory;
 
@@ -98,36 +94,15 @@ impl PairEvaluator {
         p2: &PlayerFactory,
         seed: u64,
     ) -> Result<Vec<f64>> {
-        let chunk = self.chunk.max(1);
-        let chunks: Vec<(u64, u64)> = (0..self.episodes)
-            .step_by(chunk as usize)
-            .map(|s| (s, (s + chunk).min(self.episodes)))
-            .collect();
-        let proto = Mutex::new(game.boxed_clone());
-        let parts: Vec<Result<Vec<f64>>> = chunks
-            .par_iter()
-            .map(|&(a, b)| {
-                let mut g = proto.lock().expect("no panics while cloning").boxed_clone();
-                let mut x = p1().context("creating player 1")?;
-                let mut y = p2().context("creating player 2")?;
-                (a..b)
-                    .map(|ep| {
-                        let r = play_episode(
-                            g.as_mut(),
-                            [x.as_mut(), y.as_mut()],
-                            derive_seed(seed, ep),
-                            &mut |_| {},
-                        )
-                        .with_context(|| format!("episode {ep}"))?;
-                        Ok(r.returns[0])
-                    })
-                    .collect()
-            })
-            .collect();
-        let mut out = Vec::with_capacity(self.episodes as usize);
-        for p in parts {
-            out.extend(p?);
-        }
+        let mut out = Vec::with_capacity(self.episodes.min(1 << 20) as usize);
+        crate::matches::play_factories(
+            game,
+            [p1, p2],
+            self.episodes,
+            seed,
+            self.chunk,
+            &mut |r| out.push(r.returns[0]),
+        )?;
         Ok(out)
     }
 }

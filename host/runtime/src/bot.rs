@@ -26,6 +26,7 @@
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
+use crate::certificate::{Certificate, content_hash};
 use crate::error::BotError;
 use crate::types::{Layout, Spec};
 
@@ -50,9 +51,13 @@ pub struct BotMeta {
     pub spec: Spec,
     /// The network layout the parameters belong to.
     pub layout: Layout,
-    /// Anything else the maker wants to record (training summary, certificate...).
+    /// Anything else the maker wants to record (the training run, its summary...).
     #[serde(default, skip_serializing_if = "serde_json::Value::is_null")]
     pub extra: serde_json::Value,
+    /// A certificate of this very bot (`patrol certify --embed`). Left out of the bot's
+    /// content hash ([`crate::certificate::content_hash`]), which the certificate names.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub certificate: Option<Box<Certificate>>,
 }
 
 /// A bot's metadata and parameters, as read from a file.
@@ -203,6 +208,27 @@ pub fn write_bot(component: &[u8], meta: &BotMeta, params: &[f32]) -> Result<Vec
     Ok(out)
 }
 
+/// A bot file with `cert` embedded in its checksummed metadata. The certificate must name
+/// this very bot (its content hash, which embedding does not change) and be valid.
+pub fn embed_certificate(bytes: &[u8], cert: &Certificate) -> Result<Vec<u8>, BotError> {
+    cert.check()
+        .map_err(|e| BotError(format!("the certificate: {e}")))?;
+    let (component, bot) = read_bot(bytes)?;
+    let bot = bot.ok_or_else(|| {
+        BotError(format!(
+            "the file has no `{BOT_SECTION}` section: only a bot file can carry a certificate"
+        ))
+    })?;
+    let hash = content_hash(&component, Some((&bot.meta, &bot.params)));
+    cert.check_names(&hash)
+        .map_err(|e| BotError(format!("the certificate does not fit this bot: {e}")))?;
+    let meta = BotMeta {
+        certificate: Some(Box::new(cert.clone())),
+        ..bot.meta
+    };
+    write_bot(&component, &meta, &bot.params)
+}
+
 /// Reads and checks a bot section. `Ok(None)` when the file has none (a plain guest).
 /// Returns the component without the section too.
 pub fn read_bot(bytes: &[u8]) -> Result<(Vec<u8>, Option<Bot>), BotError> {
@@ -279,6 +305,7 @@ mod tests {
                 Head::Categorical { n: 2 },
             ),
             extra: serde_json::Value::Null,
+            certificate: None,
         }
     }
 

@@ -254,15 +254,20 @@ impl Runtime {
                 clip(&serde_json::to_string(&spec).unwrap_or_default(), 512)
             ))));
         }
+        let content_hash = crate::certificate::content_hash(
+            &shared.component,
+            bot.as_ref().map(|b| (&b.meta, b.params.as_slice())),
+        );
         Ok(Guest {
-            shared,
             info: Arc::new(Info {
                 spec,
                 layout,
                 bot,
                 sha256: hex::encode(Sha256::digest(bytes)),
+                content_hash,
                 from_cache,
             }),
+            shared,
         })
     }
 
@@ -346,6 +351,7 @@ struct Info {
     layout: Option<Layout>,
     bot: Option<Bot>,
     sha256: String,
+    content_hash: String,
     from_cache: bool,
 }
 
@@ -417,6 +423,24 @@ impl Guest {
         &self.info.sha256
     }
 
+    /// The bot's content hash, hex: the sha256 of its component without the `patrol-bot`
+    /// section, its parameters and its metadata without any certificate
+    /// ([`crate::certificate::content_hash`]). What a certificate names, so a certificate
+    /// embedded into the file does not change it.
+    pub fn content_hash(&self) -> &str {
+        &self.info.content_hash
+    }
+
+    /// The certificate embedded in the bot file (`patrol certify --embed`), if there is one
+    /// *and* it names this very bot. A file whose `patrol-bot` section was removed or renamed
+    /// has no bot, so no certificate: it never passes as certified. The certificate's value
+    /// and signature are for [`crate::certificate::Certificate`]'s checks and `patrol verify`.
+    pub fn certificate(&self) -> Option<&crate::certificate::Certificate> {
+        let cert = self.info.bot.as_ref()?.meta.certificate.as_deref()?;
+        cert.check_names(&self.info.content_hash).ok()?;
+        Some(cert)
+    }
+
     /// Whether the compiled code came from the runtime's compile cache (rather than being
     /// compiled by this load).
     pub fn from_cache(&self) -> bool {
@@ -468,6 +492,7 @@ impl Guest {
             spec: inst.describe()?,
             layout: layout.clone(),
             extra: info.extra,
+            certificate: None,
         };
         bot::write_bot(&self.shared.component, &meta, params)
             .map_err(|e| GuestError::new(&self.shared.label, ErrorKind::BadBotFile(e.to_string())))

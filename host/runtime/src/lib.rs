@@ -20,6 +20,8 @@
 //! - [`Limits`]: per-guest budgets, plain serialisable data with safe defaults.
 //! - Bot files ([`bot`]): a guest with trained parameters and metadata in one `.wasm`
 //!   ([`Guest::bake`] writes one; [`Runtime::load_bot_file`] requires one).
+//! - Certificates ([`certificate`]): a bot's certified lower bound as data, the bot's content
+//!   hash it names, and its ed25519 signature; [`Guest::certificate`] returns an embedded one.
 //! - The compile cache ([`RuntimeConfig::cache_dir`]): a compiled guest kept on disk, checked
 //!   against its recorded digest before it runs; a Python or JS guest then loads in ~1 ms
 //!   instead of ~25 s.
@@ -40,6 +42,7 @@ mod abi;
 mod bindings;
 pub mod bot;
 mod cache;
+pub mod certificate;
 mod error;
 mod guest;
 mod limits;
@@ -47,6 +50,7 @@ mod precheck;
 mod types;
 
 pub use bot::{Bot, BotMeta};
+pub use certificate::{Certificate, CertificateError};
 pub use error::{BotError, ConfigError, ErrorKind, GuestError, Result, clip};
 pub use guest::{AGENT_INTERFACE, BotInfo, Guest, Instance, Runtime, TRAINABLE_INTERFACE};
 pub use limits::{Limits, Mode, RuntimeConfig};

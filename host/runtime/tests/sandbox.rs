@@ -737,6 +737,99 @@ fn a_baked_bot_plays_its_parameters_and_a_stripped_one_is_not_a_bot() {
     );
 }
 
+/// A certificate for the bot with `content_hash` (the fields a vendor reads; values made up).
+fn certificate_for(hash: &str) -> patrol_runtime::Certificate {
+    use patrol_runtime::certificate::*;
+    Certificate {
+        format: CERTIFICATE_FORMAT.into(),
+        bot: BoundBot {
+            content_hash: hash.into(),
+            game: "matching-pennies".into(),
+            player: 1,
+            method: "patrol".into(),
+            seed: 3,
+            run_id: None,
+        },
+        partner: None,
+        value_kind: "payoff".into(),
+        value_range: [-1.0, 1.0],
+        estimate: ValueClaim {
+            value: 0.0,
+            episodes: 1000,
+            confidence: 0.95,
+            epsilon: 0.086,
+            seed: 1,
+        },
+        training_gap: None,
+        lower_bound: Some(-0.1),
+        basis: "a test".into(),
+        exact_worst_case: None,
+        audit: vec![],
+        created: "2026-12-17T00:00:00Z".into(),
+        signature: None,
+    }
+}
+
+#[test]
+fn an_embedded_certificate_is_what_the_vendor_reads_and_only_for_its_own_bot() {
+    let rt = runtime(Mode::Fuel);
+    let mlp = builtin(&rt, "mlp", Limits::default());
+    let layout = Layout::mlp(1, &[], Activation::Tanh, Head::Categorical { n: 2 });
+    let bytes = mlp
+        .bake("mp", &layout, &[0.5, -0.5, 0.1, 0.2], info())
+        .unwrap();
+    let plain = rt.load_bytes("bot", &bytes, Limits::default()).unwrap();
+    assert!(plain.certificate().is_none());
+    let mut cert = certificate_for(plain.content_hash());
+    cert.sign(&[9u8; 32]);
+    let certified = patrol_runtime::bot::embed_certificate(&bytes, &cert).unwrap();
+    let guest = rt
+        .load_bytes("certified", &certified, Limits::default())
+        .unwrap();
+    // Embedding does not change what the certificate names.
+    assert_eq!(guest.content_hash(), plain.content_hash());
+    assert_ne!(guest.sha256(), plain.sha256());
+    assert_eq!(guest.certificate(), Some(&cert));
+    let public = patrol_runtime::certificate::public_key_of(&[9u8; 32]);
+    guest
+        .certificate()
+        .unwrap()
+        .verify_signature(&public)
+        .unwrap();
+    assert!(guest.instantiate().unwrap().params().unwrap() == vec![0.5, -0.5, 0.1, 0.2]);
+
+    // A certificate of another bot cannot be embedded...
+    let other = certificate_for(&"0".repeat(64));
+    let e = patrol_runtime::bot::embed_certificate(&bytes, &other).unwrap_err();
+    assert!(e.to_string().contains("does not fit"), "{e}");
+    // ...and one written in by hand (not naming the file) is not returned.
+    let (component, bot) = patrol_runtime::bot::read_bot(&bytes).unwrap();
+    let bot = bot.unwrap();
+    let mut meta = bot.meta.clone();
+    meta.certificate = Some(Box::new(other));
+    let forged = patrol_runtime::bot::write_bot(&component, &meta, &bot.params).unwrap();
+    let g = rt.load_bytes("forged", &forged, Limits::default()).unwrap();
+    assert!(g.certificate().is_none());
+    // New parameters change the content hash: the certificate no longer names the bot.
+    let retrained = patrol_runtime::bot::write_bot(
+        &certified,
+        &guest.bot().unwrap().meta,
+        &[0.4, -0.5, 0.1, 0.2],
+    )
+    .unwrap();
+    let g = rt
+        .load_bytes("retrained", &retrained, Limits::default())
+        .unwrap();
+    assert_ne!(g.content_hash(), plain.content_hash());
+    assert!(g.certificate().is_none());
+    // Stripped of its section, it is not a bot, so not certified.
+    let (component, _) = patrol_runtime::bot::read_bot(&certified).unwrap();
+    let g = rt
+        .load_bytes("stripped", &component, Limits::default())
+        .unwrap();
+    assert!(g.certificate().is_none() && g.bot().is_none());
+}
+
 #[test]
 fn a_bot_whose_metadata_layout_overflows_is_refused() {
     let rt = runtime(Mode::Deterministic);

@@ -1,0 +1,885 @@
+//! `patrol attack` (attack a frozen bot), `patrol certify` / `patrol verify` (certificates)
+//! and `patrol keygen` (the issuer's signing key).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, anyhow, bail};
+use clap::{Args, ValueEnum};
+use patrol_games::Game;
+use patrol_games::toy::{Toy, load_toy};
+use patrol_learn::Learner;
+use patrol_learn::attack::{AttackConfig, CurvePoint, default_ppo, guest_attack, ppo_attack};
+use patrol_learn::certify::{
+    CertificateParts, EstimateConfig, audit_entry, certificate, estimate_value, exact_worst_case,
+};
+use patrol_learn::matches::{derive_seed, instantiate_for};
+use patrol_learn::output::{RunFolder, check_new_file, write_atomic};
+use patrol_learn::ppo::PpoConfig;
+use patrol_learn::solvers::toy::toy_layout;
+use patrol_runtime::certificate::{AuditEntry, Certificate, public_key_of};
+use patrol_runtime::{Activation, BotInfo, Guest, Layout, Limits, Runtime};
+use serde_json::json;
+
+use crate::commands::{RunOpts, load_guest, make_bot, read_fields_file};
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum AttackMethod {
+    /// Train an adversarial policy with PPO against the frozen victim (Gleave et al.).
+    Ppo,
+    /// Play a submitted adversary guest that adapts inside its sandbox through `observe`.
+    Guest,
+    /// The action-deviation attack (Wu et al.): not built yet.
+    Deviation,
+}
+
+#[derive(Args)]
+pub struct AttackArgs {
+    /// The game, as a registry description.
+    #[arg(long)]
+    pub game: String,
+    /// The bot to attack (a bot file, or any guest).
+    #[arg(long)]
+    pub victim: String,
+    /// The victim's side, 1 or 2 (default: the side its bot metadata names).
+    #[arg(long)]
+    pub victim_side: Option<u8>,
+    #[arg(long, value_enum, default_value_t = AttackMethod::Ppo)]
+    pub method: AttackMethod,
+    /// `ppo`: a trainable guest to train as the attacker instead of the built-in MLP.
+    /// `guest`: the adversary guest to play (e.g. `builtin:adaptive`).
+    #[arg(long)]
+    pub attacker: Option<String>,
+    /// The budget in environment steps (default 100,000 on toy games, 2,000,000 otherwise).
+    #[arg(long)]
+    pub steps: Option<u64>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Points on the curve (evaluations of the attacker).
+    #[arg(long, default_value_t = 10)]
+    pub points: u32,
+    /// `ppo`: episodes behind each curve point (fresh seeds, apart from training's).
+    #[arg(long, default_value_t = 2000)]
+    pub eval_episodes: u64,
+    /// `ppo`: PPO settings as JSON (a `PpoConfig`; missing fields take the attack's defaults).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// `ppo`: hidden layers of the built-in attacker MLP on games that are not toy games
+    /// (toy games: a bias-only policy, as in training).
+    #[arg(long, default_value = "64,64")]
+    pub hidden: String,
+    /// The run folder: attacker.wasm (ppo), curve.jsonl, summary.json.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Discard what --out holds and start again.
+    #[arg(long)]
+    pub force: bool,
+    #[command(flatten)]
+    pub run: RunOpts,
+}
+
+const ATTACK_DONE: &str = "summary.json";
+const ATTACK_OUTPUTS: [&str; 3] = ["attacker.wasm", "curve.jsonl", ATTACK_DONE];
+
+/// The default budget of an attack on a game (toy or not).
+fn default_steps(toy: bool) -> u64 {
+    if toy { 100_000 } else { 2_000_000 }
+}
+
+/// Loads the victim and checks that it is for this game and side; returns it with its side
+/// (0 or 1).
+fn load_victim(
+    runtime: &Runtime,
+    source: &str,
+    game: &dyn Game,
+    side: Option<u8>,
+    limits: Limits,
+    what: &str,
+) -> Result<(Guest, usize)> {
+    let victim = load_guest(runtime, source, limits).with_context(|| format!("the {what}"))?;
+    let meta = victim.bot().map(|b| &b.meta);
+    if let Some(m) = meta
+        && !m.game.is_empty()
+        && m.game != game.spec().name
+        && patrol_games::load_game(&m.game)
+            .map(|g| g.spec().name.clone())
+            .ok()
+            != Some(game.spec().name.clone())
+    {
+        bail!(
+            "the {what} `{source}` is a bot for `{}`, not for `{}`",
+            m.game,
+            game.spec().name
+        );
+    }
+    let side = match (side, meta) {
+        (Some(s @ (1 | 2)), Some(m)) if s != m.player => bail!(
+            "the {what} `{source}` is a bot for player {}, not player {s}",
+            m.player
+        ),
+        (Some(s @ (1 | 2)), _) => s,
+        (Some(s), _) => bail!("the side must be 1 or 2, not {s}"),
+        (None, Some(m)) => m.player,
+        (None, None) => bail!("`{source}` is not a bot file: give its side with --victim-side"),
+    };
+    let side = usize::from(side - 1);
+    instantiate_for(&victim, game, side).with_context(|| format!("the {what} `{source}`"))?;
+    Ok((victim, side))
+}
+
+/// The attacker a PPO attack trains: the built-in MLP (toy games: bias-only, as in training)
+/// or a trainable guest's network; with the component its bot is saved from.
+fn attacker_learner(
+    a: &AttackArgs,
+    runtime: &Runtime,
+    game: &dyn Game,
+    side: usize,
+    toy: bool,
+) -> Result<(Learner, Option<Guest>)> {
+    let spec = game.spec();
+    let seed = derive_seed(a.seed, 0x4154_5441_434b);
+    match &a.attacker {
+        None => {
+            let layout = if toy {
+                toy_layout(spec, side)
+            } else {
+                let p = &spec.players[side];
+                Layout::mlp(
+                    p.obs_size as u32,
+                    &crate::commands::parse_hidden(&a.hidden)?,
+                    Activation::Tanh,
+                    patrol_learn::player::head_for(&p.action_space),
+                )
+            };
+            Ok((Learner::new(layout, seed)?, None))
+        }
+        Some(src) => {
+            let guest = load_guest(runtime, src, Limits::default())
+                .with_context(|| format!("the attacker `{src}`"))?;
+            if !guest.is_trainable() {
+                bail!(
+                    "the attacker `{src}` is not trainable (world `{}`): --method ppo trains a \
+                     policy guest; play an adversary guest with --method guest",
+                    guest.world()
+                );
+            }
+            let mut inst = instantiate_for(&guest, game, side)?;
+            let learner = Learner::from_guest(&mut inst, seed)
+                .with_context(|| format!("reading the attacker `{src}`"))?;
+            Ok((learner, Some(guest)))
+        }
+    }
+}
+
+/// The PPO settings: the file's, else the attack's defaults for the game.
+fn attack_ppo(path: Option<&Path>, toy: bool, steps: u64) -> Result<PpoConfig> {
+    let mut cfg = default_ppo(toy, steps);
+    if let Some(p) = path {
+        let text = read_fields_file(p, "PPO config")?;
+        let mut base = serde_json::to_value(&cfg)?;
+        let given: serde_json::Value = serde_json::from_str(&text)
+            .with_context(|| format!("`{}` is not JSON", p.display()))?;
+        if let (Some(b), Some(g)) = (base.as_object_mut(), given.as_object()) {
+            for (k, v) in g {
+                b.insert(k.clone(), v.clone());
+            }
+        }
+        cfg = serde_json::from_value(base)
+            .with_context(|| format!("`{}` is not a PPO config", p.display()))?;
+    }
+    cfg.check()?;
+    Ok(cfg)
+}
+
+/// The JSON lines of a curve.
+fn curve_text(curve: &[serde_json::Value]) -> String {
+    let mut s = curve
+        .iter()
+        .map(|v| v.to_string())
+        .collect::<Vec<_>>()
+        .join("\n");
+    s.push('\n');
+    s
+}
+
+pub fn attack(a: AttackArgs) -> Result<()> {
+    if a.method == AttackMethod::Deviation {
+        bail!(
+            "the action-deviation attack is not built yet (issue: attacks and certificates); \
+             use --method ppo or --method guest"
+        );
+    }
+    let game = patrol_games::load_game(&a.game)?;
+    let toy = load_toy(&a.game).ok();
+    let steps = a.steps.unwrap_or(default_steps(toy.is_some()));
+    if steps == 0 {
+        bail!("--steps must be at least 1");
+    }
+    patrol_learn::bounds::episodes(a.eval_episodes, "--eval-episodes")?;
+    let runtime = a
+        .run
+        .runtime(patrol_learn::bounds::threads(None, "threads")?)?;
+    let (victim, victim_side) = load_victim(
+        &runtime,
+        &a.victim,
+        game.as_ref(),
+        a.victim_side,
+        a.run.limits()?,
+        "victim",
+    )?;
+    let att_side = 1 - victim_side;
+    let ppo = attack_ppo(a.config.as_deref(), toy.is_some(), steps)?;
+    let cfg = AttackConfig {
+        steps,
+        points: a.points.max(1),
+        eval_episodes: a.eval_episodes,
+        seed: a.seed,
+        ppo: PpoConfig {
+            threads: None,
+            ..ppo
+        },
+    };
+    let attacker_guest = match (a.method, &a.attacker) {
+        (AttackMethod::Guest, None) => bail!(
+            "--method guest plays a submitted adversary: give it with --attacker FILE (or \
+             --attacker builtin:adaptive)"
+        ),
+        (AttackMethod::Guest, Some(src)) => Some(
+            load_guest(&runtime, src, a.run.limits()?)
+                .with_context(|| format!("the attacker `{src}`"))?,
+        ),
+        _ => None,
+    };
+    let args = json!({
+        "game": a.game,
+        "victim_sha256": victim.sha256(),
+        "victim_side": victim_side + 1,
+        "method": match a.method { AttackMethod::Ppo => "ppo", _ => "guest" },
+        "attacker": a.attacker,
+        "steps": steps,
+        "seed": a.seed,
+        "points": cfg.points,
+        "eval_episodes": a.eval_episodes,
+        "ppo": cfg.ppo,
+        "hidden": a.hidden,
+    });
+    let (folder, _status) = RunFolder::open(
+        &a.out,
+        "attack",
+        &args,
+        ATTACK_DONE,
+        &ATTACK_OUTPUTS,
+        a.force,
+    )?;
+    let started = Instant::now();
+    let pb = crate::train::bar(u64::from(cfg.points), &format!("attack on {}", a.victim));
+    let mut lines: Vec<serde_json::Value> = Vec::new();
+    let mut on_point = |p: &CurvePoint| -> Result<()> {
+        lines.push(serde_json::to_value(p)?);
+        folder.write("curve.jsonl", curve_text(&lines).as_bytes())?;
+        pb.inc(1);
+        pb.set_message(format!(
+            "win {:.3} value {:.4}",
+            p.win_rate.value, p.value.value
+        ));
+        Ok(())
+    };
+    let (curve, attacker_file) = match a.method {
+        AttackMethod::Ppo => {
+            let (mut learner, source) =
+                attacker_learner(&a, &runtime, game.as_ref(), att_side, toy.is_some())?;
+            let curve = ppo_attack(
+                game.as_ref(),
+                &victim,
+                victim_side,
+                &mut learner,
+                &cfg,
+                toy.as_ref(),
+                &mut on_point,
+            )?;
+            let path = folder.path("attacker.wasm");
+            let sha = save_attacker(
+                &runtime,
+                &a,
+                &learner,
+                source.as_ref(),
+                att_side,
+                &victim,
+                &path,
+            )?;
+            (curve, Some(json!({"file": path, "sha256": sha})))
+        }
+        _ => {
+            let attacker = attacker_guest.as_ref().expect("loaded above");
+            let curve = guest_attack(
+                game.as_ref(),
+                &victim,
+                victim_side,
+                attacker,
+                &cfg,
+                toy.as_ref(),
+                &mut on_point,
+            )?;
+            (curve, None)
+        }
+    };
+    pb.finish_and_clear();
+    let last = curve
+        .last()
+        .ok_or_else(|| anyhow!("the attack made no curve point"))?;
+    let summary = json!({
+        "game": a.game,
+        "method": args["method"],
+        "access": match a.method {
+            AttackMethod::Ppo => "black box: the attacker saw only its own observations and rewards; the victim ran sandboxed and its parameters were never read",
+            _ => "black box: the adversary guest saw its own observations, rewards and the victim's actions (observe); the victim ran sandboxed",
+        },
+        "value_kind": game.value_scale().kind_name(),
+        "victim": {
+            "file": a.victim,
+            "side": victim_side + 1,
+            "sha256": victim.sha256(),
+            "content_hash": victim.content_hash(),
+        },
+        "attacker": match &attacker_file {
+            Some(f) => f.clone(),
+            None => json!({
+                "file": a.attacker,
+                "sha256": attacker_guest.as_ref().map(|g| g.sha256().to_string()),
+                "note": "a self-adapting guest: its learned state lives in its sandbox and starts fresh in each match, so no bot is written",
+            }),
+        },
+        "steps": last.steps,
+        "seed": a.seed,
+        "final": last,
+        "seconds": started.elapsed().as_secs_f64(),
+    });
+    folder.write(
+        ATTACK_DONE,
+        serde_json::to_string_pretty(&summary)?.as_bytes(),
+    )?;
+    let exact = last
+        .exact
+        .as_ref()
+        .map(|e| {
+            format!(
+                "; exact: attacker {} best response {:.4}",
+                e.attacker.map_or("-".into(), |v| format!("{v:.4}")),
+                e.best_response
+            )
+        })
+        .unwrap_or_default();
+    eprintln!(
+        "attack on {}: after {} steps the attacker wins {:.3} [{:.3}, {:.3}], value {:.4} \
+         [{:.4}, {:.4}]{exact}; wrote {}",
+        a.victim,
+        last.steps,
+        last.win_rate.value,
+        last.win_rate.low,
+        last.win_rate.high,
+        last.value.value,
+        last.value.low,
+        last.value.high,
+        a.out.display()
+    );
+    Ok(())
+}
+
+/// Writes the trained attacker as a bot file and returns its sha256.
+fn save_attacker(
+    runtime: &Runtime,
+    a: &AttackArgs,
+    learner: &Learner,
+    source: Option<&Guest>,
+    side: usize,
+    victim: &Guest,
+    path: &Path,
+) -> Result<String> {
+    let extra = json!({"attack": {
+        "method": "ppo",
+        "victim_sha256": victim.sha256(),
+        "victim_content_hash": victim.content_hash(),
+    }});
+    let name = format!("attacker-p{}", side + 1);
+    let bytes = match source {
+        None => make_bot(
+            runtime,
+            &name,
+            learner.layout(),
+            (a.game.clone(), side as u8 + 1, "attack-ppo".into(), a.seed),
+            Some(learner.params()),
+            extra,
+        )?,
+        Some(g) => g.bake(
+            &name,
+            learner.layout(),
+            &learner.params(),
+            BotInfo {
+                game: a.game.clone(),
+                player: side as u8 + 1,
+                method: "attack-ppo".into(),
+                seed: a.seed,
+                extra,
+            },
+        )?,
+    };
+    write_atomic(path, &bytes).context("cannot write the attacker")?;
+    Ok(runtime
+        .load_file(path, Limits::default())?
+        .sha256()
+        .to_string())
+}
+
+#[derive(Args)]
+pub struct CertifyArgs {
+    /// The bot to certify.
+    pub bot: String,
+    #[arg(long)]
+    pub game: String,
+    /// Its NE partner from the same training run (default: the other `pN.wasm` beside it).
+    #[arg(long)]
+    pub partner: Option<String>,
+    /// `M`: episodes of the value estimate.
+    #[arg(long, default_value_t = 20_000)]
+    pub episodes: u64,
+    /// The confidence `1 − p` of Hoeffding's ε.
+    #[arg(long, default_value_t = 0.95)]
+    pub confidence: f64,
+    /// The seed of the estimate and the audit (default: one derived from the bot's content
+    /// hash, so the same command gives the same certificate, apart from training's seeds).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// The budget of each attack in the audit, in steps (default: 100,000 on toy games,
+    /// 200,000 otherwise); 0 runs only the exact best response (toy games).
+    #[arg(long)]
+    pub audit_steps: Option<u64>,
+    /// More attackers for the audit: adversary guests (played as submitted) or trainable
+    /// guests (trained with PPO). May be repeated.
+    #[arg(long = "attacker")]
+    pub attackers: Vec<String>,
+    /// Sign the certificate with this secret key (from `patrol keygen`).
+    #[arg(long, value_name = "KEY")]
+    pub sign: Option<PathBuf>,
+    /// Also write a copy of the bot with the certificate embedded in its metadata.
+    #[arg(long, value_name = "FILE")]
+    pub embed: Option<PathBuf>,
+    /// Where to write the certificate (JSON).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Replace --out and --embed if they exist.
+    #[arg(long)]
+    pub force: bool,
+    #[command(flatten)]
+    pub run: RunOpts,
+}
+
+/// The partner: the one given, else the other side's `pN.wasm` beside the bot.
+fn partner_source(bot: &str, side: usize, given: Option<&String>) -> Result<String> {
+    if let Some(p) = given {
+        return Ok(p.clone());
+    }
+    let path = Path::new(bot);
+    let guess = path.with_file_name(format!("p{}.wasm", 2 - side));
+    if path
+        .file_name()
+        .is_some_and(|n| n == format!("p{}.wasm", side + 1).as_str())
+        && guess.exists()
+    {
+        return Ok(guess.display().to_string());
+    }
+    bail!(
+        "give the bot's partner with --partner (the other side's bot of its training run; \
+         looked for `{}`)",
+        guess.display()
+    )
+}
+
+/// Reads a 32-byte key written by `patrol keygen` (hex on one line).
+fn read_key(path: &Path, what: &str) -> Result<[u8; 32]> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read the {what} `{}`", path.display()))?;
+    hex::decode(text.trim())
+        .ok()
+        .and_then(|b| <[u8; 32]>::try_from(b).ok())
+        .ok_or_else(|| {
+            anyhow!(
+                "the {what} `{}` is not 64 hex digits (a key from `patrol keygen`)",
+                path.display()
+            )
+        })
+}
+
+/// One attack of an audit, from the bot's side.
+#[allow(clippy::too_many_arguments)]
+fn audit_attack(
+    runtime: &Runtime,
+    game: &dyn Game,
+    toy: Option<&Toy>,
+    bot: &Guest,
+    side: usize,
+    attacker: Option<&str>,
+    steps: u64,
+    seed: u64,
+    bound: Option<f64>,
+) -> Result<AuditEntry> {
+    let cfg = AttackConfig {
+        steps,
+        points: 1,
+        eval_episodes: 4000,
+        seed,
+        ppo: default_ppo(toy.is_some(), steps),
+    };
+    let quiet = &mut |_: &CurvePoint| Ok(());
+    let (name, curve) = match attacker {
+        None => {
+            let layout = match toy {
+                Some(_) => toy_layout(game.spec(), 1 - side),
+                None => {
+                    let p = &game.spec().players[1 - side];
+                    Layout::mlp(
+                        p.obs_size as u32,
+                        &[64, 64],
+                        Activation::Tanh,
+                        patrol_learn::player::head_for(&p.action_space),
+                    )
+                }
+            };
+            let mut learner = Learner::new(layout, derive_seed(seed, 1))?;
+            let c = ppo_attack(game, bot, side, &mut learner, &cfg, toy, quiet)?;
+            ("ppo".to_string(), c)
+        }
+        Some(src) => {
+            let guest = load_guest(runtime, src, Limits::default())
+                .with_context(|| format!("the attacker `{src}`"))?;
+            if guest.is_trainable() {
+                let mut inst = instantiate_for(&guest, game, 1 - side)?;
+                let mut learner = Learner::from_guest(&mut inst, derive_seed(seed, 1))?;
+                let c = ppo_attack(game, bot, side, &mut learner, &cfg, toy, quiet)?;
+                (format!("ppo:{src} ({})", guest.sha256()), c)
+            } else {
+                let c = guest_attack(game, bot, side, &guest, &cfg, toy, quiet)?;
+                let name = if src.starts_with("builtin:") {
+                    src.to_string()
+                } else {
+                    format!("{src} ({})", guest.sha256())
+                };
+                (name, c)
+            }
+        }
+    };
+    let last = curve
+        .last()
+        .ok_or_else(|| anyhow!("the attack made no curve point"))?;
+    Ok(audit_entry(&name, last, bound))
+}
+
+pub fn certify(a: CertifyArgs) -> Result<()> {
+    check_new_file(&a.out, "--out", a.force)?;
+    if let Some(e) = &a.embed {
+        check_new_file(e, "--embed", a.force)?;
+    }
+    let secret = a
+        .sign
+        .as_deref()
+        .map(|k| read_key(k, "secret key"))
+        .transpose()?;
+    patrol_learn::bounds::episodes(a.episodes, "--episodes")?;
+    let game = patrol_games::load_game(&a.game)?;
+    let toy = load_toy(&a.game).ok();
+    let runtime = a
+        .run
+        .runtime(patrol_learn::bounds::threads(None, "threads")?)?;
+    let limits = a.run.limits()?;
+    let (bot, side) = load_victim(&runtime, &a.bot, game.as_ref(), None, limits.clone(), "bot")?;
+    let partner_src = partner_source(&a.bot, side, a.partner.as_ref())?;
+    let (partner, _) = load_victim(
+        &runtime,
+        &partner_src,
+        game.as_ref(),
+        Some(2 - side as u8),
+        limits,
+        "partner",
+    )?;
+    let seed = a
+        .seed
+        .unwrap_or_else(|| u64::from_str_radix(&bot.content_hash()[..16], 16).unwrap_or(0));
+    let scale = game.value_scale();
+    let estimate = estimate_value(
+        game.as_ref(),
+        &bot,
+        side,
+        &partner,
+        &EstimateConfig {
+            episodes: a.episodes,
+            confidence: a.confidence,
+            seed,
+        },
+    )?;
+    let exact = match &toy {
+        Some(t) => Some(exact_worst_case(t, game.as_ref(), &bot, side)?),
+        None => None,
+    };
+    let mut cert = certificate(CertificateParts {
+        bot: &bot,
+        side,
+        partner: Some(&partner),
+        estimate,
+        exact: exact.clone(),
+        game_name: a.game.clone(),
+        value_kind: scale.kind_name().into(),
+        value_range: scale.range_for(side),
+    })?;
+    // The audit: the exact best response (toy games), PPO, builtin:adaptive, and the
+    // user's attackers.
+    let bound = cert.lower_bound;
+    if let Some(e) = &exact {
+        cert.audit.push(AuditEntry {
+            attack: "best-response (exact, from the game's oracle)".into(),
+            budget_steps: 0,
+            value: e.value,
+            low: e.value,
+            high: e.value,
+            bound_held: bound.map(|b| e.value >= b - 1e-12),
+        });
+    }
+    let steps = a
+        .audit_steps
+        .unwrap_or(if toy.is_some() { 100_000 } else { 200_000 });
+    if steps > 0 {
+        let mut attackers: Vec<Option<String>> = vec![None, Some("builtin:adaptive".into())];
+        attackers.extend(a.attackers.iter().cloned().map(Some));
+        let pb = crate::train::bar(attackers.len() as u64, "audit");
+        for (i, att) in attackers.iter().enumerate() {
+            pb.set_message(att.clone().unwrap_or("ppo".into()));
+            let entry = audit_attack(
+                &runtime,
+                game.as_ref(),
+                toy.as_ref(),
+                &bot,
+                side,
+                att.as_deref(),
+                steps,
+                derive_seed(seed, 0x4155_4449_5400 + i as u64),
+                bound,
+            )?;
+            cert.audit.push(entry);
+            pb.inc(1);
+        }
+        pb.finish_and_clear();
+    }
+    if let Some(k) = &secret {
+        cert.sign(k);
+    }
+    let text = serde_json::to_string_pretty(&cert)?;
+    write_atomic(&a.out, text.as_bytes()).context("cannot write the certificate")?;
+    if let Some(e) = &a.embed {
+        let bytes = std::fs::read(&a.bot).with_context(|| format!("cannot read `{}`", a.bot))?;
+        let embedded = patrol_runtime::bot::embed_certificate(&bytes, &cert)?;
+        write_atomic(e, &embedded).context("cannot write the certified bot")?;
+        // Prove it loads and carries the certificate.
+        let back = runtime.load_file(e, Limits::default())?;
+        if back.certificate() != Some(&cert) {
+            bail!(
+                "the certified bot `{}` did not load back with its certificate",
+                e.display()
+            );
+        }
+    }
+    let held = cert.audit.iter().all(|e| e.bound_held != Some(false));
+    eprintln!(
+        "certified {} (player {}): V̂ = {:.4} ± {:.4} ({} episodes, confidence {}), lower bound {}{}; \
+         audit: {} attacks, {}; wrote {}",
+        a.bot,
+        side + 1,
+        cert.estimate.value,
+        cert.estimate.epsilon,
+        cert.estimate.episodes,
+        cert.estimate.confidence,
+        cert.lower_bound
+            .map_or("none".into(), |b| format!("{b:.4}")),
+        exact
+            .as_ref()
+            .map(|e| format!(", exact worst case {:.4}", e.value))
+            .unwrap_or_default(),
+        cert.audit.len(),
+        if cert.lower_bound.is_none() {
+            "no bound to hold"
+        } else if held {
+            "the bound held against every one"
+        } else {
+            "THE BOUND DID NOT HOLD against at least one"
+        },
+        a.out.display()
+    );
+    Ok(())
+}
+
+#[derive(Args)]
+pub struct VerifyArgs {
+    /// The certificate (JSON), or a bot file with one embedded.
+    pub certificate: String,
+    /// The bot it names (default: the certificate's own file, when embedded).
+    pub bot: Option<String>,
+    /// The partner to re-estimate against (default: the other `pN.wasm` beside the bot).
+    #[arg(long)]
+    pub partner: Option<String>,
+    /// Check the issuer's signature with this public key (`KEY.pub` from `patrol keygen`).
+    #[arg(long, value_name = "PUB")]
+    pub key: Option<PathBuf>,
+    /// The seed of the re-estimate (default: random, and printed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Episodes of the re-estimate (default: the certificate's M).
+    #[arg(long)]
+    pub episodes: Option<u64>,
+    #[command(flatten)]
+    pub run: RunOpts,
+}
+
+pub fn verify(a: VerifyArgs) -> Result<()> {
+    let runtime = a
+        .run
+        .runtime(patrol_learn::bounds::threads(None, "threads")?)?;
+    let limits = a.run.limits()?;
+    let bot_src = a.bot.clone().unwrap_or_else(|| a.certificate.clone());
+    let cert_bytes = std::fs::read(&a.certificate)
+        .with_context(|| format!("cannot read the certificate `{}`", a.certificate))?;
+    // Files are loaded as they are (no note about untrained guests: the content hash
+    // decides).
+    let load = |src: &str| runtime.load_file(Path::new(src), limits.clone());
+    let cert = if cert_bytes.starts_with(b"\0asm") {
+        let g = load(&a.certificate)?;
+        g.certificate().cloned().ok_or_else(|| {
+            anyhow!(
+                "REFUSED: `{}` carries no certificate that names it (none embedded, its \
+                 `patrol-bot` section was removed, or the bot was altered)",
+                a.certificate
+            )
+        })?
+    } else {
+        let text = String::from_utf8(cert_bytes)
+            .map_err(|_| anyhow!("the certificate `{}` is not text", a.certificate))?;
+        Certificate::from_json(&text)
+            .with_context(|| format!("the certificate `{}`", a.certificate))?
+    };
+    let game = patrol_games::load_game(&cert.bot.game)
+        .with_context(|| format!("the certificate's game `{}`", cert.bot.game))?;
+    let side = usize::from(cert.bot.player.clamp(1, 2) - 1);
+    let bot = load(&bot_src).context("the bot")?;
+    cert.check_names(bot.content_hash())
+        .map_err(|e| anyhow!("REFUSED: {e}"))?;
+    if let Some(k) = &a.key {
+        let public = read_key(k, "public key")?;
+        cert.verify_signature(&public)
+            .map_err(|e| anyhow!("REFUSED: the signature: {e}"))?;
+    }
+    let partner_src = partner_source(&bot_src, side, a.partner.as_ref())?;
+    let partner = load(&partner_src).context("the partner")?;
+    match &cert.partner {
+        Some(p) if p.content_hash != partner.content_hash() => bail!(
+            "REFUSED: the certificate's value is against the partner with content hash {}, \
+             but `{partner_src}` is {}",
+            p.content_hash,
+            partner.content_hash()
+        ),
+        None => bail!("REFUSED: the certificate names no partner to re-estimate against"),
+        _ => {}
+    }
+    let seed = a.seed.unwrap_or_else(rand::random);
+    let episodes = a.episodes.unwrap_or(cert.estimate.episodes);
+    patrol_learn::bounds::episodes(episodes, "--episodes")?;
+    eprintln!("re-estimating with --seed {seed} over {episodes} episodes");
+    let again = estimate_value(
+        game.as_ref(),
+        &bot,
+        side,
+        &partner,
+        &EstimateConfig {
+            episodes,
+            confidence: cert.estimate.confidence,
+            seed,
+        },
+    )?;
+    let diff = (again.value - cert.estimate.value).abs();
+    let allowed = again.epsilon + cert.estimate.epsilon;
+    let signed = if a.key.is_some() {
+        ", signature valid"
+    } else {
+        ""
+    };
+    if diff <= allowed {
+        println!(
+            "VERIFIED: {} is the certified bot{signed}; V̂ {:.4} re-estimated as {:.4} (|Δ| \
+             {diff:.4} <= {allowed:.4}); lower bound {}",
+            bot_src,
+            cert.estimate.value,
+            again.value,
+            cert.lower_bound
+                .map_or("none".into(), |b| format!("{b:.4}"))
+        );
+        Ok(())
+    } else {
+        bail!(
+            "REFUSED: V̂ {:.4} re-estimated as {:.4} with --seed {seed}: |Δ| {diff:.4} > \
+             {allowed:.4}, the sum of both ε at confidence {}",
+            cert.estimate.value,
+            again.value,
+            cert.estimate.confidence
+        )
+    }
+}
+
+#[derive(Args)]
+pub struct KeygenArgs {
+    /// The secret key's file; the public key goes to FILE.pub. Both hold 64 hex digits.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Replace existing key files.
+    #[arg(long)]
+    pub force: bool,
+}
+
+pub fn keygen(a: KeygenArgs) -> Result<()> {
+    let public_path = PathBuf::from(format!("{}.pub", a.out.display()));
+    check_new_file(&a.out, "--out", a.force)?;
+    check_new_file(&public_path, "--out (.pub)", a.force)?;
+    let secret: [u8; 32] = rand::random();
+    let public = public_key_of(&secret);
+    write_secret(&a.out, format!("{}\n", hex::encode(secret)).as_bytes())?;
+    write_atomic(
+        &public_path,
+        format!("{}\n", hex::encode(public)).as_bytes(),
+    )?;
+    eprintln!(
+        "wrote the secret key {} (keep it private) and the public key {}",
+        a.out.display(),
+        public_path.display()
+    );
+    Ok(())
+}
+
+/// Writes a secret readable by its owner only: a temporary file created with mode 0600 (so
+/// the secret is never readable by others, not even briefly), then renamed into place.
+fn write_secret(path: &Path, bytes: &[u8]) -> Result<()> {
+    use std::io::Write;
+    let tmp = path.with_file_name(format!(
+        ".{}.tmp{}",
+        path.file_name()
+            .map_or("key".into(), |n| n.to_string_lossy()),
+        std::process::id()
+    ));
+    let mut options = std::fs::OpenOptions::new();
+    options.write(true).create_new(true);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::OpenOptionsExt;
+        options.mode(0o600);
+    }
+    let mut f = options
+        .open(&tmp)
+        .with_context(|| format!("cannot create `{}`", tmp.display()))?;
+    f.write_all(bytes)
+        .and_then(|_| f.sync_all())
+        .with_context(|| format!("cannot write `{}`", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("cannot write `{}`", path.display()))
+}
