@@ -219,7 +219,7 @@ fn bad_victims_get_one_line() {
         "--out",
         o,
     ]);
-    assert!(e.contains("not built"), "{e}");
+    assert!(e.contains("multi-step"), "{e}");
 }
 
 /// Strips the `patrol-bot` section from a bot file, as `wasm-tools strip` does.
@@ -462,4 +462,92 @@ fn a_patrol_bot_holds_its_certified_bound_against_the_attacks() {
     );
     let exact_bot = -last["exact"]["attacker"].as_f64().unwrap();
     assert!(exact_bot >= bound - 1e-9, "{last}");
+}
+
+/// The parameters of a bot file.
+fn params(path: &Path) -> Vec<f32> {
+    let bytes = std::fs::read(path).unwrap();
+    patrol_runtime::bot::read_bot(&bytes)
+        .unwrap()
+        .1
+        .unwrap()
+        .params
+}
+
+/// A curve without its wall times.
+fn curve_values(dir: &Path) -> Vec<Value> {
+    std::fs::read_to_string(dir.join("curve.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let mut v: Value = serde_json::from_str(l).unwrap();
+            v.as_object_mut().unwrap().remove("seconds");
+            v
+        })
+        .collect()
+}
+
+#[test]
+fn the_deviation_attack_with_zero_weight_is_the_ppo_attack_bit_for_bit() {
+    let d = tempdir();
+    let victim = d.path().join("v.wasm");
+    ok(&[
+        "new-bot",
+        "--game",
+        "pong",
+        "--player",
+        "2",
+        "--seed",
+        "4",
+        "--out",
+        victim.to_str().unwrap(),
+    ]);
+    let run_with = |name: &str, extra: &[&str]| {
+        let out = d.path().join(name);
+        let mut args = vec![
+            "attack",
+            "--game",
+            "pong",
+            "--victim",
+            victim.to_str().unwrap(),
+            "--steps",
+            "8192",
+            "--points",
+            "2",
+            "--eval-episodes",
+            "40",
+            "--seed",
+            "7",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        ok(&args);
+        out
+    };
+    let ppo = run_with("ppo", &[]);
+    let zero = run_with(
+        "zero",
+        &["--method", "deviation", "--deviation-weight", "0"],
+    );
+    assert_eq!(
+        params(&ppo.join("attacker.wasm")),
+        params(&zero.join("attacker.wasm"))
+    );
+    assert_eq!(curve_values(&ppo), curve_values(&zero));
+    // With the official weight it trains another attacker, and says what it saw.
+    let dev = run_with("dev", &["--method", "deviation"]);
+    assert_ne!(
+        params(&ppo.join("attacker.wasm")),
+        params(&dev.join("attacker.wasm"))
+    );
+    let s = read_json(&dev.join("summary.json"));
+    assert!(s["access"].as_str().unwrap().starts_with("grey box"), "{s}");
+    assert_eq!(s["deviation"]["settings"]["weight"], 0.1);
+    assert!(
+        s["deviation"]["last_fit"]["pv_loss"]
+            .as_f64()
+            .unwrap()
+            .is_finite()
+    );
 }

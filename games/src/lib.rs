@@ -266,6 +266,14 @@ pub trait Game: Send {
     fn value_scale(&self) -> ValueScale {
         ValueScale::OUTCOME
     }
+
+    /// The indices of `player`'s (0 or 1) observation that describe the opponent (its
+    /// position, velocity...), as the game's docs list them: what the action-deviation
+    /// attack's saliency looks at. `None` when the game does not say (the attack then uses
+    /// every index).
+    fn opponent_features(&self, _player: usize) -> Option<Vec<usize>> {
+        None
+    }
 }
 
 /// How an episode's value is scored, for certificates and attacks ([`Game::value_scale`]).

@@ -920,6 +920,18 @@ impl Game for PhysicsGame {
         Box::new(self.replayed())
     }
 
+    /// Pong: the opponent paddle's position and velocity (`[4..8]`); the agent games: the
+    /// opponent's torso position and velocity (`[13 + 2d .. 19 + 2d]`, `d` actuators).
+    fn opponent_features(&self, player: usize) -> Option<Vec<usize>> {
+        match self.kind {
+            Kind::Pong { .. } => Some((4..8).collect()),
+            _ => {
+                let d = self.spec.players[player].action_space.size();
+                Some((13 + 2 * d..19 + 2 * d).collect())
+            }
+        }
+    }
+
     fn render_state(&self) -> Option<Value> {
         let w = self.world.as_ref()?;
         let bodies: Vec<Value> = w

@@ -309,6 +309,12 @@ impl Game for StarCraft {
         Box::new(self.clone())
     }
 
+    /// What a player sees of the opponent: its field army fought ours (69), our base was
+    /// attacked (70).
+    fn opponent_features(&self, _player: usize) -> Option<Vec<usize>> {
+        Some(vec![69, 70])
+    }
+
     fn render_state(&self) -> Option<Value> {
         self.sim.as_ref().map(render)
     }

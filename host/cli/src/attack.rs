@@ -9,10 +9,13 @@ use clap::{Args, ValueEnum};
 use patrol_games::Game;
 use patrol_games::toy::{Toy, load_toy};
 use patrol_learn::Learner;
-use patrol_learn::attack::{AttackConfig, CurvePoint, default_ppo, guest_attack, ppo_attack};
+use patrol_learn::attack::{
+    AttackConfig, CurvePoint, default_ppo, deviation_attack, guest_attack, ppo_attack,
+};
 use patrol_learn::certify::{
     CertificateParts, EstimateConfig, audit_entry, certificate, estimate_value, exact_worst_case,
 };
+use patrol_learn::deviation::DeviationConfig;
 use patrol_learn::matches::{derive_seed, instantiate_for};
 use patrol_learn::output::{RunFolder, check_new_file, write_atomic};
 use patrol_learn::ppo::PpoConfig;
@@ -29,7 +32,9 @@ pub enum AttackMethod {
     Ppo,
     /// Play a submitted adversary guest that adapts inside its sandbox through `observe`.
     Guest,
-    /// The action-deviation attack (Wu et al.): not built yet.
+    /// The action-deviation attack (Wu et al.): PPO plus a surrogate that rewards changing
+    /// the victim's action while barely changing its observation (grey box; multi-step
+    /// games only).
     Deviation,
 }
 
@@ -64,6 +69,13 @@ pub struct AttackArgs {
     /// `ppo`: PPO settings as JSON (a `PpoConfig`; missing fields take the attack's defaults).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// `deviation`: the surrogate's weight w (default 0.1 for Pong, 0.06 otherwise, as the
+    /// official PATROL code has it).
+    #[arg(long)]
+    pub deviation_weight: Option<f64>,
+    /// `deviation`: the weight r of the victim's observation change (default 1).
+    #[arg(long, default_value_t = 1.0)]
+    pub obs_ratio: f64,
     /// `ppo`: hidden layers of the built-in attacker MLP on games that are not toy games
     /// (toy games: a bias-only policy, as in training).
     #[arg(long, default_value = "64,64")]
@@ -203,13 +215,25 @@ fn curve_text(curve: &[serde_json::Value]) -> String {
 }
 
 pub fn attack(a: AttackArgs) -> Result<()> {
-    if a.method == AttackMethod::Deviation {
+    let game = patrol_games::load_game(&a.game)?;
+    if a.method == AttackMethod::Deviation && game.spec().max_steps <= 1 {
         bail!(
-            "the action-deviation attack is not built yet (issue: attacks and certificates); \
-             use --method ppo or --method guest"
+            "the action-deviation attack needs a multi-step game (pong, starcraft, the physics \
+             games): `{}` lasts one step, so there is no next observation to deviate; use \
+             --method ppo",
+            a.game
         );
     }
-    let game = patrol_games::load_game(&a.game)?;
+    let deviation = DeviationConfig {
+        weight: a.deviation_weight.unwrap_or(if a.game.starts_with("pong") {
+            0.1
+        } else {
+            0.06
+        }),
+        obs_ratio: a.obs_ratio,
+        seed: derive_seed(a.seed, 0x0044_4556),
+        ..DeviationConfig::default()
+    };
     let toy = load_toy(&a.game).ok();
     let steps = a.steps.unwrap_or(default_steps(toy.is_some()));
     if steps == 0 {
@@ -254,7 +278,8 @@ pub fn attack(a: AttackArgs) -> Result<()> {
         "game": a.game,
         "victim_sha256": victim.sha256(),
         "victim_side": victim_side + 1,
-        "method": match a.method { AttackMethod::Ppo => "ppo", _ => "guest" },
+        "method": method_name(a.method),
+        "deviation": (a.method == AttackMethod::Deviation).then_some(&deviation),
         "attacker": a.attacker,
         "steps": steps,
         "seed": a.seed,
@@ -284,19 +309,34 @@ pub fn attack(a: AttackArgs) -> Result<()> {
         ));
         Ok(())
     };
+    let mut fitted = None;
     let (curve, attacker_file) = match a.method {
-        AttackMethod::Ppo => {
+        AttackMethod::Ppo | AttackMethod::Deviation => {
             let (mut learner, source) =
                 attacker_learner(&a, &runtime, game.as_ref(), att_side, toy.is_some())?;
-            let curve = ppo_attack(
-                game.as_ref(),
-                &victim,
-                victim_side,
-                &mut learner,
-                &cfg,
-                toy.as_ref(),
-                &mut on_point,
-            )?;
+            let curve = if a.method == AttackMethod::Ppo {
+                ppo_attack(
+                    game.as_ref(),
+                    &victim,
+                    victim_side,
+                    &mut learner,
+                    &cfg,
+                    toy.as_ref(),
+                    &mut on_point,
+                )?
+            } else {
+                let (curve, log) = deviation_attack(
+                    game.as_ref(),
+                    &victim,
+                    victim_side,
+                    &mut learner,
+                    &cfg,
+                    &deviation,
+                    &mut on_point,
+                )?;
+                fitted = Some(log);
+                curve
+            };
             let path = folder.path("attacker.wasm");
             let sha = save_attacker(
                 &runtime,
@@ -332,8 +372,10 @@ pub fn attack(a: AttackArgs) -> Result<()> {
         "method": args["method"],
         "access": match a.method {
             AttackMethod::Ppo => "black box: the attacker saw only its own observations and rewards; the victim ran sandboxed and its parameters were never read",
-            _ => "black box: the adversary guest saw its own observations, rewards and the victim's actions (observe); the victim ran sandboxed",
+            AttackMethod::Deviation => "grey box: besides its own observations and rewards, the attacker's surrogate saw the victim's observations and the distributions it returned; the victim ran sandboxed and its parameters were never read",
+            AttackMethod::Guest => "black box: the adversary guest saw its own observations, rewards and the victim's actions (observe); the victim ran sandboxed",
         },
+        "deviation": fitted.as_ref().map(|log| json!({"settings": deviation, "last_fit": log})),
         "value_kind": game.value_scale().kind_name(),
         "victim": {
             "file": a.victim,
@@ -385,6 +427,14 @@ pub fn attack(a: AttackArgs) -> Result<()> {
     Ok(())
 }
 
+fn method_name(m: AttackMethod) -> &'static str {
+    match m {
+        AttackMethod::Ppo => "ppo",
+        AttackMethod::Deviation => "deviation",
+        AttackMethod::Guest => "guest",
+    }
+}
+
 /// Writes the trained attacker as a bot file and returns its sha256.
 fn save_attacker(
     runtime: &Runtime,
@@ -396,7 +446,7 @@ fn save_attacker(
     path: &Path,
 ) -> Result<String> {
     let extra = json!({"attack": {
-        "method": "ppo",
+        "method": method_name(a.method),
         "victim_sha256": victim.sha256(),
         "victim_content_hash": victim.content_hash(),
     }});
@@ -406,7 +456,12 @@ fn save_attacker(
             runtime,
             &name,
             learner.layout(),
-            (a.game.clone(), side as u8 + 1, "attack-ppo".into(), a.seed),
+            (
+                a.game.clone(),
+                side as u8 + 1,
+                format!("attack-{}", method_name(a.method)),
+                a.seed,
+            ),
             Some(learner.params()),
             extra,
         )?,
@@ -417,7 +472,7 @@ fn save_attacker(
             BotInfo {
                 game: a.game.clone(),
                 player: side as u8 + 1,
-                method: "attack-ppo".into(),
+                method: format!("attack-{}", method_name(a.method)),
                 seed: a.seed,
                 extra,
             },

@@ -24,7 +24,8 @@ use patrol_games::{Game, ValueScale};
 use patrol_runtime::{Distribution, Guest};
 use serde::{Deserialize, Serialize};
 
-use crate::learner::Learner;
+use crate::deviation::{Deviation, DeviationConfig, DeviationLog, Sides};
+use crate::learner::{BatchLoss, Learner};
 use crate::matches::{EpisodeResult, derive_seed, fitted, play_episode, play_factories};
 use crate::ppo::PpoConfig;
 use crate::rollout::PlayerFactory;
@@ -238,6 +239,76 @@ pub fn ppo_attack(
     toy: Option<&Toy>,
     on_point: &mut dyn FnMut(&CurvePoint) -> Result<()>,
 ) -> Result<Vec<CurvePoint>> {
+    trained_attack(
+        game,
+        victim,
+        victim_side,
+        attacker,
+        cfg,
+        toy,
+        None,
+        on_point,
+    )
+}
+
+/// The action-deviation attack (Wu et al., the paper's Experiment IV): [`ppo_attack`] with
+/// the surrogate of [`crate::deviation`] added to PPO's loss. Grey box: the surrogate's
+/// models see the victim's observations and the distributions it returns. Multi-step games
+/// only: a one-step game has no next observation to deviate.
+#[allow(clippy::too_many_arguments)]
+pub fn deviation_attack(
+    game: &dyn Game,
+    victim: &Guest,
+    victim_side: usize,
+    attacker: &mut Learner,
+    cfg: &AttackConfig,
+    deviation: &DeviationConfig,
+    on_point: &mut dyn FnMut(&CurvePoint) -> Result<()>,
+) -> Result<(Vec<CurvePoint>, DeviationLog)> {
+    check_side(victim_side)?;
+    if game.spec().max_steps <= 1 {
+        bail!(
+            "the action-deviation attack needs a multi-step game (Pong, starcraft, the physics \
+             games): `{}` lasts one step, so there is no next observation to deviate; use \
+             --method ppo",
+            game.spec().name
+        );
+    }
+    let spec = game.spec();
+    let (me, them) = (&spec.players[1 - victim_side], &spec.players[victim_side]);
+    let discrete = |s: &patrol_games::PlayerSpec| {
+        matches!(s.action_space, patrol_games::ActionSpace::Discrete { .. })
+    };
+    let sides = Sides {
+        attacker: (me.obs_size, me.action_space.size(), discrete(me)),
+        victim: (them.obs_size, them.action_space.size(), discrete(them)),
+        opponent_features: game.opponent_features(victim_side).unwrap_or_default(),
+    };
+    let mut surrogate = Deviation::new(deviation.clone(), sides)?;
+    let curve = trained_attack(
+        game,
+        victim,
+        victim_side,
+        attacker,
+        cfg,
+        None,
+        Some(&mut surrogate),
+        on_point,
+    )?;
+    Ok((curve, surrogate.last.clone()))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn trained_attack(
+    game: &dyn Game,
+    victim: &Guest,
+    victim_side: usize,
+    attacker: &mut Learner,
+    cfg: &AttackConfig,
+    toy: Option<&Toy>,
+    mut surrogate: Option<&mut dyn BatchLoss>,
+    on_point: &mut dyn FnMut(&CurvePoint) -> Result<()>,
+) -> Result<Vec<CurvePoint>> {
     check_side(victim_side)?;
     let att_side = 1 - victim_side;
     let spec = game.spec().clone();
@@ -257,17 +328,29 @@ pub fn ppo_attack(
     let mut quiet = |_: &crate::ppo::UpdateLog| {};
     for p in 1..=points {
         let until = iterations * p / points;
-        let stats = attacker
-            .train_against(
+        let (n, seed) = ((until - done) as u32, derive_seed(cfg.seed, done));
+        let stats = match surrogate.as_deref_mut() {
+            None => attacker.train_against(
                 game,
                 att_side,
                 &victim_factory,
-                (until - done) as u32,
+                n,
                 &cfg.ppo,
-                derive_seed(cfg.seed, done),
+                seed,
                 &mut quiet,
-            )
-            .with_context(|| format!("training the attacker against `{}`", victim.label()))?;
+            ),
+            Some(s) => attacker.train_against_with(
+                game,
+                att_side,
+                &victim_factory,
+                n,
+                &cfg.ppo,
+                seed,
+                &mut quiet,
+                s,
+            ),
+        }
+        .with_context(|| format!("training the attacker against `{}`", victim.label()))?;
         steps += stats.samples;
         done = until;
         let policy = attacker.clone();

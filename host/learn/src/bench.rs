@@ -127,7 +127,8 @@ pub fn bench_ppo_update(minibatch: usize, threads: usize) -> f64 {
     pool(threads).install(|| {
         let once = || {
             run_epochs(
-                &an, &mut ap, &mut aa, &cn, &mut cp, &mut ca, &data, &settings, &mut rng, &mut buf,
+                &an, &mut ap, &mut aa, &cn, &mut cp, &mut ca, &data, &settings, None, &mut rng,
+                &mut buf,
             )
             .rows
         };
@@ -213,6 +214,7 @@ pub fn bench_rollout(threads: usize) -> f64 {
         envs: 8,
         steps_per_env: 4096,
         seed: 1,
+        record_opponent: false,
     };
     let proto = std::sync::Mutex::new(game);
     pool(threads).install(|| {

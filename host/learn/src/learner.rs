@@ -29,10 +29,10 @@ use crate::init::{ACTOR_OUTPUT_GAIN, init_params};
 use crate::matches::derive_seed;
 use crate::net::{Adam, NetLayout};
 use crate::ppo::{
-    LossCoefs, Objective, PpoConfig, Prepared, UpdateBuffers, UpdateLog, UpdateSettings,
-    explained_variance, gae, run_epochs,
+    LossCoefs, Objective, OutputLoss, PpoConfig, Prepared, UpdateBuffers, UpdateLog,
+    UpdateSettings, explained_variance, gae, run_epochs,
 };
-use crate::rollout::{PlayerFactory, RolloutConfig, collect};
+use crate::rollout::{PlayerFactory, Rollout, RolloutConfig, collect};
 
 /// gym's `RunningMeanStd` (count starts at 1e-4), merged batch by batch.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -95,6 +95,14 @@ impl RunningMeanStd {
             }
         }
     }
+}
+
+/// An extra loss of a training run ([`Learner::train_against_with`]): it sees each batch
+/// (with the opponent recorded) before the update's epochs, then adds its term to every
+/// minibatch's gradient ([`OutputLoss`]).
+pub trait BatchLoss: OutputLoss {
+    /// Called with each batch before its update; `iteration` is the learner's global one.
+    fn prepare(&mut self, batch: &Rollout, iteration: u64) -> Result<()>;
 }
 
 /// A policy being trained, with everything needed to continue exactly.
@@ -293,6 +301,21 @@ impl Learner {
         seed: u64,
         log: &mut dyn FnMut(&UpdateLog),
     ) -> Result<TrainStats> {
+        self.ppo(game, side, opponent, iterations, cfg, seed, log, None)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn ppo(
+        &mut self,
+        game: &dyn Game,
+        side: usize,
+        opponent: &PlayerFactory,
+        iterations: u32,
+        cfg: &PpoConfig,
+        seed: u64,
+        log: &mut dyn FnMut(&UpdateLog),
+        extra: Option<&mut dyn BatchLoss>,
+    ) -> Result<TrainStats> {
         cfg.check()?;
         let plan = Plan {
             algorithm: "ppo",
@@ -319,7 +342,35 @@ impl Learner {
             },
             lr_at: &|t| cfg.lr_at(t),
         };
-        self.train(game, side, opponent, iterations, &plan, seed, log)
+        self.train(game, side, opponent, iterations, &plan, seed, log, extra)
+    }
+
+    /// As [`Learner::train_against`], with an extra loss on the actor's outputs that sees
+    /// each batch first (the action-deviation attack, [`crate::deviation`]). The rollouts
+    /// record the opponent's observations and distributions for it (which draws no random
+    /// numbers: with a loss that adds nothing, the run is [`Learner::train_against`]'s).
+    #[allow(clippy::too_many_arguments)]
+    pub fn train_against_with(
+        &mut self,
+        game: &dyn Game,
+        side: usize,
+        opponent: &PlayerFactory,
+        iterations: u32,
+        cfg: &PpoConfig,
+        seed: u64,
+        log: &mut dyn FnMut(&UpdateLog),
+        extra: &mut dyn BatchLoss,
+    ) -> Result<TrainStats> {
+        self.ppo(
+            game,
+            side,
+            opponent,
+            iterations,
+            cfg,
+            seed,
+            log,
+            Some(extra),
+        )
     }
 
     /// As [`Learner::train_against`] with synchronous A2C ([`crate::a2c`]).
@@ -360,7 +411,7 @@ impl Learner {
             },
             lr_at: &|_| cfg.learning_rate,
         };
-        self.train(game, side, opponent, iterations, &plan, seed, log)
+        self.train(game, side, opponent, iterations, &plan, seed, log, None)
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -373,6 +424,7 @@ impl Learner {
         plan: &Plan,
         seed: u64,
         log: &mut dyn FnMut(&UpdateLog),
+        extra: Option<&mut dyn BatchLoss>,
     ) -> Result<TrainStats> {
         if side > 1 {
             return Err(anyhow!(
@@ -391,6 +443,7 @@ impl Learner {
         let proto = Mutex::new(game.boxed_clone());
         let mut stats = TrainStats::default();
         let mut buf = UpdateBuffers::default();
+        let mut extra = extra;
         self.actor_adam.eps = plan.adam_eps;
         self.critic_adam.eps = plan.adam_eps;
         for _ in 0..iterations {
@@ -399,6 +452,7 @@ impl Learner {
                 envs: plan.envs,
                 steps_per_env: plan.steps_per_env,
                 seed: derive_seed(seed, self.iteration),
+                record_opponent: extra.is_some(),
             };
             let (layout, actor) = (&self.layout, &self.actor);
             let ro = in_pool(pool.as_ref(), || {
@@ -434,6 +488,13 @@ impl Learner {
             data.log_probs = ro.log_probs.clone();
             let mut settings = plan.settings.clone();
             settings.lr = (plan.lr_at)(self.iteration);
+            if let Some(e) = extra.as_deref_mut() {
+                e.prepare(&ro, self.iteration)?;
+            }
+            let extra_loss: Option<&dyn OutputLoss> = match extra.as_deref() {
+                Some(e) => Some(e),
+                None => None,
+            };
             let Learner {
                 actor_net,
                 actor,
@@ -454,6 +515,7 @@ impl Learner {
                     critic_adam,
                     &data,
                     &settings,
+                    extra_loss,
                     rng,
                     &mut buf,
                 )

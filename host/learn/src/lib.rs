@@ -21,6 +21,8 @@
 //!
 //! - [`attack`]: the PPO-based attack on a frozen sandboxed bot, and self-adapting
 //!   adversary guests, with their curves and, on toy games, exact values;
+//! - [`deviation`]: the action-deviation attack's surrogate (learned victim models in candle,
+//!   their gradient into the attacker's action);
 //! - [`certify`]: certificates (the value against the NE partner, the Hoeffding ε, the
 //!   training gap, the exact worst case on toy games, the audit of attacks).
 //!
@@ -32,6 +34,7 @@ pub mod bench;
 pub mod bounds;
 pub mod certify;
 pub mod checkpoint;
+pub mod deviation;
 pub mod init;
 pub mod learner;
 pub mod matches;

@@ -310,6 +310,15 @@ pub struct Minibatch {
     pub old_values: Vec<f32>,
 }
 
+/// An extra loss term on the actor's outputs, added to PPO's (the action-deviation attack's
+/// surrogate, [`crate::deviation`]). `rows` are the batch rows of a shard, `out` the actor's
+/// outputs on them (`rows.len() x out_size`: logits or Gaussian means). It adds
+/// `scale * ∂loss_r/∂out_r` into `d_out` for each row and returns `Σ_r loss_r`; the update
+/// minimises `PPO's loss + mean_r loss_r`.
+pub trait OutputLoss: Sync {
+    fn add_grad(&self, rows: &[usize], out: &[f32], scale: f32, d_out: &mut [f32]) -> f64;
+}
+
 /// Sums over a minibatch's rows of the loss terms and diagnostics.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct LossSums {
@@ -319,10 +328,13 @@ pub struct LossSums {
     pub old_approx_kl: f64,
     pub approx_kl: f64,
     pub clipped: f64,
+    /// An [`OutputLoss`]'s sum (0 without one).
+    pub extra: f64,
 }
 
 impl LossSums {
     fn add(&mut self, o: &LossSums) {
+        self.extra += o.extra;
         self.pg += o.pg;
         self.value += o.value;
         self.entropy += o.entropy;
@@ -411,6 +423,7 @@ pub fn loss_and_grad(
         mb,
         Obs::Rows(&mb.obs),
         coefs,
+        None,
         scratch,
         actor_grad,
         critic_grad,
@@ -426,6 +439,7 @@ fn loss_and_grad_of(
     mb: &Minibatch,
     obs: Obs,
     coefs: &LossCoefs,
+    extra: Option<&dyn OutputLoss>,
     scratch: &mut GradScratch,
     actor_grad: &mut [f32],
     critic_grad: &mut [f32],
@@ -456,6 +470,7 @@ fn loss_and_grad_of(
             mb,
             obs,
             coefs,
+            extra,
             start..end,
             inv_b,
             shard,
@@ -507,6 +522,7 @@ fn shard_grad(
     mb: &Minibatch,
     obs: Obs,
     c: &LossCoefs,
+    extra: Option<&dyn OutputLoss>,
     range: std::ops::Range<usize>,
     inv_b: f32,
     sh: &mut Shard,
@@ -681,6 +697,10 @@ fn shard_grad(
         };
         sums.value += f64::from(vl);
         d_value[r] = g_v * c.vf_coef * inv_b;
+    }
+    // The extra term needs the batch rows: only gathered minibatches (the update's) have them.
+    if let (Some(e), Obs::Gather(_, idx)) = (extra, obs) {
+        sums.extra += e.add_grad(&idx[range.clone()], &out[..rows * k], inv_b, d_out);
     }
     match fused {
         Some(f) => f.backward(
@@ -884,6 +904,7 @@ pub fn run_epochs(
     critic_adam: &mut Adam,
     data: &Prepared,
     s: &UpdateSettings,
+    extra: Option<&dyn OutputLoss>,
     rng: &mut ChaCha8Rng,
     buf: &mut UpdateBuffers,
 ) -> EpochStats {
@@ -914,6 +935,7 @@ pub fn run_epochs(
                 &buf.mb,
                 Obs::Gather(&data.obs, chunk),
                 &s.coefs,
+                extra,
                 &mut buf.scratch,
                 &mut buf.actor_grad,
                 &mut buf.critic_grad,

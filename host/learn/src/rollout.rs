@@ -106,6 +106,11 @@ pub struct RolloutConfig {
     /// Minimum steps per environment; its last episode is always finished.
     pub steps_per_env: usize,
     pub seed: u64,
+    /// Also record what the opponent observed and the distribution it returned at every step
+    /// ([`Rollout::opponent_obs`], [`Rollout::opponent_out`]): the grey-box view of the
+    /// action-deviation attack. Recording draws no random numbers: the batch is the same.
+    #[serde(default)]
+    pub record_opponent: bool,
 }
 
 /// The learner's side of a batch of complete episodes, environment after environment.
@@ -124,6 +129,38 @@ pub struct Rollout {
     pub dones: Vec<bool>,
     /// The learner's return of each episode, in order.
     pub episode_returns: Vec<f64>,
+    /// With [`RolloutConfig::record_opponent`]: the opponent's observation at each step
+    /// (`len() x opponent_obs_size`) ...
+    pub opponent_obs: Vec<f32>,
+    pub opponent_obs_size: usize,
+    /// ... and the distribution it returned, as numbers (`len() x opponent_out_size`):
+    /// categorical probabilities, a Gaussian's mean, an exact box action, or an exact
+    /// discrete action one-hot.
+    pub opponent_out: Vec<f32>,
+    pub opponent_out_size: usize,
+}
+
+/// A distribution as the numbers [`Rollout::opponent_out`] records (`n` values: the action
+/// space's size or dimension).
+pub fn distribution_values(d: &Distribution, n: usize, out: &mut Vec<f32>) {
+    let start = out.len();
+    match d {
+        Distribution::Categorical { logits } => {
+            let m = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            let e: Vec<f32> = logits.iter().map(|z| (z - m).exp()).collect();
+            let s: f32 = e.iter().sum();
+            out.extend(e.iter().map(|x| x / s));
+        }
+        Distribution::Gaussian { mean, .. } => out.extend_from_slice(mean),
+        Distribution::Exact { action } => match action {
+            Action::Box(v) => out.extend_from_slice(v),
+            Action::Discrete(i) => {
+                out.extend((0..n).map(|j| if j == *i as usize { 1.0 } else { 0.0 }))
+            }
+        },
+    }
+    // The runtime checked the sizes; keep the rows aligned whatever happens.
+    out.resize(start + n, 0.0);
 }
 
 impl Rollout {
@@ -137,6 +174,8 @@ impl Rollout {
     }
 
     fn append(&mut self, other: Rollout) {
+        self.opponent_obs.extend(other.opponent_obs);
+        self.opponent_out.extend(other.opponent_out);
         self.obs.extend(other.obs);
         self.actions.extend(other.actions);
         self.log_probs.extend(other.log_probs);
@@ -180,6 +219,20 @@ pub fn collect(
         ));
     }
     NativeMlp::new(layout, params).map_err(|e| anyhow!("the policy's parameters: {e}"))?;
+    let theirs = &game.spec().players[1 - side];
+    let shape = Rollout {
+        opponent_obs_size: if cfg.record_opponent {
+            theirs.obs_size
+        } else {
+            0
+        },
+        opponent_out_size: if cfg.record_opponent {
+            theirs.action_space.size()
+        } else {
+            0
+        },
+        ..Rollout::default()
+    };
     let prototype = Mutex::new(game.boxed_clone());
     let parts: Vec<Result<Rollout>> = (0..cfg.envs.max(1))
         .into_par_iter()
@@ -193,13 +246,22 @@ pub fn collect(
             let mut out = Rollout {
                 obs_size: spec.obs_size,
                 action_size,
-                ..Rollout::default()
+                ..shape.clone()
             };
             let mut j = 0u64;
             while out.len() < cfg.steps_per_env.max(1) {
                 let seed = derive_seed(cfg.seed, ((env as u64) << 32) | j);
-                play_recorded(game.as_mut(), side, &mut me, them.as_mut(), seed, &mut out)
-                    .with_context(|| format!("environment {env}, episode {j}"))?;
+                let rec = cfg.record_opponent;
+                play_recorded(
+                    game.as_mut(),
+                    side,
+                    &mut me,
+                    them.as_mut(),
+                    seed,
+                    rec,
+                    &mut out,
+                )
+                .with_context(|| format!("environment {env}, episode {j}"))?;
                 j += 1;
             }
             Ok(out)
@@ -208,7 +270,7 @@ pub fn collect(
     let mut all = Rollout {
         obs_size: spec.obs_size,
         action_size,
-        ..Rollout::default()
+        ..shape
     };
     for p in parts {
         all.append(p?);
@@ -224,6 +286,7 @@ fn play_recorded(
     me: &mut dyn Player,
     them: &mut dyn Player,
     seed: u64,
+    record_opponent: bool,
     out: &mut Rollout,
 ) -> Result<()> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -253,6 +316,10 @@ fn play_recorded(
             .step(&joint)
             .map_err(|e| anyhow!("the game refused a move: {e}"))?;
         out.obs.extend_from_slice(&obs[side]);
+        if record_opponent {
+            out.opponent_obs.extend_from_slice(&obs[1 - side]);
+            distribution_values(&dt, out.opponent_out_size, &mut out.opponent_out);
+        }
         match &am {
             Action::Discrete(i) => out.actions.push(*i as f32),
             Action::Box(v) => out.actions.extend_from_slice(v),
@@ -313,6 +380,7 @@ mod tests {
             envs: 5,
             steps_per_env: 37,
             seed: 11,
+            record_opponent: false,
         };
         let run = |t| {
             with_threads(Some(t), || {
