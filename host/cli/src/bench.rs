@@ -23,6 +23,10 @@ pub enum Suite {
     Games,
     /// PPO update throughput against PyTorch's figures, and rollout speed on 1 and 2 threads.
     Learn,
+    /// The PPO attack's training throughput on sumo-ants against a sandboxed MLP victim (the
+    /// default mode), beside training against the same network run natively, and the share
+    /// of the time spent in the victim's `act`.
+    Attack,
 }
 
 #[derive(Args)]
@@ -30,7 +34,8 @@ pub struct BenchArgs {
     #[arg(value_enum, default_value_t = Suite::Runtime)]
     pub suite: Suite,
     /// Calls per round and variant for `runtime` (default 2,000), steps per game for
-    /// `games` (default 20,000); more is steadier and slower.
+    /// `games` (default 20,000), PPO iterations for `attack` (default 3); more is steadier
+    /// and slower.
     #[arg(long)]
     pub iters: Option<u32>,
     /// Interleaved rounds: for `runtime` (default 100) every round times each variant once;
@@ -67,7 +72,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
     let rounds_apply = match a.suite {
         Suite::Runtime => true,
         Suite::Learn => a.pytorch.is_some(),
-        Suite::Games => false,
+        Suite::Games | Suite::Attack => false,
     };
     if a.rounds.is_some() && !rounds_apply {
         return Err(anyhow!(
@@ -86,7 +91,61 @@ pub fn run(a: BenchArgs) -> Result<()> {
             a.json,
         ),
         Suite::Learn => learn_suite(a.pytorch.as_deref(), a.rounds.unwrap_or(3).max(1), a.json),
+        Suite::Attack => attack_suite(a.iters.unwrap_or(3).clamp(1, 100), a.json),
     }
+}
+
+/// `patrol bench attack`: see [`Suite::Attack`]. `iters` PPO iterations (default 3) per
+/// configuration, after a warm-up iteration.
+fn attack_suite(iters: u32, json_only: bool) -> Result<()> {
+    let game = patrol_games::load_game("sumo-ants")?;
+    let runtime = crate::commands::runtime_for(Mode::default(), 2, None)?;
+    let p = &game.spec().players[1];
+    let layout = Layout::mlp(
+        p.obs_size as u32,
+        &[64, 64],
+        Activation::Tanh,
+        patrol_learn::player::head_for(&p.action_space),
+    );
+    let bot = crate::commands::make_bot(
+        &runtime,
+        "victim",
+        &layout,
+        ("sumo-ants".into(), 2, "init".into(), 3),
+        None,
+        serde_json::Value::Null,
+    )?;
+    let victim = runtime.load_bytes("victim", &bot, Limits::default())?;
+    let rows = patrol_learn::bench::bench_attack(game.as_ref(), &victim, iters)?;
+    if !json_only {
+        println!(
+            "attack benchmark (sumo-ants, 64-64 tanh MLPs, PPO 8 x 256 steps, {iters} iterations; \
+             the victim in the default mode, fuel)"
+        );
+        for r in &rows {
+            println!(
+                "  {:<28} threads {} {:>8.0} samples/s, {:>5.1}% of the time in the opponent's act",
+                r.what,
+                r.threads,
+                r.samples_per_sec,
+                100.0 * r.opponent_act_share
+            );
+        }
+        for t in [1, 2] {
+            let of = |w: &str| {
+                rows.iter()
+                    .find(|r| r.threads == t && r.what.starts_with(w))
+            };
+            if let (Some(a), Some(n)) = (of("attack"), of("train")) {
+                println!(
+                    "  threads {t}: the attack trains at {:.2}x the native-opponent speed",
+                    a.samples_per_sec / n.samples_per_sec
+                );
+            }
+        }
+    }
+    println!("{}", serde_json::to_string(&rows)?);
+    Ok(())
 }
 
 fn learn_suite(python: Option<&Path>, rounds: u32, json_only: bool) -> Result<()> {

@@ -291,3 +291,122 @@ mod tests {
         }
     }
 }
+
+/// A player whose `act` time is added up (the attack benchmark's victim).
+struct TimedPlayer {
+    inner: Box<dyn crate::player::Player>,
+    nanos: std::sync::Arc<std::sync::atomic::AtomicU64>,
+}
+
+impl crate::player::Player for TimedPlayer {
+    fn label(&self) -> String {
+        self.inner.label()
+    }
+    fn reset(&mut self, seed: u64) -> Result<(), patrol_runtime::GuestError> {
+        self.inner.reset(seed)
+    }
+    fn act(&mut self, obs: &[f32]) -> Result<Distribution, patrol_runtime::GuestError> {
+        let t = Instant::now();
+        let d = self.inner.act(obs);
+        self.nanos.fetch_add(
+            t.elapsed().as_nanos() as u64,
+            std::sync::atomic::Ordering::Relaxed,
+        );
+        d
+    }
+    fn observe(
+        &mut self,
+        reward: f32,
+        opponent: Option<&patrol_runtime::Action>,
+        done: bool,
+    ) -> Result<(), patrol_runtime::GuestError> {
+        self.inner.observe(reward, opponent, done)
+    }
+}
+
+/// One configuration of [`bench_attack`].
+#[derive(Clone, Debug, Serialize)]
+pub struct AttackBenchRow {
+    /// `attack (sandboxed victim)` or `train (native opponent)`.
+    pub what: String,
+    pub threads: usize,
+    /// Environment steps trained per second (rollout and update).
+    pub samples_per_sec: f64,
+    /// The share of the worker threads' time spent in the opponent's `act`:
+    /// `Σ act time / (wall time × threads)`.
+    pub opponent_act_share: f64,
+}
+
+/// The PPO attack's training throughput on `game` against the sandboxed `victim` (side 2),
+/// beside the same training against the victim's network run natively (what `patrol train`
+/// plays its opponents as), at 1 and 2 threads: `iterations` PPO iterations of CleanRL's
+/// defaults (8 x 256 steps) after one warm-up iteration each.
+pub fn bench_attack(
+    game: &dyn patrol_games::Game,
+    victim: &patrol_runtime::Guest,
+    iterations: u32,
+) -> anyhow::Result<Vec<AttackBenchRow>> {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicU64, Ordering};
+    let spec = game.spec().clone();
+    let layout = |side: usize| {
+        let p = &spec.players[side];
+        Layout::mlp(
+            p.obs_size as u32,
+            &[64, 64],
+            Activation::Tanh,
+            crate::player::head_for(&p.action_space),
+        )
+    };
+    let vlayout = victim
+        .layout()
+        .cloned()
+        .ok_or_else(|| anyhow::anyhow!("the victim must be a trainable (MLP) bot"))?;
+    let vparams = victim.instantiate()?.params()?;
+    let cfg = crate::ppo::PpoConfig {
+        threads: None,
+        ..crate::ppo::PpoConfig::default()
+    };
+    let mut rows = Vec::new();
+    for threads in [1usize, 2] {
+        for sandboxed in [true, false] {
+            let nanos = Arc::new(AtomicU64::new(0));
+            let factory = || -> anyhow::Result<Box<dyn crate::player::Player>> {
+                let inner: Box<dyn crate::player::Player> = if sandboxed {
+                    crate::matches::fitted(victim, &spec, 1)?
+                } else {
+                    Box::new(crate::rollout::NativePolicy::new(
+                        "native", &vlayout, &vparams,
+                    )?)
+                };
+                Ok(Box::new(TimedPlayer {
+                    inner,
+                    nanos: nanos.clone(),
+                }))
+            };
+            let mut learner = crate::Learner::new(layout(0), 1)?;
+            let cfg = crate::ppo::PpoConfig {
+                threads: Some(threads),
+                ..cfg.clone()
+            };
+            let mut quiet = |_: &crate::ppo::UpdateLog| {};
+            learner.train_against(game, 0, &factory, 1, &cfg, 1, &mut quiet)?;
+            nanos.store(0, Ordering::Relaxed);
+            let t = Instant::now();
+            let s = learner.train_against(game, 0, &factory, iterations, &cfg, 2, &mut quiet)?;
+            let (samples, wall) = (s.samples, t.elapsed().as_secs_f64());
+            let act = nanos.load(Ordering::Relaxed) as f64 * 1e-9;
+            rows.push(AttackBenchRow {
+                what: if sandboxed {
+                    "attack (sandboxed victim)".into()
+                } else {
+                    "train (native opponent)".into()
+                },
+                threads,
+                samples_per_sec: samples as f64 / wall.max(1e-9),
+                opponent_act_share: act / (wall * threads as f64).max(1e-9),
+            });
+        }
+    }
+    Ok(rows)
+}
