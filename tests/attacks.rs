@@ -551,3 +551,107 @@ fn the_deviation_attack_with_zero_weight_is_the_ppo_attack_bit_for_bit() {
             .is_finite()
     );
 }
+
+#[test]
+fn the_attack_experiment_writes_curves_references_and_t_tests() {
+    let d = tempdir();
+    let dir = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    for m in ["patrol", "self-play"] {
+        ok(&[
+            "train",
+            "--game",
+            "matching-pennies",
+            "--method",
+            m,
+            "--iterations",
+            "3",
+            "--out",
+            &dir(m),
+        ]);
+    }
+    let out = dir("exp");
+    let args = [
+        "experiment",
+        "attacks",
+        "--game",
+        "matching-pennies",
+        "--victims",
+        &dir("patrol"),
+        &dir("self-play"),
+        "--steps",
+        "10000",
+        "--runs",
+        "2",
+        "--points",
+        "3",
+        "--eval-episodes",
+        "500",
+        "--out",
+        &out,
+    ];
+    ok(&args);
+    let r = read_json(&Path::new(&out).join("results.json"));
+    assert_eq!(r["attacks"].as_array().unwrap().len(), 2 * 2 * 2);
+    assert_eq!(r["references"].as_array().unwrap().len(), 4);
+    let tests = r["tests"].as_array().unwrap();
+    assert_eq!(tests.len(), 2);
+    assert!(
+        tests
+            .iter()
+            .all(|t| t["baseline"] == "self-play" && t["pairs"] == 2),
+        "{r}"
+    );
+    let svg = std::fs::read_to_string(Path::new(&out).join("attacks.svg")).unwrap();
+    assert!(
+        svg.starts_with("<svg") && svg.contains("polyline") && svg.contains("stroke-dasharray")
+    );
+    assert!(
+        std::fs::read_to_string(Path::new(&out).join("results.md"))
+            .unwrap()
+            .contains("| patrol | 1 |")
+    );
+    // Finished: refused without --force.
+    assert!(fails(&args).contains("finished"));
+    // A folder that is not a training run is named.
+    let e = fails(&[
+        "experiment",
+        "attacks",
+        "--game",
+        "matching-pennies",
+        "--victims",
+        &dir("nope"),
+        "--out",
+        &dir("exp2"),
+    ]);
+    assert!(e.contains("nope"), "{e}");
+}
+
+#[test]
+fn the_games_name_the_opponent_features_they_document() {
+    use patrol_games::load_game;
+    // Pong: player 1's [4..6] is player 2's paddle position, which is player 2's own [0..2]
+    // turned half a turn.
+    let mut g = load_game("pong").unwrap();
+    let obs = g.reset(3);
+    let f = g.opponent_features(0).unwrap();
+    assert_eq!(f, vec![4, 5, 6, 7]);
+    assert!((obs[0][f[0]] + obs[1][0]).abs() < 1e-6 && (obs[0][f[1]] + obs[1][1]).abs() < 1e-6);
+    // Sumo-ants: the opponent torso's position.
+    let mut g = load_game("sumo-ants").unwrap();
+    let obs = g.reset(3);
+    let f = g.opponent_features(0).unwrap();
+    assert_eq!(f.len(), 6);
+    assert!(
+        (obs[0][f[0]] + obs[1][0]).abs() < 1e-5,
+        "{:?} {:?}",
+        obs[0],
+        obs[1]
+    );
+    assert!((obs[0][f[2]] - obs[1][2]).abs() < 1e-5);
+    assert!(
+        load_game("matching-pennies")
+            .unwrap()
+            .opponent_features(0)
+            .is_none()
+    );
+}

@@ -938,3 +938,247 @@ fn write_secret(path: &Path, bytes: &[u8]) -> Result<()> {
         .with_context(|| format!("cannot write `{}`", tmp.display()))?;
     std::fs::rename(&tmp, path).with_context(|| format!("cannot write `{}`", path.display()))
 }
+
+#[derive(Args)]
+pub struct AttackExperimentArgs {
+    #[arg(long)]
+    pub game: String,
+    /// Training run folders (`patrol train --out DIR`), each with p1.wasm, p2.wasm and
+    /// summary.json (which names its method).
+    #[arg(long, num_args = 1.., required = true)]
+    pub victims: Vec<PathBuf>,
+    #[arg(long, value_enum, default_value_t = AttackMethod::Ppo)]
+    pub method: AttackMethod,
+    /// Attacks per victim and side (seeds 0..R).
+    #[arg(long, default_value_t = 2)]
+    pub runs: u64,
+    /// Each attack's budget (default 100,000 steps on toy games, 2,000,000 otherwise).
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Curve points per attack.
+    #[arg(long, default_value_t = 10)]
+    pub points: u32,
+    /// Episodes behind each curve point and each reference line.
+    #[arg(long, default_value_t = 2000)]
+    pub eval_episodes: u64,
+    /// The run folder: results.json, results.md, attacks.svg (and checkpoint.json).
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long)]
+    pub force: bool,
+    #[command(flatten)]
+    pub run: RunOpts,
+}
+
+const EXP_DONE: &str = "results.json";
+const EXP_OUTPUTS: [&str; 4] = ["checkpoint.json", "results.md", "attacks.svg", EXP_DONE];
+
+pub fn attack_experiment(a: AttackExperimentArgs) -> Result<()> {
+    use patrol_learn::experiments::{AttackExperiment, AttackRun, Reference};
+    if a.method == AttackMethod::Guest {
+        bail!("the experiment trains attackers: use --method ppo or --method deviation");
+    }
+    if a.runs == 0 || a.runs > patrol_learn::bounds::MAX_RUNS {
+        bail!("--runs must be 1 to {}", patrol_learn::bounds::MAX_RUNS);
+    }
+    let game = patrol_games::load_game(&a.game)?;
+    let toy = load_toy(&a.game).ok();
+    if a.method == AttackMethod::Deviation && game.spec().max_steps <= 1 {
+        bail!(
+            "the action-deviation attack needs a multi-step game: `{}` lasts one step",
+            a.game
+        );
+    }
+    let steps = a.steps.unwrap_or(default_steps(toy.is_some()));
+    let runtime = a
+        .run
+        .runtime(patrol_learn::bounds::threads(None, "threads")?)?;
+    let limits = a.run.limits()?;
+    // Every victim first, so a bad folder is reported before hours of attacks.
+    let mut victims = Vec::new();
+    for dir in &a.victims {
+        let summary = dir.join("summary.json");
+        let text = std::fs::read_to_string(&summary).with_context(|| {
+            format!(
+                "`{}` is not a finished `patrol train` run (no summary.json)",
+                dir.display()
+            )
+        })?;
+        let v: serde_json::Value = serde_json::from_str(&text)
+            .with_context(|| format!("`{}` is not JSON", summary.display()))?;
+        let method = v["method"]
+            .as_str()
+            .ok_or_else(|| anyhow!("`{}` names no method", summary.display()))?
+            .to_string();
+        let mut bots = Vec::new();
+        for side in 1..=2u8 {
+            let p = dir.join(format!("p{side}.wasm"));
+            let (g, _) = load_victim(
+                &runtime,
+                &p.display().to_string(),
+                game.as_ref(),
+                Some(side),
+                limits.clone(),
+                "victim",
+            )?;
+            bots.push(g);
+        }
+        victims.push((dir.display().to_string(), method, bots));
+    }
+    let args = json!({
+        "game": a.game,
+        "victims": victims.iter().map(|(d, m, b)| json!({"dir": d, "method": m,
+            "sha256": [b[0].sha256(), b[1].sha256()]})).collect::<Vec<_>>(),
+        "method": method_name(a.method),
+        "runs": a.runs,
+        "steps": steps,
+        "points": a.points,
+        "eval_episodes": a.eval_episodes,
+    });
+    let (folder, status) = RunFolder::open(
+        &a.out,
+        "experiment attacks",
+        &args,
+        EXP_DONE,
+        &EXP_OUTPUTS,
+        a.force,
+    )?;
+    let started = Instant::now();
+    let mut exp = AttackExperiment {
+        game: a.game.clone(),
+        attack: method_name(a.method).into(),
+        steps,
+        runs: a.runs,
+        attacks: Vec::new(),
+        references: Vec::new(),
+        tests: Vec::new(),
+        seconds: 0.0,
+    };
+    let checkpoint = folder.path("checkpoint.json");
+    if status == patrol_learn::output::RunStatus::Unfinished && checkpoint.exists() {
+        let text = std::fs::read_to_string(&checkpoint)?;
+        let done: AttackExperiment = serde_json::from_str(&text).with_context(|| {
+            format!(
+                "`{}` is damaged; pass --force to start again",
+                checkpoint.display()
+            )
+        })?;
+        exp.attacks = done.attacks;
+        exp.references = done.references;
+        eprintln!("resuming: {} attacks already done", exp.attacks.len());
+    }
+    let total = victims.len() as u64 * 2 * a.runs;
+    let pb = crate::train::bar(total, &format!("{} attacks", method_name(a.method)));
+    pb.set_position(exp.attacks.len() as u64);
+    let deviation = DeviationConfig {
+        weight: if a.game.starts_with("pong") {
+            0.1
+        } else {
+            0.06
+        },
+        ..DeviationConfig::default()
+    };
+    for (dir, method, bots) in &victims {
+        for side in 0..2usize {
+            // The reference: the victim's partner from the same run, against it.
+            if !exp
+                .references
+                .iter()
+                .any(|r| &r.method == method && r.side == side as u8 + 1)
+            {
+                let (p1, p2) = (&bots[0], &bots[1]);
+                let report = patrol_learn::play_match(
+                    game.as_ref(),
+                    p1,
+                    p2,
+                    &patrol_learn::MatchConfig {
+                        episodes: a.eval_episodes,
+                        seed: 0x0052_4546,
+                        ..patrol_learn::MatchConfig::default()
+                    },
+                )?;
+                exp.references.push(Reference {
+                    method: method.clone(),
+                    side: side as u8 + 1,
+                    win_rate: report.players[1 - side].win_rate.value,
+                    episodes: a.eval_episodes,
+                });
+            }
+            for run in 0..a.runs {
+                if exp
+                    .attacks
+                    .iter()
+                    .any(|r| &r.victim == dir && r.side == side as u8 + 1 && r.run == run)
+                {
+                    continue;
+                }
+                pb.set_message(format!("{method} p{} run {run}", side + 1));
+                let cfg = AttackConfig {
+                    steps,
+                    points: a.points.max(1),
+                    eval_episodes: a.eval_episodes,
+                    seed: run,
+                    ppo: default_ppo(toy.is_some(), steps),
+                };
+                let att = 1 - side;
+                let layout = if toy.is_some() {
+                    toy_layout(game.spec(), att)
+                } else {
+                    let p = &game.spec().players[att];
+                    Layout::mlp(
+                        p.obs_size as u32,
+                        &[64, 64],
+                        Activation::Tanh,
+                        patrol_learn::player::head_for(&p.action_space),
+                    )
+                };
+                let mut learner = Learner::new(layout, derive_seed(run, 0x4154_5441_434b))?;
+                let quiet = &mut |_: &CurvePoint| Ok(());
+                let curve = match a.method {
+                    AttackMethod::Ppo => ppo_attack(
+                        game.as_ref(),
+                        &bots[side],
+                        side,
+                        &mut learner,
+                        &cfg,
+                        toy.as_ref(),
+                        quiet,
+                    )?,
+                    _ => {
+                        deviation_attack(
+                            game.as_ref(),
+                            &bots[side],
+                            side,
+                            &mut learner,
+                            &cfg,
+                            &DeviationConfig {
+                                seed: run,
+                                ..deviation.clone()
+                            },
+                            quiet,
+                        )?
+                        .0
+                    }
+                };
+                exp.attacks
+                    .push(AttackRun::new(method, dir, side as u8 + 1, run, &curve));
+                folder.write("checkpoint.json", serde_json::to_string(&exp)?.as_bytes())?;
+                pb.inc(1);
+            }
+        }
+    }
+    pb.finish_and_clear();
+    exp.compute_tests();
+    exp.seconds = started.elapsed().as_secs_f64();
+    folder.write("results.md", exp.markdown().as_bytes())?;
+    folder.write("attacks.svg", exp.svg().as_bytes())?;
+    folder.write(EXP_DONE, serde_json::to_string_pretty(&exp)?.as_bytes())?;
+    eprintln!(
+        "{} attacks on {} victims in {:.0} s; wrote {}",
+        exp.attacks.len(),
+        victims.len(),
+        exp.seconds,
+        a.out.display()
+    );
+    Ok(())
+}

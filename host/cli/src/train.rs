@@ -497,6 +497,10 @@ pub enum ExperimentKind {
     /// Experiment I: every method x the seven toy games of the paper (plus --game-file
     /// games) x seeds; writes results.json, results.md and fig2.svg.
     Toy(ToyExperimentArgs),
+    /// Experiments III-IV: attack the bots of `patrol train` runs (one folder per run and
+    /// method) with the PPO or the action-deviation attack, several runs per victim and
+    /// side; writes results.json, results.md and attacks.svg.
+    Attacks(crate::attack::AttackExperimentArgs),
 }
 
 #[derive(Args)]
@@ -543,6 +547,7 @@ const EXPERIMENT_OUTPUTS: [&str; 4] =
 pub fn experiment(a: ExperimentArgs) -> Result<()> {
     match a.which {
         ExperimentKind::Toy(t) => toy_experiment(t),
+        ExperimentKind::Attacks(t) => crate::attack::attack_experiment(t),
     }
 }
 

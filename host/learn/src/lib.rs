@@ -23,6 +23,8 @@
 //!   adversary guests, with their curves and, on toy games, exact values;
 //! - [`deviation`]: the action-deviation attack's surrogate (learned victim models in candle,
 //!   their gradient into the attacker's action);
+//! - [`experiments`]: Experiments III-IV (attack curves per victim method, paired t-tests,
+//!   Markdown and SVG);
 //! - [`certify`]: certificates (the value against the NE partner, the Hoeffding ε, the
 //!   training gap, the exact worst case on toy games, the audit of attacks).
 //!
@@ -35,6 +37,7 @@ pub mod bounds;
 pub mod certify;
 pub mod checkpoint;
 pub mod deviation;
+pub mod experiments;
 pub mod init;
 pub mod learner;
 pub mod matches;
