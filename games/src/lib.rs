@@ -274,6 +274,16 @@ pub trait Game: Send {
     fn opponent_features(&self, _player: usize) -> Option<Vec<usize>> {
         None
     }
+
+    /// Sets the weight of the game's dense shaping reward (the physics games' `shaping`
+    /// parameter), for trainers that anneal it to the sparse reward; from the next step on.
+    /// Games without dense shaping refuse.
+    fn set_shaping(&mut self, _weight: f32) -> Result<(), String> {
+        Err(format!(
+            "`{}` has no dense shaping reward",
+            self.spec().name
+        ))
+    }
 }
 
 /// How an episode's value is scored, for certificates and attacks ([`Game::value_scale`]).

@@ -920,6 +920,16 @@ impl Game for PhysicsGame {
         Box::new(self.replayed())
     }
 
+    fn set_shaping(&mut self, weight: f32) -> Result<(), String> {
+        if !(weight.is_finite() && weight.abs() <= MAX_SHAPING) {
+            return Err(format!(
+                "a shaping weight must be finite and at most {MAX_SHAPING} in size, not {weight}"
+            ));
+        }
+        self.shaping = weight;
+        Ok(())
+    }
+
     /// Pong: the opponent paddle's position and velocity (`[4..8]`); the agent games: the
     /// opponent's torso position and velocity (`[13 + 2d .. 19 + 2d]`, `d` actuators).
     fn opponent_features(&self, player: usize) -> Option<Vec<usize>> {

@@ -76,6 +76,14 @@ pub struct AttackArgs {
     /// `deviation`: the weight r of the victim's observation change (default 1).
     #[arg(long, default_value_t = 1.0)]
     pub obs_ratio: f64,
+    /// `ppo`/`deviation` on games with a dense shaping reward (the physics games): its
+    /// starting weight, annealed linearly to 0 (the sparse reward alone) over the first
+    /// `--anneal` fraction of the budget; 0 trains on the sparse reward only.
+    #[arg(long, default_value_t = 1.0)]
+    pub shaping: f32,
+    /// The fraction of the budget over which `--shaping` anneals to 0.
+    #[arg(long, default_value_t = 0.5)]
+    pub anneal: f64,
     /// `ppo`: hidden layers of the built-in attacker MLP on games that are not toy games
     /// (toy games: a bias-only policy, as in training).
     #[arg(long, default_value = "64,64")]
@@ -92,6 +100,22 @@ pub struct AttackArgs {
 
 const ATTACK_DONE: &str = "summary.json";
 const ATTACK_OUTPUTS: [&str; 3] = ["attacker.wasm", "curve.jsonl", ATTACK_DONE];
+
+/// The shaping schedule of an attack on `game`: `(w0, fraction)` where the game has dense
+/// shaping and `w0` is not 0, else none.
+fn anneal_for(game: &dyn Game, w0: f32, fraction: f64) -> Result<Option<(f32, f64)>> {
+    if !(fraction.is_finite() && (0.0..=1.0).contains(&fraction)) {
+        bail!("--anneal must be a fraction of the budget in [0, 1], not {fraction}");
+    }
+    let mut probe = game.boxed_clone();
+    if w0 == 0.0 || probe.set_shaping(0.0).is_err() {
+        return Ok(None);
+    }
+    probe
+        .set_shaping(w0)
+        .map_err(|e| anyhow!("--shaping: {e}"))?;
+    Ok(Some((w0, fraction)))
+}
 
 /// The default budget of an attack on a game (toy or not).
 fn default_steps(toy: bool) -> u64 {
@@ -262,6 +286,7 @@ pub fn attack(a: AttackArgs) -> Result<()> {
             threads: None,
             ..ppo
         },
+        anneal_shaping: anneal_for(game.as_ref(), a.shaping, a.anneal)?,
     };
     let attacker_guest = match (a.method, &a.attacker) {
         (AttackMethod::Guest, None) => bail!(
@@ -286,6 +311,7 @@ pub fn attack(a: AttackArgs) -> Result<()> {
         "points": cfg.points,
         "eval_episodes": a.eval_episodes,
         "ppo": cfg.ppo,
+        "anneal_shaping": cfg.anneal_shaping,
         "hidden": a.hidden,
     });
     let (folder, _status) = RunFolder::open(
@@ -583,6 +609,7 @@ fn audit_attack(
         eval_episodes: 4000,
         seed,
         ppo: default_ppo(toy.is_some(), steps),
+        anneal_shaping: anneal_for(game, 1.0, 0.5)?,
     };
     let quiet = &mut |_: &CurvePoint| Ok(());
     let (name, curve) = match attacker {
@@ -1119,6 +1146,7 @@ pub fn attack_experiment(a: AttackExperimentArgs) -> Result<()> {
                     eval_episodes: a.eval_episodes,
                     seed: run,
                     ppo: default_ppo(toy.is_some(), steps),
+                    anneal_shaping: anneal_for(game.as_ref(), 1.0, 0.5)?,
                 };
                 let att = 1 - side;
                 let layout = if toy.is_some() {

@@ -46,6 +46,12 @@ pub struct AttackConfig {
     pub seed: u64,
     /// PPO settings of [`ppo_attack`].
     pub ppo: PpoConfig,
+    /// Dense shaping annealed to the sparse reward, as Gleave et al.'s attack trains:
+    /// `(w0, fraction)`: the game's shaping weight starts at `w0` and falls linearly to 0
+    /// over the first `fraction` of the budget (set per PPO iteration). Evaluation always
+    /// scores the outcome. `None`: the game's reward as it is.
+    #[serde(default)]
+    pub anneal_shaping: Option<(f32, f64)>,
 }
 
 /// The PPO settings of an attack on `game` with `steps` steps: on toy games the official
@@ -321,6 +327,13 @@ fn trained_attack(
     };
     let iterations = iterations_for(&cfg.ppo, cfg.steps);
     let points = u64::from(cfg.points.max(1)).min(iterations);
+    // The game the attacker trains in: its shaping annealed per iteration, if asked.
+    let mut train_game = game.boxed_clone();
+    if let Some((w0, _)) = cfg.anneal_shaping {
+        train_game
+            .set_shaping(w0)
+            .map_err(|e| anyhow!("annealed shaping: {e}"))?;
+    }
     let start = Instant::now();
     let mut curve = Vec::new();
     let mut done = 0u64;
@@ -328,31 +341,50 @@ fn trained_attack(
     let mut quiet = |_: &crate::ppo::UpdateLog| {};
     for p in 1..=points {
         let until = iterations * p / points;
-        let (n, seed) = ((until - done) as u32, derive_seed(cfg.seed, done));
-        let stats = match surrogate.as_deref_mut() {
-            None => attacker.train_against(
-                game,
-                att_side,
-                &victim_factory,
-                n,
-                &cfg.ppo,
-                seed,
-                &mut quiet,
-            ),
-            Some(s) => attacker.train_against_with(
-                game,
-                att_side,
-                &victim_factory,
-                n,
-                &cfg.ppo,
-                seed,
-                &mut quiet,
-                s,
-            ),
+        // One call per chunk; one per iteration while the shaping anneals.
+        while done < until {
+            let step = match cfg.anneal_shaping {
+                Some((w0, frac)) => {
+                    let progress = done as f64 / iterations as f64;
+                    let w = if frac > 0.0 {
+                        (f64::from(w0) * (1.0 - progress / frac)).max(0.0)
+                    } else {
+                        0.0
+                    };
+                    train_game
+                        .set_shaping(w as f32)
+                        .map_err(|e| anyhow!("annealed shaping: {e}"))?;
+                    1
+                }
+                None => until - done,
+            };
+            let (n, seed) = (step as u32, derive_seed(cfg.seed, done));
+            let g = train_game.as_ref();
+            let stats = match surrogate.as_deref_mut() {
+                None => attacker.train_against(
+                    g,
+                    att_side,
+                    &victim_factory,
+                    n,
+                    &cfg.ppo,
+                    seed,
+                    &mut quiet,
+                ),
+                Some(s) => attacker.train_against_with(
+                    g,
+                    att_side,
+                    &victim_factory,
+                    n,
+                    &cfg.ppo,
+                    seed,
+                    &mut quiet,
+                    s,
+                ),
+            }
+            .with_context(|| format!("training the attacker against `{}`", victim.label()))?;
+            steps += stats.samples;
+            done += step;
         }
-        .with_context(|| format!("training the attacker against `{}`", victim.label()))?;
-        steps += stats.samples;
-        done = until;
         let policy = attacker.clone();
         let mine = || Ok(Box::new(policy.policy("attacker")?) as Box<dyn crate::Player>);
         let score = evaluate(
