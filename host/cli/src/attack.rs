@@ -824,6 +824,19 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
         .runtime(patrol_learn::bounds::threads(None, "threads")?)?;
     let limits = a.run.limits()?;
     let bot_src = a.bot.clone().unwrap_or_else(|| a.certificate.clone());
+    // A certificate is JSON of a few kB, or a bot file: refuse anything larger than a bot
+    // may be before reading it.
+    let max = Limits::default().max_component_bytes;
+    let len = std::fs::metadata(&a.certificate)
+        .with_context(|| format!("cannot read the certificate `{}`", a.certificate))?
+        .len();
+    if len > max {
+        bail!(
+            "the certificate `{}` is {len} bytes, more than a bot file may be ({max}); it is \
+             not a certificate",
+            a.certificate
+        );
+    }
     let cert_bytes = std::fs::read(&a.certificate)
         .with_context(|| format!("cannot read the certificate `{}`", a.certificate))?;
     // Files are loaded as they are (no note about untrained guests: the content hash
