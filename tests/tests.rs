@@ -11,4 +11,5 @@ mod parity;
 mod physics;
 mod solvers;
 mod starcraft;
+mod tournament;
 mod toy;

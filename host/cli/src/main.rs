@@ -4,6 +4,7 @@ mod attack;
 mod bench;
 mod bench_games;
 mod commands;
+mod tournament;
 mod train;
 
 use clap::error::ErrorKind;
@@ -87,6 +88,9 @@ enum Command {
     Verify(attack::VerifyArgs),
     /// Write an ed25519 key pair for signing certificates.
     Keygen(attack::KeygenArgs),
+    /// A round robin of untrusted entries (a folder of .wasm files) with a resumable SQLite
+    /// result store, fault policy, ratings and a report (JSON, Markdown, HTML).
+    Tournament(tournament::TournamentArgs),
 }
 
 /// Exit codes, as the README promises: 0 for success (and for `--help` and `--version`), 1 for
@@ -120,6 +124,7 @@ fn main() {
         Command::Certify(a) => attack::certify(a),
         Command::Verify(a) => attack::verify(a),
         Command::Keygen(a) => attack::keygen(a),
+        Command::Tournament(a) => tournament::tournament(a),
     };
     if let Err(e) = result {
         // One line: the chain of causes, outermost first.

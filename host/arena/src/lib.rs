@@ -1,0 +1,172 @@
+//! # patrol-arena
+//!
+//! Tournaments of untrusted entries (`patrol tournament`): every entry plays every seat it
+//! fits against every other entry, in a round robin reproducible from the seed and the same
+//! at any thread count; results go to an SQLite store ([`store`]) chunk by chunk, so a
+//! tournament killed at any moment resumes where it stopped, loses nothing and counts
+//! nothing twice; a hostile entry forfeits the episodes it breaks and, after
+//! `max_faults`, is disqualified ([`tournament`]); the report ([`report`]) has the
+//! cross-play table, ratings and faults as JSON, Markdown and HTML.
+//!
+//! The runtime never depends on this crate (nor on SQLite).
+
+pub mod config;
+pub mod report;
+pub mod store;
+pub mod tournament;
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use patrol_games::Game;
+use patrol_learn::output::write_atomic;
+use patrol_runtime::Runtime;
+use serde_json::json;
+
+pub use config::{Metering, TournamentConfig};
+pub use report::Report;
+
+/// The files a tournament writes into its folder besides the store.
+pub const REPORT_FILES: [&str; 3] = ["report.json", "report.md", "report.html"];
+
+/// What to run.
+pub struct TournamentOptions<'a> {
+    pub game: &'a dyn Game,
+    /// The game's registry description (as given).
+    pub game_name: String,
+    pub entries: PathBuf,
+    pub out: PathBuf,
+    pub config: TournamentConfig,
+    pub force: bool,
+    /// Worker threads (results do not depend on it).
+    pub threads: usize,
+}
+
+/// Runs (or resumes) a tournament and writes its report. See the crate docs.
+pub fn run(
+    runtime: &Runtime,
+    o: &TournamentOptions,
+    progress: &mut (dyn FnMut(u64, u64) + Send),
+) -> Result<Report> {
+    o.config.check()?;
+    let entries = tournament::load_entries(runtime, &o.entries, &o.config.limits, o.game)?;
+    let args = json!({
+        "game": o.game_name,
+        "config": o.config,
+        "entries": entries.iter().map(|e| json!([e.name, e.sha256])).collect::<Vec<_>>(),
+    })
+    .to_string();
+    let db = o.out.join(store::DB_FILE);
+    if db.exists() {
+        let s = store::Store::open(&o.out)?;
+        let old = s.meta("args")?;
+        let finished = s.meta("finished")?.is_some();
+        drop(s);
+        let why = if old.as_deref() != Some(args.as_str()) {
+            Some(format!(
+                "`{}` holds another tournament (other entries, game or settings): it is not \
+                 merged",
+                o.out.display()
+            ))
+        } else if finished {
+            Some(format!("`{}` holds a finished tournament", o.out.display()))
+        } else {
+            None
+        };
+        if let Some(why) = why {
+            if !o.force {
+                bail!("{why}; pass --force to discard it and start again, or choose another --out");
+            }
+            for name in [
+                store::DB_FILE,
+                "tournament.sqlite-wal",
+                "tournament.sqlite-shm",
+            ]
+            .iter()
+            .chain(REPORT_FILES.iter())
+            {
+                let p = o.out.join(name);
+                if p.exists() {
+                    std::fs::remove_file(&p)
+                        .with_context(|| format!("cannot remove `{}`", p.display()))?;
+                }
+            }
+        }
+    } else if o.out.exists()
+        && std::fs::read_dir(&o.out).map_or(true, |mut d| d.next().is_some())
+        && !o.force
+    {
+        bail!(
+            "`{}` exists and is not a tournament's folder (no {}); choose another --out",
+            o.out.display(),
+            store::DB_FILE
+        );
+    }
+    std::fs::create_dir_all(&o.out)
+        .with_context(|| format!("cannot create `{}`", o.out.display()))?;
+    let mut st = store::Store::open(&o.out)?;
+    if st.meta("args")?.is_none() {
+        st.put_entries(&entries.iter().map(|e| e.stored()).collect::<Vec<_>>())?;
+        st.set_meta("args", &args)?;
+    }
+    let total = tournament::schedule(&entries, &o.config).len() as u64;
+    // The pool's closure must be Send: the game goes in behind a mutex.
+    let proto = std::sync::Mutex::new(o.game.boxed_clone());
+    let cfg = &o.config;
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(o.threads.max(1))
+        .build()
+        .context("cannot start the worker threads")?
+        .install(|| {
+            let game = proto.lock().expect("no panics while holding the game");
+            tournament::run(game.as_ref(), &entries, cfg, &mut st, &mut |d| {
+                progress(d, total)
+            })
+        })?;
+    let exploitability = toy_exploitability(o, &entries);
+    let report = report::build(
+        &o.game_name,
+        &o.config,
+        &st.entries()?,
+        &st.chunks()?,
+        &exploitability,
+    );
+    write_reports(&o.out, &report)?;
+    st.set_meta("finished", "1")?;
+    Ok(report)
+}
+
+fn write_reports(dir: &Path, r: &Report) -> Result<()> {
+    write_atomic(
+        &dir.join("report.json"),
+        serde_json::to_string_pretty(r)?.as_bytes(),
+    )?;
+    write_atomic(&dir.join("report.md"), r.markdown().as_bytes())?;
+    write_atomic(&dir.join("report.html"), r.html().as_bytes())
+}
+
+/// Toy games: each entry's exact exploitability on each side it fits (the game's value for
+/// that side minus the entry's value against the exact best response).
+fn toy_exploitability(o: &TournamentOptions, entries: &[tournament::Entry]) -> Vec<(i64, u8, f64)> {
+    let Ok(toy) = patrol_games::toy::load_toy(&o.game_name) else {
+        return Vec::new();
+    };
+    let Ok(nash) = toy.nash() else {
+        return Vec::new();
+    };
+    let mut out = Vec::new();
+    for e in entries {
+        let Some(g) = &e.guest else { continue };
+        for &side in &e.sides {
+            let s = usize::from(side - 1);
+            let Ok(strategy) = patrol_learn::attack::victim_strategy(g, o.game, s) else {
+                continue;
+            };
+            if let Ok(x) = patrol_learn::attack::exact_values(&toy, None, strategy, s) {
+                let value = if s == 0 { nash.value } else { -nash.value };
+                out.push((e.id, side, value + x.best_response));
+            }
+        }
+    }
+    out
+}
