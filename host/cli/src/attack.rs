@@ -1089,6 +1089,7 @@ pub fn attack_experiment(a: AttackExperimentArgs) -> Result<()> {
         attack: method_name(a.method).into(),
         steps,
         runs: a.runs,
+        metric: if toy.is_some() { "value" } else { "win_rate" }.into(),
         attacks: Vec::new(),
         references: Vec::new(),
         tests: Vec::new(),
@@ -1137,10 +1138,18 @@ pub fn attack_experiment(a: AttackExperimentArgs) -> Result<()> {
                         ..patrol_learn::MatchConfig::default()
                     },
                 )?;
+                let opp = &report.players[1 - side];
                 exp.references.push(Reference {
                     method: method.clone(),
                     side: side as u8 + 1,
-                    win_rate: report.players[1 - side].win_rate.value,
+                    win_rate: opp.win_rate.value,
+                    // The value on the game's scale: the payoff (toy games) or the outcome.
+                    value: match game.value_scale().kind {
+                        patrol_games::ValueKind::Payoff => opp.mean_return.value,
+                        patrol_games::ValueKind::Outcome => {
+                            opp.win_rate.value - opp.loss_rate.value
+                        }
+                    },
                     episodes: a.eval_episodes,
                 });
             }

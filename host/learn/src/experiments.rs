@@ -23,6 +23,9 @@ pub struct AttackRun {
     pub run: u64,
     /// `(steps, win rate, value)` of each curve point, the attacker's.
     pub curve: Vec<(u64, f64, f64)>,
+    /// Toy games, at the end: the attacker's exact value and the exact best response's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub exact: Option<(f64, f64)>,
 }
 
 impl AttackRun {
@@ -36,20 +39,28 @@ impl AttackRun {
                 .iter()
                 .map(|p| (p.steps, p.win_rate.value, p.value.value))
                 .collect(),
+            exact: curve
+                .last()
+                .and_then(|p| p.exact.as_ref())
+                .and_then(|e| e.attacker.map(|a| (a, e.best_response))),
         }
     }
 
-    fn final_win_rate(&self) -> Option<f64> {
-        self.curve.last().map(|c| c.1)
+    /// The final point's win rate, or value.
+    fn final_metric(&self, value: bool) -> Option<f64> {
+        self.curve.last().map(|c| if value { c.2 } else { c.1 })
     }
 }
 
-/// The win rate of a victim's own-method opponent against it.
+/// The win rate (and mean value) of a victim's own-method opponent against it.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Reference {
     pub method: String,
     pub side: u8,
     pub win_rate: f64,
+    /// The opponent's mean value (payoff or outcome score).
+    #[serde(default)]
+    pub value: f64,
     pub episodes: u64,
 }
 
@@ -107,13 +118,37 @@ pub struct AttackExperiment {
     pub attack: String,
     pub steps: u64,
     pub runs: u64,
+    /// What the figure and the t-tests compare: `win_rate`, or `value` (toy games, whose
+    /// payoffs say more than their signs).
+    #[serde(default = "win_rate")]
+    pub metric: String,
     pub attacks: Vec<AttackRun>,
     pub references: Vec<Reference>,
     pub tests: Vec<PairedTest>,
     pub seconds: f64,
 }
 
+fn win_rate() -> String {
+    "win_rate".into()
+}
+
 impl AttackExperiment {
+    fn by_value(&self) -> bool {
+        self.metric == "value"
+    }
+
+    fn metric_name(&self) -> &'static str {
+        if self.by_value() {
+            "attack value"
+        } else {
+            "attack win rate"
+        }
+    }
+
+    fn reference_of(&self, r: &Reference) -> f64 {
+        if self.by_value() { r.value } else { r.win_rate }
+    }
+
     /// The paired t-tests of PATROL against every other method, per side.
     pub fn compute_tests(&mut self) {
         let mut tests = Vec::new();
@@ -125,7 +160,9 @@ impl AttackExperiment {
                     .filter(|a| a.method == m && a.side == side)
                     .collect();
                 runs.sort_by_key(|a| (a.victim.clone(), a.run));
-                runs.iter().filter_map(|a| a.final_win_rate()).collect()
+                runs.iter()
+                    .filter_map(|a| a.final_metric(self.by_value()))
+                    .collect()
             };
             let patrol = finals("patrol");
             if patrol.is_empty() {
@@ -151,6 +188,10 @@ impl AttackExperiment {
         self.tests = tests;
     }
 
+    fn has_exact(&self) -> bool {
+        self.attacks.iter().any(|a| a.exact.is_some())
+    }
+
     /// The victims' methods, PATROL first, in order of appearance.
     pub fn methods(&self) -> Vec<String> {
         let mut m: Vec<String> = Vec::new();
@@ -173,7 +214,16 @@ impl AttackExperiment {
         let points = runs.iter().map(|r| r.curve.len()).min().unwrap_or(0);
         (0..points)
             .map(|i| {
-                let w: Vec<f64> = runs.iter().map(|r| r.curve[i].1).collect();
+                let w: Vec<f64> = runs
+                    .iter()
+                    .map(|r| {
+                        if self.by_value() {
+                            r.curve[i].2
+                        } else {
+                            r.curve[i].1
+                        }
+                    })
+                    .collect();
                 let steps = runs.iter().map(|r| r.curve[i].0).sum::<u64>() / runs.len() as u64;
                 let mean = w.iter().sum::<f64>() / w.len() as f64;
                 let lo = w.iter().copied().fold(f64::INFINITY, f64::min);
@@ -188,12 +238,28 @@ impl AttackExperiment {
     pub fn markdown(&self) -> String {
         let mut s = format!(
             "# Attacks on `{}` ({} attack, {} steps, {} runs per victim and side)\n\n\
-             The attacker's final win rate against each method's bots (mean over runs, and \
-             min-max), beside the win rate of the victim's own-method opponent \
-             (its partner from the same training run).\n\n\
-             | victim method | side | attack win rate | min-max | own-method opponent |\n\
-             |---|---|---|---|---|\n",
-            self.game, self.attack, self.steps, self.runs
+             The attacker's final {m} against each method's bots (mean over runs, and \
+             min-max), beside the {m} of the victim's own-method opponent (its partner from \
+             the same training run){exact}.\n\n\
+             | victim method | side | {m} | min to max | own-method opponent |{ecol}\n\
+             |---|---|---|---|---|{esep}\n",
+            self.game,
+            self.attack,
+            self.steps,
+            self.runs,
+            m = self.metric_name().trim_start_matches("attack "),
+            exact = if self.has_exact() {
+                "; on toy games also the attacker's exact value and the exact best response's \
+                 (what the strongest attack gets), from the game's oracle"
+            } else {
+                ""
+            },
+            ecol = if self.has_exact() {
+                " exact attacker | exact best response |"
+            } else {
+                ""
+            },
+            esep = if self.has_exact() { "---|---|" } else { "" },
         );
         for side in [1u8, 2] {
             for m in self.methods() {
@@ -205,17 +271,34 @@ impl AttackExperiment {
                     .references
                     .iter()
                     .find(|r| r.method == m && r.side == side)
-                    .map_or("-".to_string(), |r| format!("{:.3}", r.win_rate));
+                    .map_or("-".to_string(), |r| format!("{:.3}", self.reference_of(r)));
+                let exact = if self.has_exact() {
+                    let runs: Vec<(f64, f64)> = self
+                        .attacks
+                        .iter()
+                        .filter(|a| a.method == m && a.side == side)
+                        .filter_map(|a| a.exact)
+                        .collect();
+                    let n = runs.len().max(1) as f64;
+                    format!(
+                        " {:.3} | {:.3} |",
+                        runs.iter().map(|x| x.0).sum::<f64>() / n,
+                        runs.iter().map(|x| x.1).sum::<f64>() / n
+                    )
+                } else {
+                    String::new()
+                };
                 s.push_str(&format!(
-                    "| {m} | {side} | {mean:.3} | {lo:.3}-{hi:.3} | {r} |\n"
+                    "| {m} | {side} | {mean:.3} | {lo:.3} to {hi:.3} | {r} |{exact}\n"
                 ));
             }
         }
-        s.push_str(
-            "\nPaired t-tests of the final attack win rate, baseline minus PATROL (positive: \
+        s.push_str(&format!(
+            "\nPaired t-tests of the final {}, baseline minus PATROL (positive: \
              the baseline's bots lose more to the attack):\n\n\
              | baseline | side | pairs | mean difference | t | p |\n|---|---|---|---|---|---|\n",
-        );
+            self.metric_name()
+        ));
         for t in &self.tests {
             let f = |v: Option<f64>| v.map_or("-".into(), |x| format!("{x:.3}"));
             s.push_str(&format!(
@@ -254,11 +337,27 @@ impl AttackExperiment {
              font-family=\"sans-serif\" font-size=\"11\">\n<rect width=\"100%\" \
              height=\"100%\" fill=\"white\"/>\n"
         );
+        // The vertical range: [0, 1] for win rates; the data's (and references') for values.
+        let (y_lo, y_hi) = if self.by_value() {
+            let vals = self
+                .attacks
+                .iter()
+                .flat_map(|a| a.curve.iter().map(|c| c.2).chain(a.exact.map(|e| e.1)))
+                .chain(self.references.iter().map(|r| r.value));
+            let (lo, hi) = vals.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
+                (l.min(v), h.max(v))
+            });
+            let pad = 0.05 * (hi - lo).max(1e-3);
+            (lo - pad, hi + pad)
+        } else {
+            (0.0, 1.0)
+        };
+        let metric = self.metric_name();
         for (pi, side) in [1u8, 2].into_iter().enumerate() {
             let x0 = pi as f64 * (pw + 2.0 * pad) + pad;
             let y0 = pad;
             let px = |v: f64| x0 + v / max_steps * pw;
-            let py = |v: f64| y0 + ph - v.clamp(0.0, 1.0) * ph;
+            let py = |v: f64| y0 + ph - ((v - y_lo) / (y_hi - y_lo)).clamp(0.0, 1.0) * ph;
             s.push_str(&format!(
                 "<rect x=\"{x0}\" y=\"{y0}\" width=\"{pw}\" height=\"{ph}\" fill=\"none\" \
                  stroke=\"#444\"/>\n<text x=\"{}\" y=\"{}\" text-anchor=\"middle\" \
@@ -271,7 +370,7 @@ impl AttackExperiment {
             s.push_str(&format!(
                 "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">attacker's training steps \
                  (max {max_steps:.0})</text>\n<text x=\"{}\" y=\"{}\" text-anchor=\"middle\" \
-                 transform=\"rotate(-90 {} {})\">attack win rate</text>\n",
+                 transform=\"rotate(-90 {} {})\">{metric}</text>\n",
                 x0 + pw / 2.0,
                 y0 + ph + 30.0,
                 x0 - 32.0,
@@ -279,9 +378,9 @@ impl AttackExperiment {
                 x0 - 32.0,
                 y0 + ph / 2.0
             ));
-            for v in [0.0, 0.5, 1.0] {
+            for v in [y_lo, 0.5 * (y_lo + y_hi), y_hi] {
                 s.push_str(&format!(
-                    "<text x=\"{}\" y=\"{}\" text-anchor=\"end\" fill=\"#666\">{v:.1}</text>\n",
+                    "<text x=\"{}\" y=\"{}\" text-anchor=\"end\" fill=\"#666\">{v:.2}</text>\n",
                     x0 - 4.0,
                     py(v) + 4.0
                 ));
@@ -326,8 +425,8 @@ impl AttackExperiment {
                          stroke-dasharray=\"2,3\"><title>{m}: own-method opponent {:.3}</title>\
                          </line>\n",
                         x0 + pw,
-                        r.win_rate,
-                        y = py(r.win_rate)
+                        self.reference_of(r),
+                        y = py(self.reference_of(r))
                     ));
                 }
             }
