@@ -41,7 +41,7 @@ impl Default for TournamentConfig {
         TournamentConfig {
             entries: None,
             episodes: 100,
-            chunk: 20,
+            chunk: 100,
             seed: 0,
             max_faults: 3,
             metering: Metering::Fuel,

@@ -48,6 +48,15 @@ pub fn run(
     o: &TournamentOptions,
     progress: &mut (dyn FnMut(u64, u64) + Send),
 ) -> Result<Report> {
+    Ok(run_with_stats(runtime, o, progress)?.0)
+}
+
+/// As [`run`], with what the run did (chunks played, the store's time).
+pub fn run_with_stats(
+    runtime: &Runtime,
+    o: &TournamentOptions,
+    progress: &mut (dyn FnMut(u64, u64) + Send),
+) -> Result<(Report, tournament::RunStats)> {
     o.config.check()?;
     let entries = tournament::load_entries(runtime, &o.entries, &o.config.limits, o.game)?;
     let args = json!({
@@ -113,7 +122,7 @@ pub fn run(
     // The pool's closure must be Send: the game goes in behind a mutex.
     let proto = std::sync::Mutex::new(o.game.boxed_clone());
     let cfg = &o.config;
-    rayon::ThreadPoolBuilder::new()
+    let stats = rayon::ThreadPoolBuilder::new()
         .num_threads(o.threads.max(1))
         .build()
         .context("cannot start the worker threads")?
@@ -133,7 +142,7 @@ pub fn run(
     );
     write_reports(&o.out, &report)?;
     st.set_meta("finished", "1")?;
-    Ok(report)
+    Ok((report, stats))
 }
 
 fn write_reports(dir: &Path, r: &Report) -> Result<()> {

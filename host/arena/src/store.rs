@@ -21,8 +21,10 @@
 //!                       reason TEXT NOT NULL);
 //! ```
 //!
-//! `p1`, `p2` and `entry` are `entries.id`s. A chunk and its faults are committed in one
-//! transaction, so a tournament killed at any moment has each chunk wholly or not at all.
+//! `p1`, `p2` and `entry` are `entries.id`s. The chunks of a window (the chunks played at
+//! once, a few per thread) are committed with their faults in one transaction as soon as
+//! the window is done, so a tournament killed at any moment has each chunk wholly or not at
+//! all.
 
 use std::path::Path;
 
@@ -83,8 +85,11 @@ impl Store {
         let path = dir.join(DB_FILE);
         let conn = Connection::open(&path)
             .with_context(|| format!("cannot open the result store `{}`", path.display()))?;
-        // Durable commits; a crash loses at most the chunk in flight.
-        conn.execute_batch("PRAGMA journal_mode=WAL; PRAGMA synchronous=FULL;")
+        // Write-ahead log, synchronous NORMAL: a commit survives the process being killed at
+        // any moment (SIGKILL included); only an operating-system crash or power loss may lose
+        // the last commits, never corrupt the store. (FULL, an fsync per commit, cost ~45% of
+        // a toy-game tournament's time here.)
+        conn.execute_batch("PRAGMA journal_mode=WAL; PRAGMA synchronous=NORMAL;")
             .context("cannot set up the result store")?;
         conn.execute_batch(SCHEMA)
             .with_context(|| format!("`{}` is not a tournament's store", path.display()))?;
@@ -159,32 +164,50 @@ impl Store {
     /// Commits one chunk and its faults, atomically. A chunk already stored is refused (it
     /// would count twice).
     pub fn put_chunk(&mut self, p1: i64, p2: i64, chunk: u64, r: &ChunkResult) -> Result<()> {
+        self.put_chunks(&[((p1, p2, chunk), r)])
+    }
+
+    /// Commits chunks and their faults in one transaction (all or none).
+    pub fn put_chunks(&mut self, chunks: &[(ChunkKey, &ChunkResult)]) -> Result<()> {
         let tx = self.conn.transaction()?;
-        let n = tx.execute(
-            "INSERT OR IGNORE INTO chunks (p1, p2, chunk, episodes, p1_wins, p2_wins, draws, \
-             p1_return_sum, p1_return_sq, forfeits) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
-            params![
-                p1,
-                p2,
-                chunk as i64,
-                r.episodes as i64,
-                r.p1_wins as i64,
-                r.p2_wins as i64,
-                r.draws as i64,
-                r.p1_return_sum,
-                r.p1_return_sq,
-                r.forfeits as i64
-            ],
-        )?;
-        if n == 0 {
-            bail!("chunk {chunk} of {p1} v {p2} is already stored (a bug: it would count twice)");
-        }
-        for (episode, entry, reason) in &r.faults {
-            tx.execute(
-                "INSERT INTO faults (p1, p2, chunk, episode, entry, reason) VALUES \
-                 (?1, ?2, ?3, ?4, ?5, ?6)",
-                params![p1, p2, chunk as i64, *episode as i64, entry, reason],
-            )?;
+        for ((p1, p2, chunk), r) in chunks {
+            let n = tx
+                .prepare_cached(
+                    "INSERT OR IGNORE INTO chunks (p1, p2, chunk, episodes, p1_wins, p2_wins, \
+                 draws, p1_return_sum, p1_return_sq, forfeits) VALUES (?1, ?2, ?3, ?4, ?5, ?6, \
+                 ?7, ?8, ?9, ?10)",
+                )?
+                .execute(params![
+                    p1,
+                    p2,
+                    *chunk as i64,
+                    r.episodes as i64,
+                    r.p1_wins as i64,
+                    r.p2_wins as i64,
+                    r.draws as i64,
+                    r.p1_return_sum,
+                    r.p1_return_sq,
+                    r.forfeits as i64
+                ])?;
+            if n == 0 {
+                bail!(
+                    "chunk {chunk} of {p1} v {p2} is already stored (a bug: it would count twice)"
+                );
+            }
+            for (episode, entry, reason) in &r.faults {
+                tx.prepare_cached(
+                    "INSERT INTO faults (p1, p2, chunk, episode, entry, reason) VALUES \
+                     (?1, ?2, ?3, ?4, ?5, ?6)",
+                )?
+                .execute(params![
+                    p1,
+                    p2,
+                    *chunk as i64,
+                    *episode as i64,
+                    entry,
+                    reason
+                ])?;
+            }
         }
         tx.commit()?;
         Ok(())

@@ -367,13 +367,28 @@ fn forfeited(
 /// committed in schedule order as soon as its window is done. Disqualification follows the
 /// faults in schedule order, so it does not depend on the thread count. `progress` is called
 /// with the number of chunks done.
+/// What a run did, for benchmarks.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RunStats {
+    /// Chunks played (not taken from the store, not forfeited unplayed).
+    pub chunks_played: u64,
+    /// Episodes in them.
+    pub episodes_played: u64,
+    /// Time spent committing to the store, in seconds.
+    pub store_seconds: f64,
+    /// The whole schedule's wall time (entries loaded before), in seconds.
+    pub seconds: f64,
+}
+
 pub fn run(
     game: &dyn Game,
     entries: &[Entry],
     cfg: &TournamentConfig,
     store: &mut Store,
     progress: &mut dyn FnMut(u64),
-) -> Result<()> {
+) -> Result<RunStats> {
+    let mut stats = RunStats::default();
+    let started = std::time::Instant::now();
     let items = schedule(entries, cfg);
     let stored: std::collections::HashMap<crate::store::ChunkKey, ChunkResult> =
         store.chunks()?.into_iter().collect();
@@ -399,6 +414,7 @@ pub fn run(
                 Some(play_chunk(g.as_ref(), &spec, entries, *it, cfg))
             })
             .collect();
+        let mut commit: Vec<(crate::store::ChunkKey, ChunkResult)> = Vec::new();
         for (it, result) in batch.iter().zip(played) {
             let r = match stored.get(&key(it)) {
                 Some(r) => r.clone(),
@@ -406,9 +422,12 @@ pub fn run(
                     let r = if dq.contains(&it.p1) || dq.contains(&it.p2) {
                         forfeited(*it, entries, &dq, cfg)
                     } else {
-                        result.expect("played")
+                        stats.chunks_played += 1;
+                        let r = result.expect("played");
+                        stats.episodes_played += r.episodes;
+                        r
                     };
-                    store.put_chunk(key(it).0, key(it).1, it.chunk, &r)?;
+                    commit.push((key(it), r.clone()));
                     r
                 }
             };
@@ -421,9 +440,16 @@ pub fn run(
                 }
             }
             done += 1;
-            progress(done);
         }
+        // The window's new chunks, in one transaction.
+        let t = std::time::Instant::now();
+        let refs: Vec<(crate::store::ChunkKey, &ChunkResult)> =
+            commit.iter().map(|(k, r)| (*k, r)).collect();
+        store.put_chunks(&refs)?;
+        stats.store_seconds += t.elapsed().as_secs_f64();
+        progress(done);
         i = end;
     }
-    Ok(())
+    stats.seconds = started.elapsed().as_secs_f64();
+    Ok(stats)
 }

@@ -23,6 +23,9 @@ pub enum Suite {
     Games,
     /// PPO update throughput against PyTorch's figures, and rollout speed on 1 and 2 threads.
     Learn,
+    /// The round robin's episodes/s on 1 and 2 threads, against `patrol match` on the same
+    /// pairs, and the result store's share of the time.
+    Tournament,
     /// The PPO attack's training throughput on sumo-ants against a sandboxed MLP victim (the
     /// default mode), beside training against the same network run natively, and the share
     /// of the time spent in the victim's `act`.
@@ -72,7 +75,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
     let rounds_apply = match a.suite {
         Suite::Runtime => true,
         Suite::Learn => a.pytorch.is_some(),
-        Suite::Games | Suite::Attack => false,
+        Suite::Games | Suite::Attack | Suite::Tournament => false,
     };
     if a.rounds.is_some() && !rounds_apply {
         return Err(anyhow!(
@@ -92,7 +95,122 @@ pub fn run(a: BenchArgs) -> Result<()> {
         ),
         Suite::Learn => learn_suite(a.pytorch.as_deref(), a.rounds.unwrap_or(3).max(1), a.json),
         Suite::Attack => attack_suite(a.iters.unwrap_or(3).clamp(1, 100), a.json),
+        Suite::Tournament => {
+            tournament_suite(a.iters.unwrap_or(10_000).clamp(100, 100_000), a.json)
+        }
     }
+}
+
+/// `patrol bench tournament`: 6 matching-pennies MLP entries (1-64-64-2), `episodes` per
+/// ordered pair (default 10,000), the round robin on 1 and 2 threads (fresh stores; the
+/// schedule's time, after the entries are loaded) and `play_match` over the same 30 pairs on
+/// 2 threads; the store's share is its commit time over the schedule's.
+fn tournament_suite(episodes: u32, json_only: bool) -> Result<()> {
+    let dir = tempfile_dir()?;
+    let entries = dir.join("entries");
+    std::fs::create_dir_all(&entries)?;
+    let runtime = crate::commands::runtime_for(Mode::default(), 2, None)?;
+    let layout = Layout::mlp(1, &[64, 64], Activation::Tanh, Head::Categorical { n: 2 });
+    for i in 0..6u64 {
+        let bot = crate::commands::make_bot(
+            &runtime,
+            "entry",
+            &layout,
+            ("matching-pennies".into(), 1, "init".into(), i),
+            Some(init_params(&layout, i, 1.0)),
+            serde_json::Value::Null,
+        )?;
+        std::fs::write(entries.join(format!("e{i}.wasm")), bot)?;
+    }
+    let game = patrol_games::load_game("matching-pennies")?;
+    let cfg = patrol_arena::TournamentConfig {
+        episodes: u64::from(episodes),
+        ..patrol_arena::TournamentConfig::default()
+    };
+    let mut rows = Vec::new();
+    for threads in [1usize, 2] {
+        let opts = patrol_arena::TournamentOptions {
+            game: game.as_ref(),
+            game_name: "matching-pennies".into(),
+            entries: entries.clone(),
+            out: dir.join(format!("t{threads}")),
+            config: cfg.clone(),
+            force: false,
+            threads,
+        };
+        let (_, stats) = patrol_arena::run_with_stats(&runtime, &opts, &mut |_, _| {})?;
+        // The schedule's time: the entries are loaded (and compiled) before it.
+        let wall = stats.seconds;
+        rows.push(json!({
+            "what": "tournament", "threads": threads,
+            "episodes_per_sec": stats.episodes_played as f64 / wall,
+            "store_share": stats.store_seconds / wall,
+        }));
+    }
+    // patrol match over the same ordered pairs, 2 threads.
+    let guests: Vec<_> = (0..6)
+        .map(|i| runtime.load_file(&entries.join(format!("e{i}.wasm")), Limits::default()))
+        .collect::<std::result::Result<_, _>>()?;
+    let t = Instant::now();
+    let mut n = 0u64;
+    for a in &guests {
+        for b in &guests {
+            if std::ptr::eq(a, b) {
+                continue;
+            }
+            let r = patrol_learn::play_match(
+                game.as_ref(),
+                a,
+                b,
+                &patrol_learn::MatchConfig {
+                    episodes: u64::from(episodes),
+                    threads: Some(2),
+                    ..patrol_learn::MatchConfig::default()
+                },
+            )?;
+            n += r.episodes;
+        }
+    }
+    let matched = n as f64 / t.elapsed().as_secs_f64();
+    rows.push(
+        json!({"what": "patrol match, same pairs", "threads": 2, "episodes_per_sec": matched}),
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    if !json_only {
+        let eps = |i: usize| rows[i]["episodes_per_sec"].as_f64().unwrap_or(0.0);
+        println!(
+            "tournament benchmark (matching pennies, 6 MLP entries 1-64-64-2, 30 ordered pairs x \
+             {episodes} episodes, chunks of 100, fuel)"
+        );
+        println!(
+            "  round robin, 1 thread:  {:>9.0} episodes/s (store {:.1}% of the time)",
+            eps(0),
+            100.0 * rows[0]["store_share"].as_f64().unwrap_or(0.0)
+        );
+        println!(
+            "  round robin, 2 threads: {:>9.0} episodes/s (store {:.1}% of the time), {:.2}x 1 thread",
+            eps(1),
+            100.0 * rows[1]["store_share"].as_f64().unwrap_or(0.0),
+            eps(1) / eps(0)
+        );
+        println!(
+            "  patrol match, 2 threads, the same pairs: {:>9.0} episodes/s; the tournament runs at {:.2}x",
+            eps(2),
+            eps(1) / eps(2)
+        );
+    }
+    println!("{}", serde_json::to_string(&rows)?);
+    Ok(())
+}
+
+/// A fresh temporary folder for a benchmark's files.
+fn tempfile_dir() -> Result<PathBuf> {
+    let d = std::env::temp_dir().join(format!("patrol-bench-{}", std::process::id()));
+    if d.exists() {
+        std::fs::remove_dir_all(&d)?;
+    }
+    std::fs::create_dir_all(&d)?;
+    Ok(d)
 }
 
 /// `patrol bench attack`: see [`Suite::Attack`]. `iters` PPO iterations (default 3) per
