@@ -321,3 +321,80 @@ fn a_tournament_killed_with_sigkill_resumes_losing_and_double_counting_nothing()
         .sum();
     assert_eq!(total, 12 * 20_000);
 }
+
+/// The example entries (examples/guests): from `$PATROL_EXAMPLES_DIR` when `.ci/run` built
+/// them, else built here by their build scripts (which install their pinned toolchains).
+fn example_entries() -> std::path::PathBuf {
+    if let Some(d) = std::env::var_os("PATROL_EXAMPLES_DIR") {
+        return d.into();
+    }
+    let dir = std::env::temp_dir().join(format!("patrol-examples-{}", std::process::id()));
+    let script = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../examples/guests/build-all.sh"
+    );
+    let status = std::process::Command::new("bash")
+        .arg(script)
+        .arg(&dir)
+        .status()
+        .expect("run examples/guests/build-all.sh");
+    assert!(
+        status.success(),
+        "building the example entries failed: they need python3 (venv) and npm"
+    );
+    dir
+}
+
+#[test]
+fn python_and_javascript_entries_play_with_the_built_in_guests_without_a_fault() {
+    let built = example_entries();
+    let d = tempdir();
+    let e = d.path().join("entries");
+    std::fs::create_dir_all(&e).unwrap();
+    for f in [
+        "python-follow-the-crowd.wasm",
+        "javascript-win-stay-lose-shift.wasm",
+    ] {
+        std::fs::copy(built.join(f), e.join(f)).unwrap();
+    }
+    for g in ["uniform", "constant", "adaptive"] {
+        write(
+            &e,
+            &format!("builtin-{g}.wasm"),
+            patrol_guests::by_name(g).unwrap(),
+        );
+    }
+    honest(&e, "mlp", 0.7);
+    let out = d.path().join("t");
+    ok(&[
+        "tournament",
+        "--game",
+        "matching-pennies",
+        "--entries",
+        e.to_str().unwrap(),
+        "--episodes",
+        "100",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let r = report(&out);
+    for entry in r["entries"].as_array().unwrap() {
+        assert_eq!(entry["status"], "ok", "{entry}");
+        assert_eq!(entry["faults"], 0, "{entry}");
+        assert_eq!(entry["sides"], serde_json::json!([1, 2]), "{entry}");
+    }
+    // They play their strategies: win-stay-lose-shift beats a constant as the matcher.
+    let cell = r["table"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| {
+            c["p1"] == "javascript-win-stay-lose-shift.wasm" && c["p2"] == "builtin-constant.wasm"
+        })
+        .unwrap()
+        .clone();
+    assert!(
+        cell["p1_win_rate"]["value"].as_f64().unwrap() > 0.9,
+        "{cell}"
+    );
+}
