@@ -398,3 +398,48 @@ fn python_and_javascript_entries_play_with_the_built_in_guests_without_a_fault()
         "{cell}"
     );
 }
+
+#[test]
+fn a_tournament_on_a_game_that_draws_links_each_pairs_replay() {
+    let d = tempdir();
+    let e = d.path().join("entries");
+    std::fs::create_dir_all(&e).unwrap();
+    for g in ["starcraft-rush", "starcraft-economy", "starcraft-tech"] {
+        write(&e, &format!("{g}.wasm"), patrol_guests::by_name(g).unwrap());
+    }
+    let out = d.path().join("t");
+    ok(&[
+        "tournament",
+        "--game",
+        "starcraft",
+        "--entries",
+        e.to_str().unwrap(),
+        "--episodes",
+        "10",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let r = report(&out);
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    for c in r["table"].as_array().unwrap() {
+        let page = c["replay"].as_str().expect("a replay per pair");
+        let text = std::fs::read_to_string(out.join(page)).unwrap();
+        assert!(
+            text.contains("<html") || text.contains("<!doctype"),
+            "{page}"
+        );
+        assert!(html.contains(&format!("href=\"{page}\"")), "{page}");
+    }
+    // The scripted strategies' cycle: rush beats economy.
+    let cell = r["table"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["p1"] == "starcraft-rush.wasm" && c["p2"] == "starcraft-economy.wasm")
+        .unwrap()
+        .clone();
+    assert!(
+        cell["p1_win_rate"]["value"].as_f64().unwrap() > 0.5,
+        "{cell}"
+    );
+}

@@ -133,16 +133,82 @@ pub fn run_with_stats(
             })
         })?;
     let exploitability = toy_exploitability(o, &entries);
-    let report = report::build(
+    let mut report = report::build(
         &o.game_name,
         &o.config,
         &st.entries()?,
         &st.chunks()?,
         &exploitability,
     );
+    write_replays(o, &entries, &mut report)?;
     write_reports(&o.out, &report)?;
     st.set_meta("finished", "1")?;
     Ok((report, stats))
+}
+
+/// Replays are written for tournaments of at most this many playing entries (one page per
+/// ordered pair).
+pub const MAX_REPLAY_ENTRIES: usize = 24;
+
+/// For games that draw (physics games, the macro simulator) and at most
+/// [`MAX_REPLAY_ENTRIES`] playing entries: each pair's first episode as `replays/A-B.html`
+/// (entry ids), the same episode the tournament played, linked from the heat map. A pair
+/// whose first episode faults gets none.
+fn write_replays(
+    o: &TournamentOptions,
+    entries: &[tournament::Entry],
+    report: &mut Report,
+) -> Result<()> {
+    let playing = entries.iter().filter(|e| e.guest.is_some()).count();
+    let mut probe = o.game.boxed_clone();
+    probe.reset(0);
+    if probe.render_state().is_none()
+        || playing > MAX_REPLAY_ENTRIES
+        || o.game.spec().max_steps > 20_000
+    {
+        return Ok(());
+    }
+    let dir = o.out.join("replays");
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create `{}`", dir.display()))?;
+    let spec = o.game.spec().clone();
+    for cell in &mut report.table {
+        let (Some(a), Some(b)) = (
+            entries.iter().find(|e| e.name == cell.p1),
+            entries.iter().find(|e| e.name == cell.p2),
+        ) else {
+            continue;
+        };
+        let (Some(ga), Some(gb)) = (&a.guest, &b.guest) else {
+            continue;
+        };
+        let (Ok(mut x), Ok(mut y)) = (
+            patrol_learn::matches::fitted(ga, &spec, 0),
+            patrol_learn::matches::fitted(gb, &spec, 1),
+        ) else {
+            continue;
+        };
+        let seed = patrol_learn::matches::derive_seed(
+            tournament::pair_seed(o.config.seed, &a.sha256, &b.sha256),
+            0,
+        );
+        let mut g = o.game.boxed_clone();
+        let recorded = patrol_learn::matches::record_episode(
+            g.as_mut(),
+            &o.game_name,
+            [x.as_mut(), y.as_mut()],
+            seed,
+        );
+        if let Ok(Some((mut replay, _))) = recorded {
+            replay.players = [a.name.clone(), b.name.clone()];
+            let name = format!("replays/{}-{}.html", a.id, b.id);
+            write_atomic(
+                &o.out.join(&name),
+                patrol_games::replay::to_html(&replay).as_bytes(),
+            )?;
+            cell.replay = Some(name);
+        }
+    }
+    Ok(())
 }
 
 fn write_reports(dir: &Path, r: &Report) -> Result<()> {

@@ -23,6 +23,10 @@ pub struct Cell {
     /// Player 1's mean return over the episodes played (forfeits left out).
     pub p1_mean_return: Option<Estimate>,
     pub forfeits: u64,
+    /// The pair's first episode as a replay page (`replays/P1-P2.html`, entry ids), for
+    /// games that draw.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub replay: Option<String>,
 }
 
 /// One entry's line.
@@ -281,6 +285,7 @@ pub fn build(
             p2_win_rate: wilson(r.p2_wins, r.episodes),
             p1_mean_return: mean,
             forfeits: r.forfeits,
+            replay: None,
         });
     }
     let mut out = Vec::new();
@@ -503,6 +508,9 @@ impl Report {
                 let t = (0.5 - v) * 2.0;
                 (255.0 * (1.0 - t), 255.0 * (1.0 - t), 255.0)
             };
+            if let Some(href) = &c.replay {
+                s.push_str(&format!("<a href=\"{}\">", esc(href)));
+            }
             s.push_str(&format!(
                 "<rect x=\"{}\" y=\"{}\" width=\"{cell}\" height=\"{cell}\" \
                  fill=\"rgb({r:.0},{g:.0},{b:.0})\" stroke=\"#ccc\"><title>{} v {}: {:.3} \
@@ -515,6 +523,9 @@ impl Report {
                 c.p1_win_rate.low,
                 c.p1_win_rate.high
             ));
+            if c.replay.is_some() {
+                s.push_str("</a>\n");
+            }
         }
         s.push_str("</svg>\n");
         s

@@ -831,33 +831,24 @@ pub fn replay(a: ReplayArgs) -> Result<()> {
     }
     let mut i1 = patrol_learn::matches::instantiate_for(&g1, game.as_ref(), 0)?;
     let mut i2 = patrol_learn::matches::instantiate_for(&g2, game.as_ref(), 1)?;
-    let mut frames = Vec::new();
-    let result =
-        patrol_learn::matches::play_episode(game.as_mut(), [&mut i1, &mut i2], a.seed, &mut |g| {
-            if let Some(f) = g.render_state() {
-                frames.push(f);
-            }
-        })?;
-    if frames.is_empty() {
+    let recorded = patrol_learn::matches::record_episode(
+        game.as_mut(),
+        &a.pair.game,
+        [&mut i1, &mut i2],
+        a.seed,
+    )?;
+    let Some((mut replay, result)) = recorded else {
         bail!(
             "`{}` has nothing to draw (a one-shot toy game); replays are for physics games \
              and the macro simulator",
             a.pair.game
         );
-    }
+    };
+    replay.players = [g1.label().to_string(), g2.label().to_string()];
     check_new_file(&a.out, "--out", a.force)?;
     if let Some(j) = &a.json {
         check_new_file(j, "--json", a.force)?;
     }
-    let replay = patrol_games::replay::Replay {
-        game: a.pair.game.clone(),
-        seed: a.seed,
-        players: [g1.label().to_string(), g2.label().to_string()],
-        frames,
-        outcome: Some(result.outcome),
-        returns: result.returns,
-        steps: result.steps,
-    };
     if let Some(j) = &a.json {
         write_atomic(j, serde_json::to_string(&replay)?.as_bytes())?;
     }

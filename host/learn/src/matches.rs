@@ -145,6 +145,37 @@ pub fn play_episode(
     ))
 }
 
+/// Plays one episode like [`play_episode`] and records it as a replay (the game's
+/// `render_state` after reset and after every step), for `patrol replay` and tournament
+/// reports. `None` when the game has nothing to draw (a one-shot toy game).
+pub fn record_episode(
+    game: &mut dyn Game,
+    game_desc: &str,
+    players: [&mut dyn Player; 2],
+    seed: u64,
+) -> Result<Option<(patrol_games::replay::Replay, EpisodeResult)>> {
+    let labels = [players[0].label(), players[1].label()];
+    let mut frames = Vec::new();
+    let result = play_episode(game, players, seed, &mut |g| {
+        if let Some(f) = g.render_state() {
+            frames.push(f);
+        }
+    })?;
+    if frames.is_empty() {
+        return Ok(None);
+    }
+    let replay = patrol_games::replay::Replay {
+        game: game_desc.to_string(),
+        seed,
+        players: labels,
+        frames,
+        outcome: Some(result.outcome),
+        returns: result.returns,
+        steps: result.steps,
+    };
+    Ok(Some((replay, result)))
+}
+
 /// Plays `config.episodes` episodes of `game` between `p1` and `p2`. Results are folded
 /// chunk by chunk in episode order ([`Tally`]), so memory does not grow with the count;
 /// counts above [`MAX_EPISODES`](crate::bounds::MAX_EPISODES) are refused, and so are more
