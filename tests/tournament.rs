@@ -340,13 +340,14 @@ fn example_entries() -> std::path::PathBuf {
         .expect("run examples/guests/build-all.sh");
     assert!(
         status.success(),
-        "building the example entries failed: they need python3 (venv) and npm"
+        "building the example entries failed: they need python3 (venv), npm, cargo and \
+         clang with wasi-libc (see examples/guests/c/build.sh)"
     );
     dir
 }
 
 #[test]
-fn python_and_javascript_entries_play_with_the_built_in_guests_without_a_fault() {
+fn python_javascript_and_c_entries_play_with_the_built_in_guests_without_a_fault() {
     let built = example_entries();
     let d = tempdir();
     let e = d.path().join("entries");

@@ -6,10 +6,11 @@ set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 out="${1:-$here/out}"
 mkdir -p "$out"
-for lang in python javascript; do
+for lang in python javascript c; do
     case "$lang" in
         python) file="python-follow-the-crowd.wasm"; src="$here/python/app.py" ;;
         javascript) file="javascript-win-stay-lose-shift.wasm"; src="$here/javascript/app.js" ;;
+        c) file="c-tit-for-tat.wasm"; src="$here/c/app.c" ;;
     esac
     stamp="$(cat "$src" "$here/$lang/build.sh" "$here/../../wit/policy.wit" | sha256sum | cut -c1-16)"
     if [ -f "$out/$file" ] && [ "$(cat "$out/$file.stamp" 2>/dev/null)" = "$stamp" ]; then
