@@ -472,9 +472,11 @@ impl Report {
         let mut s = format!(
             "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{}\" height=\"{}\" \
              font-family=\"sans-serif\" font-size=\"10\">\n<rect width=\"100%\" \
-             height=\"100%\" fill=\"white\"/>\n<text x=\"{left}\" y=\"14\" font-size=\"12\">\
-             player 1's win rate (rows: player 1, columns: player 2)</text>\n",
-            left + n * cell + 20.0,
+             height=\"100%\" fill=\"white\"/>\n<text x=\"10\" y=\"14\" font-size=\"12\">\
+             player 1's win rate (rows: player 1, columns: player 2; blue 0, white 0.5, red 1)\
+             </text>\n",
+            // Room on the right for the last column's slanted label, and for the title.
+            (left + n * cell + 140.0).max(460.0),
             top + n * cell + 20.0
         );
         for (i, name) in names.iter().enumerate() {
