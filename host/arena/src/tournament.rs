@@ -397,7 +397,7 @@ pub fn run(
     let mut dq: HashSet<usize> = HashSet::new();
     let spec = game.spec().clone();
     let proto = std::sync::Mutex::new(game.boxed_clone());
-    let window = (rayon::current_num_threads() * 4).max(1);
+    let window = (rayon::current_num_threads() * 16).max(1);
     let mut done = 0u64;
     let mut i = 0;
     while i < items.len() {

@@ -127,24 +127,39 @@ fn tournament_suite(episodes: u32, json_only: bool) -> Result<()> {
         episodes: u64::from(episodes),
         ..patrol_arena::TournamentConfig::default()
     };
+    // Rounds of (1 thread, 2 threads) back to back: the machine's speed drifts between
+    // runs here (up to 2x), so the speed-up is each round's ratio, and the median of them.
+    const ROUNDS: usize = 3;
+    let mut per = [Vec::new(), Vec::new()];
+    let mut store = [Vec::new(), Vec::new()];
+    for round in 0..ROUNDS {
+        for (k, threads) in [1usize, 2].into_iter().enumerate() {
+            let opts = patrol_arena::TournamentOptions {
+                game: game.as_ref(),
+                game_name: "matching-pennies".into(),
+                entries: entries.clone(),
+                out: dir.join(format!("t{threads}-{round}")),
+                config: cfg.clone(),
+                force: false,
+                threads,
+            };
+            let (_, stats) = patrol_arena::run_with_stats(&runtime, &opts, &mut |_, _| {})?;
+            // The schedule's time: the entries are loaded (and compiled) before it.
+            per[k].push(stats.episodes_played as f64 / stats.seconds);
+            store[k].push(stats.store_seconds / stats.seconds);
+        }
+    }
+    let mut ratios: Vec<f64> = (0..ROUNDS).map(|r| per[1][r] / per[0][r]).collect();
+    let speedup = median(&mut ratios);
     let mut rows = Vec::new();
-    for threads in [1usize, 2] {
-        let opts = patrol_arena::TournamentOptions {
-            game: game.as_ref(),
-            game_name: "matching-pennies".into(),
-            entries: entries.clone(),
-            out: dir.join(format!("t{threads}")),
-            config: cfg.clone(),
-            force: false,
-            threads,
-        };
-        let (_, stats) = patrol_arena::run_with_stats(&runtime, &opts, &mut |_, _| {})?;
-        // The schedule's time: the entries are loaded (and compiled) before it.
-        let wall = stats.seconds;
+    for (k, threads) in [1usize, 2].into_iter().enumerate() {
+        let best = per[k].iter().copied().fold(0.0, f64::max);
+        let share = store[k].iter().copied().fold(0.0, f64::max);
         rows.push(json!({
             "what": "tournament", "threads": threads,
-            "episodes_per_sec": stats.episodes_played as f64 / wall,
-            "store_share": stats.store_seconds / wall,
+            "episodes_per_sec": best,
+            "store_share": share,
+            "rounds": per[k],
         }));
     }
     // patrol match over the same ordered pairs, 2 threads.
@@ -183,15 +198,22 @@ fn tournament_suite(episodes: u32, json_only: bool) -> Result<()> {
              {episodes} episodes, chunks of 100, fuel)"
         );
         println!(
-            "  round robin, 1 thread:  {:>9.0} episodes/s (store {:.1}% of the time)",
+            "  round robin, 1 thread:  {:>9.0} episodes/s, best of {ROUNDS} (store at most {:.1}% of the time)",
             eps(0),
             100.0 * rows[0]["store_share"].as_f64().unwrap_or(0.0)
         );
         println!(
-            "  round robin, 2 threads: {:>9.0} episodes/s (store {:.1}% of the time), {:.2}x 1 thread",
+            "  round robin, 2 threads: {:>9.0} episodes/s, best of {ROUNDS} (store at most {:.1}% of the time)",
             eps(1),
             100.0 * rows[1]["store_share"].as_f64().unwrap_or(0.0),
-            eps(1) / eps(0)
+        );
+        println!(
+            "  speed-up, 2 threads over 1, median of the rounds' ratios: {speedup:.2}x ({})",
+            ratios
+                .iter()
+                .map(|r| format!("{r:.2}"))
+                .collect::<Vec<_>>()
+                .join(", ")
         );
         println!(
             "  patrol match, 2 threads, the same pairs: {:>9.0} episodes/s; the tournament runs at {:.2}x",
