@@ -26,12 +26,14 @@ fn after_help() -> String {
     format!(
         "\
 Outputs: every file is written to a temporary name beside it and renamed into place, so an
-interrupted command leaves old files whole. A run folder (train, experiment toy and demo
---out DIR) records its arguments in DIR/run.json: the same command on an unfinished run
-resumes it from its checkpoint; a finished run, a folder made with other arguments, or a
-non-empty folder that is not a run folder is refused unless --force is given (which
-discards that command's files in DIR and starts again). A single output file (new-bot
---out, replay --out/--json) that exists is refused unless --force is given.
+interrupted command leaves old files whole. A run folder (train, experiment, attack and
+demo --out DIR) records its arguments in DIR/run.json: the same command on an unfinished run
+resumes it from its checkpoint (an attack starts again); a finished run, a folder made with
+other arguments, or a non-empty folder that is not a run folder is refused unless --force is
+given (which discards that command's files in DIR and starts again). A tournament's folder
+holds its SQLite store: the same command resumes it, another tournament's store is refused.
+A single output file (new-bot --out, replay --out/--json, certify --out/--embed, keygen
+--out) that exists is refused unless --force is given.
 
 Bounds: --threads, ppo.threads and a2c.threads 1 to {MAX_THREADS}; match --episodes and
 eval_episodes 1 to {MAX_EPISODES}; envs x steps_per_env at most {MAX_BATCH_ROWS} rows;
