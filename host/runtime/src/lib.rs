@@ -2,7 +2,8 @@
 //!
 //! Sandboxed loading and calling of patrol guests: policies, bots and attackers compiled to
 //! WebAssembly components that implement `wit/policy.wit`. This is the crate a game vendor
-//! embeds; it depends on wasmtime and serde only.
+//! embeds; it depends on wasmtime and serde, and small pure-Rust crates (wasmparser, sha2,
+//! hex, humantime, ed25519-dalek for certificates), never on candle, rapier, clap or SQLite.
 //!
 //! ## Concepts, and what each costs
 //!
