@@ -241,12 +241,8 @@ pub fn build(
         let (Some(a), Some(b)) = (ix(*p1), ix(*p2)) else {
             continue;
         };
-        let total = (r.p1_wins + r.draws + r.p2_wins).min(100_000);
-        for (k, outcome) in spread(r.p1_wins, r.draws, r.p2_wins)
-            .take(total as usize)
-            .enumerate()
-        {
-            let _ = k;
+        // At most 100,000 games per chunk, so a huge chunk costs bounded time.
+        for outcome in spread(r.p1_wins, r.draws, r.p2_wins).take(100_000) {
             let (x, y) = elo(&elo_r[a], &elo_r[b], &outcome, &elo_cfg);
             elo_r[a] = x;
             elo_r[b] = y;

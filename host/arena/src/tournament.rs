@@ -296,7 +296,7 @@ fn play_chunk(
                 r.p1_return_sum += res.returns[0];
                 r.p1_return_sq += res.returns[0] * res.returns[0];
             }
-            Err(e) => {
+            Err(_) => {
                 r.forfeits += 1;
                 match (x.failed.take(), y.failed.take()) {
                     (Some(why), _) => {
@@ -310,10 +310,7 @@ fn play_chunk(
                         y = fresh(gb, 1);
                     }
                     // Not an entry's fault (the game itself): a draw, no one charged.
-                    (None, None) => {
-                        r.draws += 1;
-                        let _ = e;
-                    }
+                    (None, None) => r.draws += 1,
                 }
                 // A fresh game: the failed episode may have left it mid-way.
                 g = game.boxed_clone();
@@ -342,16 +339,10 @@ impl Player for Broken {
 }
 
 /// A disqualified entry's chunk: every episode a forfeit (both disqualified: draws).
-fn forfeited(
-    item: Item,
-    entries: &[Entry],
-    dq: &HashSet<usize>,
-    cfg: &TournamentConfig,
-) -> ChunkResult {
+fn forfeited(item: Item, dq: &HashSet<usize>, cfg: &TournamentConfig) -> ChunkResult {
     let start = item.chunk * cfg.chunk;
     let n = (start + cfg.chunk).min(cfg.episodes) - start;
     let (a, b) = (dq.contains(&item.p1), dq.contains(&item.p2));
-    let _ = entries;
     ChunkResult {
         episodes: n,
         p1_wins: if b && !a { n } else { 0 },
@@ -420,7 +411,7 @@ pub fn run(
                 Some(r) => r.clone(),
                 None => {
                     let r = if dq.contains(&it.p1) || dq.contains(&it.p2) {
-                        forfeited(*it, entries, &dq, cfg)
+                        forfeited(*it, &dq, cfg)
                     } else {
                         stats.chunks_played += 1;
                         let r = result.expect("played");

@@ -10,7 +10,8 @@ use patrol_games::Game;
 use patrol_games::toy::{Toy, load_toy};
 use patrol_learn::Learner;
 use patrol_learn::attack::{
-    AttackConfig, CurvePoint, default_ppo, deviation_attack, guest_attack, ppo_attack,
+    AttackConfig, CurvePoint, attacker_layout, default_ppo, deviation_attack, guest_attack,
+    ppo_attack,
 };
 use patrol_learn::certify::{
     CertificateParts, EstimateConfig, audit_entry, certificate, estimate_value, exact_worst_case,
@@ -19,9 +20,8 @@ use patrol_learn::deviation::DeviationConfig;
 use patrol_learn::matches::{derive_seed, instantiate_for};
 use patrol_learn::output::{RunFolder, check_new_file, write_atomic};
 use patrol_learn::ppo::PpoConfig;
-use patrol_learn::solvers::toy::toy_layout;
 use patrol_runtime::certificate::{AuditEntry, Certificate, public_key_of};
-use patrol_runtime::{Activation, BotInfo, Guest, Layout, Limits, Runtime};
+use patrol_runtime::{BotInfo, Guest, Limits, Runtime};
 use serde_json::json;
 
 use crate::commands::{RunOpts, load_guest, make_bot, read_fields_file};
@@ -176,17 +176,8 @@ fn attacker_learner(
     let seed = derive_seed(a.seed, 0x4154_5441_434b);
     match &a.attacker {
         None => {
-            let layout = if toy {
-                toy_layout(spec, side)
-            } else {
-                let p = &spec.players[side];
-                Layout::mlp(
-                    p.obs_size as u32,
-                    &crate::commands::parse_hidden(&a.hidden)?,
-                    Activation::Tanh,
-                    patrol_learn::player::head_for(&p.action_space),
-                )
-            };
+            let hidden = crate::commands::parse_hidden(&a.hidden)?;
+            let layout = attacker_layout(spec, side, toy, &hidden);
             Ok((Learner::new(layout, seed)?, None))
         }
         Some(src) => {
@@ -614,18 +605,7 @@ fn audit_attack(
     let quiet = &mut |_: &CurvePoint| Ok(());
     let (name, curve) = match attacker {
         None => {
-            let layout = match toy {
-                Some(_) => toy_layout(game.spec(), 1 - side),
-                None => {
-                    let p = &game.spec().players[1 - side];
-                    Layout::mlp(
-                        p.obs_size as u32,
-                        &[64, 64],
-                        Activation::Tanh,
-                        patrol_learn::player::head_for(&p.action_space),
-                    )
-                }
-            };
+            let layout = attacker_layout(game.spec(), 1 - side, toy.is_some(), &[64, 64]);
             let mut learner = Learner::new(layout, derive_seed(seed, 1))?;
             let c = ppo_attack(game, bot, side, &mut learner, &cfg, toy, quiet)?;
             ("ppo".to_string(), c)
@@ -1170,18 +1150,7 @@ pub fn attack_experiment(a: AttackExperimentArgs) -> Result<()> {
                     ppo: default_ppo(toy.is_some(), steps),
                     anneal_shaping: anneal_for(game.as_ref(), 1.0, 0.5)?,
                 };
-                let att = 1 - side;
-                let layout = if toy.is_some() {
-                    toy_layout(game.spec(), att)
-                } else {
-                    let p = &game.spec().players[att];
-                    Layout::mlp(
-                        p.obs_size as u32,
-                        &[64, 64],
-                        Activation::Tanh,
-                        patrol_learn::player::head_for(&p.action_space),
-                    )
-                };
+                let layout = attacker_layout(game.spec(), 1 - side, toy.is_some(), &[64, 64]);
                 let mut learner = Learner::new(layout, derive_seed(run, 0x4154_5441_434b))?;
                 let quiet = &mut |_: &CurvePoint| Ok(());
                 let curve = match a.method {

@@ -73,6 +73,26 @@ pub fn default_ppo(toy: bool, steps: u64) -> PpoConfig {
     cfg
 }
 
+/// The network an attack trains on `side` of a game by default: bias-only on toy games (as
+/// training plays them), else an MLP of `hidden` tanh layers.
+pub fn attacker_layout(
+    spec: &patrol_games::GameSpec,
+    side: usize,
+    toy: bool,
+    hidden: &[u32],
+) -> patrol_runtime::Layout {
+    if toy {
+        return crate::solvers::toy::toy_layout(spec, side);
+    }
+    let p = &spec.players[side];
+    patrol_runtime::Layout::mlp(
+        p.obs_size as u32,
+        hidden,
+        patrol_runtime::Activation::Tanh,
+        crate::player::head_for(&p.action_space),
+    )
+}
+
 /// PPO iterations that spend `steps` steps (at least 1).
 pub fn iterations_for(cfg: &PpoConfig, steps: u64) -> u64 {
     let batch = (cfg.envs * cfg.steps_per_env).max(1) as u64;
@@ -142,10 +162,9 @@ impl Score {
 pub fn toy_strategy(d: &Distribution) -> Result<Strategy> {
     Ok(match d {
         Distribution::Categorical { logits } => {
-            let m = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-            let e: Vec<f64> = logits.iter().map(|z| f64::from(z - m).exp()).collect();
-            let s: f64 = e.iter().sum();
-            Strategy::Mixed(e.iter().map(|x| x / s).collect())
+            let mut p = Vec::with_capacity(logits.len());
+            crate::rollout::distribution_values(d, logits.len(), &mut p);
+            Strategy::Mixed(p.into_iter().map(f64::from).collect())
         }
         Distribution::Gaussian { mean, .. } => Strategy::Point(f64::from(mean[0])),
         Distribution::Exact { action } => match action {

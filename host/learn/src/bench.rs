@@ -349,15 +349,7 @@ pub fn bench_attack(
     use std::sync::Arc;
     use std::sync::atomic::{AtomicU64, Ordering};
     let spec = game.spec().clone();
-    let layout = |side: usize| {
-        let p = &spec.players[side];
-        Layout::mlp(
-            p.obs_size as u32,
-            &[64, 64],
-            Activation::Tanh,
-            crate::player::head_for(&p.action_space),
-        )
-    };
+    let layout = |side: usize| crate::attack::attacker_layout(&spec, side, false, &[64, 64]);
     let vlayout = victim
         .layout()
         .cloned()

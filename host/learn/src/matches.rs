@@ -84,23 +84,28 @@ pub fn derive_seed(seed: u64, i: u64) -> u64 {
 
 /// Instantiates `guest` for `player` (0 or 1) of `game` and checks that it fits that side.
 pub fn instantiate_for(guest: &Guest, game: &dyn Game, player: usize) -> Result<Instance> {
-    let side = &game.spec().players[player];
-    let mut inst = guest.instantiate()?;
-    inst.fit(side.obs_size as u32, &to_runtime_space(&side.action_space))
-        .with_context(|| fit_context(game.spec(), player))?;
-    Ok(inst)
+    instantiate_for_spec(guest, game.spec(), player)
 }
 
-/// What a side of a game needs, for an error of a guest that does not fit it.
-fn fit_context(spec: &patrol_games::GameSpec, player: usize) -> String {
+/// [`instantiate_for`] from the game's spec alone; the error says what the side needs.
+pub fn instantiate_for_spec(
+    guest: &Guest,
+    spec: &patrol_games::GameSpec,
+    player: usize,
+) -> Result<Instance> {
     let side = &spec.players[player];
-    format!(
-        "player {} of `{}` observes {} values and plays {}",
-        player + 1,
-        spec.name,
-        side.obs_size,
-        serde_json::to_string(&side.action_space).unwrap_or_default()
-    )
+    let mut inst = guest.instantiate()?;
+    inst.fit(side.obs_size as u32, &to_runtime_space(&side.action_space))
+        .with_context(|| {
+            format!(
+                "player {} of `{}` observes {} values and plays {}",
+                player + 1,
+                spec.name,
+                side.obs_size,
+                serde_json::to_string(&side.action_space).unwrap_or_default()
+            )
+        })?;
+    Ok(inst)
 }
 
 /// Plays one episode. `on_step` sees the game after reset and after every step (replays).
@@ -262,18 +267,13 @@ pub fn play_factories(
     )
 }
 
-/// `guest` instantiated and fitted for `player` (0 or 1) of the game `spec`, as a boxed
-/// [`Player`]; the error says what the side needs.
+/// [`instantiate_for_spec`] as a boxed [`Player`].
 pub fn fitted(
     guest: &Guest,
     spec: &patrol_games::GameSpec,
     player: usize,
 ) -> Result<Box<dyn Player>> {
-    let side = &spec.players[player];
-    let mut inst = guest.instantiate()?;
-    inst.fit(side.obs_size as u32, &to_runtime_space(&side.action_space))
-        .with_context(|| fit_context(spec, player))?;
-    Ok(Box::new(inst))
+    Ok(Box::new(instantiate_for_spec(guest, spec, player)?))
 }
 
 /// Chunks in flight per worker thread in [`fold_chunks`]: enough to keep every worker busy
