@@ -42,6 +42,17 @@ fn report(dir: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap()
 }
 
+/// The cross-play cell of `p1` (player 1) against `p2`.
+fn pair(r: &Value, p1: &str, p2: &str) -> Value {
+    r["table"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["p1"] == p1 && c["p2"] == p2)
+        .unwrap_or_else(|| panic!("no cell {p1} v {p2}"))
+        .clone()
+}
+
 /// The cross-play cells of a report between the named entries.
 fn cells(r: &Value, names: &[String]) -> Vec<Value> {
     r["table"]
@@ -355,6 +366,7 @@ fn python_javascript_and_c_entries_play_with_the_built_in_guests_without_a_fault
     for f in [
         "python-follow-the-crowd.wasm",
         "javascript-win-stay-lose-shift.wasm",
+        "c-tit-for-tat.wasm",
     ] {
         std::fs::copy(built.join(f), e.join(f)).unwrap();
     }
@@ -385,15 +397,17 @@ fn python_javascript_and_c_entries_play_with_the_built_in_guests_without_a_fault
         assert_eq!(entry["sides"], serde_json::json!([1, 2]), "{entry}");
     }
     // They play their strategies: win-stay-lose-shift beats a constant as the matcher.
-    let cell = r["table"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|c| {
-            c["p1"] == "javascript-win-stay-lose-shift.wasm" && c["p2"] == "builtin-constant.wasm"
-        })
-        .unwrap()
-        .clone();
+    let cell = pair(
+        &r,
+        "javascript-win-stay-lose-shift.wasm",
+        "builtin-constant.wasm",
+    );
+    assert!(
+        cell["p1_win_rate"]["value"].as_f64().unwrap() > 0.9,
+        "{cell}"
+    ); // Tit for tat, as the matcher, copies the constant's action from the second episode on
+    // (each chunk starts a fresh instance).
+    let cell = pair(&r, "c-tit-for-tat.wasm", "builtin-constant.wasm");
     assert!(
         cell["p1_win_rate"]["value"].as_f64().unwrap() > 0.9,
         "{cell}"
@@ -432,13 +446,7 @@ fn a_tournament_on_a_game_that_draws_links_each_pairs_replay() {
         assert!(html.contains(&format!("href=\"{page}\"")), "{page}");
     }
     // The scripted strategies' cycle: rush beats economy.
-    let cell = r["table"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|c| c["p1"] == "starcraft-rush.wasm" && c["p2"] == "starcraft-economy.wasm")
-        .unwrap()
-        .clone();
+    let cell = pair(&r, "starcraft-rush.wasm", "starcraft-economy.wasm");
     assert!(
         cell["p1_win_rate"]["value"].as_f64().unwrap() > 0.5,
         "{cell}"
