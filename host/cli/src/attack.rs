@@ -729,6 +729,8 @@ pub fn certify(a: CertifyArgs) -> Result<()> {
         }
         pb.finish_and_clear();
     }
+    // As it will be read back from its file (and signed so).
+    let mut cert = cert.normalized();
     if let Some(k) = &secret {
         cert.sign(k);
     }

@@ -256,6 +256,23 @@ impl Certificate {
         Ok(())
     }
 
+    /// The certificate with every number as JSON reads it back: serde_json's float parser
+    /// may land one unit in the last place away from the value it printed, and a signature
+    /// (or an embedded copy) must survive being written and read. Written and read until
+    /// nothing changes (one or two rounds). [`Certificate::sign`] normalises first.
+    pub fn normalized(self) -> Certificate {
+        let mut cert = self;
+        for _ in 0..8 {
+            let text = serde_json::to_string(&cert).expect("certificates always serialise");
+            match serde_json::from_str::<Certificate>(&text) {
+                Ok(back) if back == cert => break,
+                Ok(back) => cert = back,
+                Err(_) => break,
+            }
+        }
+        cert
+    }
+
     /// The bytes a signature covers: the certificate without its signature, as JSON.
     pub fn signed_bytes(&self) -> Vec<u8> {
         let unsigned = Certificate {
@@ -265,8 +282,11 @@ impl Certificate {
         serde_json::to_vec(&unsigned).expect("certificates always serialise")
     }
 
-    /// Signs the certificate with a 32-byte ed25519 secret key (replacing any signature).
+    /// Signs the certificate with a 32-byte ed25519 secret key (replacing any signature),
+    /// after [`Certificate::normalized`], so the signature holds for the certificate as read
+    /// back from its file.
     pub fn sign(&mut self, secret_key: &[u8; 32]) {
+        *self = std::mem::replace(self, placeholder()).normalized();
         let key = SigningKey::from_bytes(secret_key);
         let sig = key.sign(&self.signed_bytes());
         self.signature = Some(CertSignature {
@@ -316,6 +336,38 @@ impl Certificate {
             )));
         }
         Ok(())
+    }
+}
+
+/// A throwaway value for `mem::replace`.
+fn placeholder() -> Certificate {
+    Certificate {
+        format: String::new(),
+        bot: BoundBot {
+            content_hash: String::new(),
+            game: String::new(),
+            player: 0,
+            method: String::new(),
+            seed: 0,
+            run_id: None,
+        },
+        partner: None,
+        value_kind: String::new(),
+        value_range: [0.0, 0.0],
+        estimate: ValueClaim {
+            value: 0.0,
+            episodes: 0,
+            confidence: 0.0,
+            epsilon: 0.0,
+            seed: 0,
+        },
+        training_gap: None,
+        lower_bound: None,
+        basis: String::new(),
+        exact_worst_case: None,
+        audit: Vec::new(),
+        created: String::new(),
+        signature: None,
     }
 }
 
@@ -377,6 +429,26 @@ mod tests {
         let mut altered = c.clone();
         altered.lower_bound = Some(0.5);
         assert!(altered.verify_signature(&public).is_err());
+    }
+
+    #[test]
+    fn a_signed_certificate_survives_being_written_and_read() {
+        // Values whose printed shortest form serde_json's default parser may not read back
+        // exactly; after normalising, every one round-trips and the signature holds.
+        let secret = [3u8; 32];
+        let public = public_key_of(&secret);
+        let mut x = 0.123_456_789_012_345_67f64;
+        for i in 0..2000 {
+            x = (x * 3.718_281_828_459_045 + 0.1).fract();
+            let mut c = cert();
+            c.estimate.value = x - 0.5;
+            c.estimate.epsilon = x * 1e-3;
+            c.lower_bound = Some(x - 0.5 - x * 1e-3 - 1e-7 * f64::from(i));
+            c.sign(&secret);
+            let back = Certificate::from_json(&serde_json::to_string(&c).unwrap()).unwrap();
+            assert_eq!(back, c, "round {i}");
+            back.verify_signature(&public).unwrap();
+        }
     }
 
     #[test]
