@@ -147,6 +147,8 @@ fn solvers_experiment_toy_converges_on_user_defined_games() {
         "patrol,fictitious-play",
         "--seeds",
         "1",
+        "--both-starts",
+        "euclid-2s",
         "--config",
         cfg.to_str().unwrap(),
         "--out",
@@ -155,7 +157,11 @@ fn solvers_experiment_toy_converges_on_user_defined_games() {
     let results: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
     let runs = results["runs"].as_array().unwrap();
-    assert_eq!(runs.len(), 3 * 2);
+    // ②-S under both starts, the two files under the default (spread) start.
+    assert_eq!(runs.len(), 4 * 2);
+    let official: Vec<_> = runs.iter().filter(|r| r["start"] == "official").collect();
+    assert_eq!(official.len(), 2);
+    assert!(official.iter().all(|r| r["game"] == "euclid-2s"));
     for r in runs {
         for k in [
             "game",
@@ -165,17 +171,31 @@ fn solvers_experiment_toy_converges_on_user_defined_games() {
             "nash",
             "distance",
             "exploitability",
+            "nash_conv_tolerance",
+            "at_listed",
+            "start",
+            "optimizer_steps",
             "samples",
             "seconds",
         ] {
             assert!(r.get(k).is_some(), "missing {k} in {r}");
         }
+        // Converged means an ε-NE by exact NashConv.
+        let (conv, eps) = (
+            r["exploitability"].as_f64().unwrap(),
+            r["nash_conv_tolerance"].as_f64().unwrap(),
+        );
+        assert_eq!(r["converged"], conv <= eps, "{r}");
         if r["method"] == "patrol" {
-            assert_eq!(r["converged"], true, "{r}");
+            assert_eq!(r["at_listed"], true, "{r}");
         }
     }
     let md = std::fs::read_to_string(out.join("results.md")).unwrap();
     assert!(md.contains("dominance") && md.contains("coupled"), "{md}");
+    assert!(
+        md.contains("②-S, start 3.5") && md.contains("## At the NE"),
+        "{md}"
+    );
     let svg = std::fs::read_to_string(out.join("fig2.svg")).unwrap();
     assert!(svg.starts_with("<svg"));
 }

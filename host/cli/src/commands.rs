@@ -725,6 +725,7 @@ pub fn demo(a: DemoArgs) -> Result<()> {
         config: None,
         iterations: None,
         hidden: "64,64".into(),
+        start: patrol_learn::solvers::toy::ToyStart::Spread,
         force: a.force,
     })?;
     folder.write("demo.done", b"")

@@ -15,7 +15,9 @@ use patrol_learn::certify::TrainingRecord;
 use patrol_learn::init::{ACTOR_OUTPUT_GAIN, init_params};
 use patrol_learn::matches::{derive_seed, instantiate_for};
 use patrol_learn::output::{RunFolder, RunStatus, write_atomic};
-use patrol_learn::solvers::toy::{self, ToyRecord, experiment_config, strategy, toy_layout};
+use patrol_learn::solvers::toy::{
+    self, ToyRecord, ToyRun, ToyStart, experiment_config, strategy, toy_layout,
+};
 use patrol_learn::solvers::{
     Checkpoints, IterationLog, Method, Populations, Problem, RunState, SolverConfig,
     solve_resumable,
@@ -31,8 +33,8 @@ pub struct TrainArgs {
     /// The game, as a registry description (see `patrol games`).
     #[arg(long)]
     pub game: String,
-    /// patrol, self-play, self-play-past, self-play-va, self-play-vb, fictitious-play or
-    /// iterated-adversarial.
+    /// patrol, self-play (the paper's: a random past opponent), self-play-latest,
+    /// self-play-va, self-play-vb, fictitious-play or iterated-adversarial.
     #[arg(long, default_value = "patrol")]
     pub method: String,
     #[arg(long, default_value_t = 0)]
@@ -58,10 +60,18 @@ pub struct TrainArgs {
     /// Hidden layers of the built-in MLP for games that are not toy games.
     #[arg(long, default_value = "64,64")]
     pub hidden: String,
+    /// Euclidean toy games: where the policies' means start, `spread` (drawn from the middle
+    /// half of the box, from the seed) or `official` (3.5 for every seed, the official code's).
+    #[arg(long, default_value = "spread", value_parser = parse_start)]
+    pub start: ToyStart,
     /// Discard what --out holds (a finished run, a run with other arguments) and start
     /// afresh.
     #[arg(long)]
     pub force: bool,
+}
+
+fn parse_start(text: &str) -> Result<ToyStart> {
+    ToyStart::parse(text)
 }
 
 /// The file `train` writes last: a run folder with it is finished.
@@ -119,7 +129,7 @@ fn policy_source(
     let toy_starts = |layouts: &[Layout; 2]| -> Result<Option<[Vec<Vec<f32>>; 2]>> {
         match toy {
             Some(t) if (0..2).all(|s| layouts[s] == toy_layout(spec, s)) => {
-                Ok(Some(toy::toy_starts(t, cfg.pairs, a.seed)?))
+                Ok(Some(toy::toy_starts(t, cfg.pairs, a.seed, a.start)?))
             }
             _ => Ok(None),
         }
@@ -306,6 +316,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
         "policy": a.policy.as_ref().map(|p| p.display().to_string()),
         "policy_sha256": src.sha256,
         "hidden": a.hidden,
+        "start": toy.as_ref().map(|_| a.start),
         "config": recorded,
     });
     let (folder, status) =
@@ -436,13 +447,17 @@ pub fn train(a: TrainArgs) -> Result<()> {
             ];
             let nash = t.nash().ok().map(|n| n.strategies);
             let dist = nash.as_ref().map(|n| toy::distance_to_nash(t, &s, n));
+            let exploitability = t.exploitability(&s[0], &s[1])?;
+            let tolerance = toy::nash_conv_tolerance(t);
             json!({
                 "policies": s,
                 "nash": nash,
                 "distance": dist.map(|d| d.0),
                 "tolerance": dist.map(|d| d.1),
-                "converged": dist.map(|(d, tol)| d[0] <= tol[0] && d[1] <= tol[1]),
-                "exploitability": t.exploitability(&s[0], &s[1])?,
+                "at_listed": dist.map(|(d, tol)| d[0] <= tol[0] && d[1] <= tol[1]),
+                "nash_conv_tolerance": tolerance,
+                "converged": exploitability.nash_conv <= tolerance,
+                "exploitability": exploitability,
             })
         }
         None => serde_json::Value::Null,
@@ -458,6 +473,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
         "train_samples": sol.train_samples,
         "eval_samples": sol.eval_samples,
         "side_iterations": sol.side_iterations,
+        "optimizer_steps": sol.optimizer_steps,
         "seconds": sol.seconds,
         "picked": sol.picked,
         "final_table": sol.final_table,
@@ -479,8 +495,9 @@ pub fn train(a: TrainArgs) -> Result<()> {
     );
     if let Some(conv) = analysis.get("converged") {
         eprintln!(
-            "final policies {} (NE {}), at the NE: {conv}",
-            analysis["policies"], analysis["nash"]
+            "final policies {} (listed NE {}): an ε-NE by NashConv: {conv}, at the listed \
+             point: {}",
+            analysis["policies"], analysis["nash"], analysis["at_listed"]
         );
     }
     Ok(())
@@ -536,6 +553,15 @@ pub struct ToyExperimentArgs {
     /// Runs in parallel (each run is single-threaded), 1 to 256.
     #[arg(long, default_value_t = 2, value_parser = parse_threads)]
     pub threads: usize,
+    /// Where the Euclidean games' policies start: `spread` (the middle half of the box, from
+    /// the seed) or `official` (3.5 for every seed).
+    #[arg(long, default_value = "spread", value_parser = parse_start)]
+    pub start: ToyStart,
+    /// Comma-separated games that also run under the other start, as extra columns
+    /// (`none` for none). Default: `euclid-4c` when the experiment runs it (④-C's listed NE
+    /// is a local saddle whose basin the official start lies in).
+    #[arg(long)]
+    pub both_starts: Option<String>,
 }
 
 /// The file `experiment toy` writes last: a run folder with it is finished.
@@ -596,11 +622,45 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
             a.seeds
         );
     }
+    let other = match a.start {
+        ToyStart::Spread => ToyStart::Official,
+        ToyStart::Official => ToyStart::Spread,
+    };
+    let both: Vec<String> = match a.both_starts.as_deref().map(str::trim) {
+        None => ["euclid-4c"]
+            .into_iter()
+            .filter(|g| games.iter().any(|x| x == g))
+            .map(String::from)
+            .collect(),
+        Some("" | "none") => Vec::new(),
+        Some(list) => list.split(',').map(|g| g.trim().to_string()).collect(),
+    };
+    for g in &both {
+        if !games.contains(g) {
+            bail!(
+                "--both-starts names `{g}`, which is not among the experiment's games ({}); \
+                 give games it runs, or `none`",
+                games.join(", ")
+            );
+        }
+    }
     let mut runs = Vec::new();
     for (g, cfg) in games.iter().zip(&configs) {
-        for m in &methods {
-            for s in 0..a.seeds {
-                runs.push((g.clone(), *m, s, cfg.clone()));
+        let mut starts = vec![a.start];
+        if both.contains(g) {
+            starts.push(other);
+        }
+        for start in starts {
+            for m in &methods {
+                for s in 0..a.seeds {
+                    runs.push(ToyRun {
+                        game: g.clone(),
+                        method: *m,
+                        seed: s,
+                        start,
+                        config: cfg.clone(),
+                    });
+                }
             }
         }
     }
@@ -608,6 +668,8 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
         "games": games,
         "methods": methods,
         "seeds": a.seeds,
+        "start": a.start,
+        "both_starts": both,
         "configs": configs,
     });
     let (folder, status) = RunFolder::open(
@@ -632,14 +694,14 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
     } else {
         Vec::new()
     };
-    let key = |g: &str, m: Method, s: u64| (g.to_string(), m, s);
+    let key = |g: &str, m: Method, s: u64, start: ToyStart| (g.to_string(), m, s, start);
     let finished: std::collections::HashMap<_, ToyRecord> = done
         .into_iter()
-        .map(|r| (key(&r.game, r.method, r.seed), r))
+        .map(|r| (key(&r.game, r.method, r.seed, r.start), r))
         .collect();
-    let todo: Vec<_> = runs
+    let todo: Vec<ToyRun> = runs
         .iter()
-        .filter(|(g, m, s, _)| !finished.contains_key(&key(g, *m, *s)))
+        .filter(|r| !finished.contains_key(&key(&r.game, r.method, r.seed, r.start)))
         .cloned()
         .collect();
     if !finished.is_empty() {
@@ -663,7 +725,7 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
             r.title,
             r.method,
             r.seed,
-            if r.converged { "at NE" } else { "not at NE" }
+            if r.converged { "ε-NE" } else { "not an ε-NE" }
         ));
         records.push(r.clone());
         let saved = serde_json::to_string(records)
@@ -680,12 +742,19 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
     let mut new_records = new_records.into_iter();
     let records: Vec<ToyRecord> = runs
         .iter()
-        .map(|(g, m, s, _)| match finished.get(&key(g, *m, *s)) {
-            Some(r) => Ok(r.clone()),
-            None => new_records
-                .next()
-                .ok_or_else(|| anyhow!("run {m} on `{g}` seed {s} has no record")),
-        })
+        .map(
+            |r| match finished.get(&key(&r.game, r.method, r.seed, r.start)) {
+                Some(rec) => Ok(rec.clone()),
+                None => new_records.next().ok_or_else(|| {
+                    anyhow!(
+                        "run {} on `{}` seed {} has no record",
+                        r.method,
+                        r.game,
+                        r.seed
+                    )
+                }),
+            },
+        )
         .collect::<Result<_>>()?;
     pb.finish_and_clear();
     let wall = t0.elapsed().as_secs_f64();
@@ -714,7 +783,7 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
     write(EXPERIMENT_DONE, serde_json::to_string_pretty(&results)?)?;
     let ok = records.iter().filter(|r| r.converged).count();
     eprintln!(
-        "{} runs ({ok} at the NE) in {wall:.1} s; wrote {}",
+        "{} runs ({ok} at an ε-NE by NashConv) in {wall:.1} s; wrote {}",
         records.len(),
         a.out.display()
     );

@@ -2,14 +2,18 @@
 //! [`super`]): one policy per side (one in all for a symmetric game under self-play), trained
 //! in rounds of `l` PPO iterations per side, `I · K` rounds in all.
 //!
-//! - `self-play`: each round both sides train against a frozen copy of the other's latest
-//!   policy.
-//! - `self-play-past`: against a past snapshot drawn uniformly (one snapshot per round kept).
+//! - `self-play`, the paper's standard self-play: each round each side trains against a
+//!   frozen past policy of the other drawn uniformly from its snapshots (the start and one
+//!   per round so far).
+//! - `self-play-latest`: each round both sides train against a frozen copy of the other's
+//!   latest policy.
 //! - `self-play-VA`: against the strongest past opponent: every round each side's current
 //!   policy is evaluated (`M` episodes) against the last `va_pool` snapshots of the other
 //!   side (one kept every `va_snapshot_every` rounds) and its latest policy, and trains
 //!   against the one that holds its value lowest ([`super::strongest_past_opponent`]).
-//! - `self-play-VB`: self-play with A2C ([`crate::a2c`]) in place of PPO, same batch.
+//! - `self-play-VB`: the standard self-play (a uniformly drawn past opponent) with A2C
+//!   ([`crate::a2c`]) in place of PPO: the same batch, so the same environment samples, and
+//!   one optimiser step per batch.
 //! - `fictitious-play`: a best response to the average of past opponents: the opponent is a
 //!   [`MixturePlayer`] over every snapshot so far, drawing one uniformly each episode, which
 //!   plays exactly the average (mixed) strategy.
@@ -196,6 +200,7 @@ pub fn baseline(
                 }),
                 choice_rng: Some(RngState::of(choice_rng)),
                 returns: returns.map(f64::to_bits),
+                format: RunState::FORMAT,
             }),
             None => Ok(()),
         }
@@ -306,10 +311,10 @@ pub fn baseline(
             for &side in sides {
                 let other = 1 - side;
                 let opp = match method {
-                    Method::SelfPlay | Method::SelfPlayVb => {
+                    Method::SelfPlayLatest => {
                         Opponent::Fixed(snap[other].clone(), history[other].len())
                     }
-                    Method::SelfPlayPast => {
+                    Method::SelfPlay | Method::SelfPlayVb => {
                         let i = choice_rng.random_range(0..history[other].len());
                         Opponent::Fixed(history[other][i].to_vec(), i)
                     }
@@ -362,7 +367,10 @@ pub fn baseline(
                     history[side].push(Arc::new(p[side].clone()));
                 }
             }
-            if matches!(method, Method::SelfPlayPast | Method::SelfPlayVa) {
+            if matches!(
+                method,
+                Method::SelfPlay | Method::SelfPlayVa | Method::SelfPlayVb
+            ) {
                 // Indices into the other side's history: [player 1's opponent, player 2's].
                 opponents.push([chosen[0], chosen[1]]);
             }
@@ -397,6 +405,7 @@ pub fn baseline(
         train_samples: meter.train,
         eval_samples: meter.eval,
         side_iterations: cfg.side_budget(),
+        optimizer_steps: cfg.optimizer_steps(method),
         seconds: meter.seconds(),
         log,
     })

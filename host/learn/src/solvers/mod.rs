@@ -4,10 +4,10 @@
 //! | [`Method`] | what it trains each round |
 //! |---|---|
 //! | `patrol` | K pairs; each `π1_k` against its strongest opponent among all `π2_j` (by the value table), each `π2_k` likewise; `l` PPO iterations; then the table is refitted |
-//! | `self-play` | `π1` against the latest `π2` and `π2` against the latest `π1` |
-//! | `self-play-past` | as self-play, against a uniformly drawn past snapshot |
-//! | `self-play-va` | against the strongest of the recent past snapshots, by estimated value |
-//! | `self-play-vb` | self-play with A2C in place of PPO |
+//! | `self-play` | the paper's standard self-play: each side against a uniformly drawn past policy of the other (its start included) |
+//! | `self-play-latest` | each side against the other's latest policy |
+//! | `self-play-va` | against the strongest of the recent past snapshots, by estimated value (the paper: "instead of randomly selecting a previous policy as the opponent, we choose the strongest") |
+//! | `self-play-vb` | the standard self-play with A2C in place of PPO: the same environment samples, one optimiser step per batch instead of PPO's `update_epochs · num_minibatches` ([`Solution::optimizer_steps`]) |
 //! | `fictitious-play` | against the average of all past snapshots: every episode the opponent is a uniformly drawn snapshot, which plays the average strategy |
 //! | `iterated-adversarial` | alternately trains one side to a best response against the frozen other (the paper's Appendix A.1) |
 //!
@@ -48,8 +48,10 @@ pub use population::{
 #[serde(rename_all = "kebab-case")]
 pub enum Method {
     Patrol,
+    /// The paper's standard self-play (a uniformly drawn past opponent).
     SelfPlay,
-    SelfPlayPast,
+    /// Self-play against the latest opponent.
+    SelfPlayLatest,
     SelfPlayVa,
     SelfPlayVb,
     FictitiousPlay,
@@ -61,7 +63,7 @@ impl Method {
     pub const ALL: [Method; 7] = [
         Method::Patrol,
         Method::SelfPlay,
-        Method::SelfPlayPast,
+        Method::SelfPlayLatest,
         Method::SelfPlayVa,
         Method::SelfPlayVb,
         Method::FictitiousPlay,
@@ -73,7 +75,7 @@ impl Method {
         match self {
             Method::Patrol => "patrol",
             Method::SelfPlay => "self-play",
-            Method::SelfPlayPast => "self-play-past",
+            Method::SelfPlayLatest => "self-play-latest",
             Method::SelfPlayVa => "self-play-va",
             Method::SelfPlayVb => "self-play-vb",
             Method::FictitiousPlay => "fictitious-play",
@@ -83,6 +85,13 @@ impl Method {
 
     /// Parses a method name (as [`Method::name`]).
     pub fn parse(text: &str) -> Result<Method> {
+        if text.trim() == "self-play-past" {
+            return Err(anyhow!(
+                "`self-play-past` is now called `self-play`, the paper's standard self-play \
+                 (a uniformly drawn past opponent); the latest-opponent version is \
+                 `self-play-latest`"
+            ));
+        }
         Method::ALL
             .iter()
             .copied()
@@ -175,6 +184,15 @@ impl SolverConfig {
             Method::Patrol => self.iterations as u64 * u64::from(self.inner_iterations),
             _ => self.side_budget(),
         }
+    }
+
+    /// Optimiser steps each side takes in a run of `method` ([`Solution::optimizer_steps`]).
+    pub fn optimizer_steps(&self, method: Method) -> u64 {
+        let per_iteration = match method {
+            Method::SelfPlayVb => 1,
+            _ => (self.ppo.update_epochs as u64).saturating_mul(self.ppo.num_minibatches as u64),
+        };
+        self.side_budget().saturating_mul(per_iteration)
     }
 
     /// The settings a run of `method` trains with: with `ppo.anneal_lr` the learning rate
@@ -315,7 +333,7 @@ pub struct IterationLog {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub values: Option<Vec<Vec<f64>>>,
     /// The opponents trained against this iteration: PATROL `[j*, i*]` per pair k (indices
-    /// into the other side's population); self-play-VA/-past the snapshot indices.
+    /// into the other side's population); self-play, -VA and -VB the snapshot indices.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub opponents: Vec<[usize; 2]>,
     /// The mean training return of each side's last batch (player 1, player 2); NaN (null in
@@ -358,6 +376,11 @@ pub struct Solution {
     pub eval_samples: u64,
     /// PPO (or A2C) iterations each side was trained for.
     pub side_iterations: u64,
+    /// Optimiser (Adam) steps each side took: `side_iterations · update_epochs ·
+    /// num_minibatches` under PPO, `side_iterations` under A2C (self-play-VB), whose batch
+    /// is PPO's; PPO's `target_kl`, when set, may stop an iteration's epochs earlier.
+    #[serde(default)]
+    pub optimizer_steps: u64,
     pub seconds: f64,
     pub log: Vec<IterationLog>,
 }
@@ -472,17 +495,34 @@ pub struct RunState {
     /// Baselines: each side's snapshots, oldest first, as f32 bit patterns.
     #[serde(default)]
     pub history: [Vec<Vec<u32>>; 2],
-    /// Baselines: the generator that draws self-play-past's opponents.
+    /// Baselines: the generator that draws self-play's and self-play-VB's past opponents.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub choice_rng: Option<RngState>,
     /// Baselines: each side's last training return, as f64 bit patterns (NaN before a side
     /// has trained).
     #[serde(default)]
     pub returns: [u64; 2],
+    /// The checkpoint format ([`RunState::FORMAT`]; 0 for the versions before it was
+    /// recorded, when `self-play` meant what `self-play-latest` means now).
+    #[serde(default)]
+    pub format: u32,
 }
 
 impl RunState {
+    /// The format this version writes: 1 since `self-play` became the paper's (a past
+    /// opponent).
+    pub const FORMAT: u32 = 1;
+
     fn check(&self, method: Method, cfg: &SolverConfig, seed: u64) -> Result<()> {
+        if self.format != Self::FORMAT {
+            return Err(anyhow!(
+                "the checkpoint was written by another version of patrol (format {}, this \
+                 one writes {}; before format 1 `self-play` meant today's \
+                 `self-play-latest`): start the run afresh (--force)",
+                self.format,
+                Self::FORMAT
+            ));
+        }
         if self.method != method || self.seed != seed || self.config != config_text(cfg) {
             return Err(anyhow!(
                 "the checkpoint is of another run ({} seed {}, not {method} seed {seed}, or \

@@ -101,6 +101,7 @@ pub fn patrol(
                 history: Default::default(),
                 choice_rng: None,
                 returns: [0; 2],
+                format: RunState::FORMAT,
             }),
             None => Ok(()),
         }
@@ -181,6 +182,7 @@ pub fn patrol(
         train_samples: meter.train,
         eval_samples: meter.eval,
         side_iterations: cfg.side_budget(),
+        optimizer_steps: cfg.optimizer_steps(Method::Patrol),
         seconds: meter.seconds(),
         log,
     })

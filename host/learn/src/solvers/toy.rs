@@ -5,25 +5,34 @@
 //! - a policy is a zero-layer network ([`toy_layout`]): a matrix player's parameters are its
 //!   logits; a Euclidean player's are `[mean, log_std]` of a Gaussian whose sample, clipped
 //!   into the box by the game, is the action; the critic is one learned scalar;
-//! - every Euclidean policy starts at mean 3.5, log-std 0 (④-C's listed NE `(6, 0)` is a
-//!   local saddle whose basin that start lies in), clamped into the player's box: the
-//!   official games evaluate `f` at the raw sample, ours clip the action into the box (as
-//!   CleanRL does), so a mean of 3.5 in ④-S's `[-2, 2]` would see almost only the clipped
-//!   action 2 and no gradient at all;
+//! - a Euclidean policy starts at log-std 0 and a mean set by [`ToyStart`]: by default
+//!   drawn uniformly from the middle half of the player's box, from the seed (the paper's
+//!   "different initial states"); [`ToyStart::Official`] keeps the official code's single
+//!   start, mean 3.5 for every seed (④-C's listed NE `(6, 0)` is a local saddle whose
+//!   basin that start lies in), clamped into the player's box: the official games evaluate
+//!   `f` at the raw sample, ours clip the action into the box (as CleanRL does), so a mean
+//!   of 3.5 in ④-S's `[-2, 2]` would see almost only the clipped action 2 and no gradient
+//!   at all;
 //! - matrix policies start from seeded random logits ([`toy_starts`]), drawn again until the
 //!   start is at least 0.15 from the equilibrium in some action, so no run starts at the NE;
 //!   they depend only on the game, the seed, the side and k, so every method starts from
-//!   the same policies;
+//!   the same policies (both [`ToyStart`]s: the official code has no single matrix start);
 //! - PPO as [`crate::PpoConfig::patrol_toy`], K = 2; see [`experiment_config`] for the
 //!   batch, `l`, `M` and budget each kind of game gets and why.
 //!
-//! A run has converged when every action's probability is within 0.05 of the equilibrium's
-//! (matrix games), or `x` and `y` are each within 2% of that player's interval of the listed
-//! equilibrium (Euclidean games).
+//! A run has **converged** when its final pair is an ε-NE by exact NashConv (the sum of
+//! both players' best-response gains, over the whole box or all actions): ε is 1% of the
+//! payoff range (max − min of the matrix) for a matrix game, 0.1% of the range of `f` over
+//! the box ([`EuclidGame::f_range`]) for a Euclidean game. Beside it each record keeps the
+//! distance to the listed equilibrium and whether the run *reached the listed point*: every
+//! action's probability within 0.05 of the equilibrium's (matrix games), or `x` and `y`
+//! each within 2% of that player's interval (Euclidean games). The two differ where the
+//! listed point is only a local saddle (④-C: its NE on the ±50 box is `(−50, 0)`), and where
+//! a run sits near the listed point but is still exploitable.
 
 use anyhow::{Context, Result, anyhow};
 use patrol_games::GameSpec;
-use patrol_games::toy::{Strategy, Toy, ToyKind, load_toy};
+use patrol_games::toy::{EuclidGame, Strategy, Toy, ToyKind, load_toy};
 use patrol_runtime::Layout;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -33,9 +42,48 @@ use super::{Method, Problem, Solution, SolverConfig, solve};
 use crate::matches::derive_seed;
 use crate::ppo::PpoConfig;
 
-/// Where every Euclidean policy's mean starts (the official code's initial point), clamped
-/// into the player's box.
+/// Where every Euclidean policy's mean starts under [`ToyStart::Official`] (the official
+/// code's initial point), clamped into the player's box.
 pub const EUCLID_START: f32 = 3.5;
+/// Matrix games: a converged run's NashConv, as a fraction of the payoff range.
+pub const MATRIX_NASHCONV: f64 = 0.01;
+/// Euclidean games: a converged run's NashConv, as a fraction of the range of `f` over the
+/// box.
+pub const EUCLID_NASHCONV: f64 = 0.001;
+
+/// Where a Euclidean policy's mean starts (matrix policies start from seeded random logits
+/// under both).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ToyStart {
+    /// Drawn uniformly from the middle half of the player's box, from the seed, the side
+    /// and the pair: every seed starts elsewhere, every method of a seed at the same point.
+    #[default]
+    Spread,
+    /// The official code's mean 3.5 for every seed, clamped into the box.
+    Official,
+}
+
+impl ToyStart {
+    pub fn name(self) -> &'static str {
+        match self {
+            ToyStart::Spread => "spread",
+            ToyStart::Official => "official",
+        }
+    }
+
+    /// Parses `spread` or `official`.
+    pub fn parse(text: &str) -> Result<ToyStart> {
+        match text.trim() {
+            "spread" => Ok(ToyStart::Spread),
+            "official" => Ok(ToyStart::Official),
+            other => Err(anyhow!(
+                "unknown start `{other}`; starts: spread (the middle half of the box, from the \
+                 seed) or official (mean 3.5 for every seed)"
+            )),
+        }
+    }
+}
 /// Matrix games: the largest `|P - P*|` of a converged policy.
 pub const MATRIX_TOLERANCE: f64 = 0.05;
 /// Euclidean games: the largest `|x - x*|` of a converged policy, as a fraction of the
@@ -63,7 +111,12 @@ fn softmax(logits: &[f32]) -> Vec<f64> {
 }
 
 /// The starting parameters of `pairs` policies per side (see the module docs).
-pub fn toy_starts(toy: &Toy, pairs: usize, seed: u64) -> Result<[Vec<Vec<f32>>; 2]> {
+pub fn toy_starts(
+    toy: &Toy,
+    pairs: usize,
+    seed: u64,
+    start: ToyStart,
+) -> Result<[Vec<Vec<f32>>; 2]> {
     let nash = toy.nash().ok();
     let mut out: [Vec<Vec<f32>>; 2] = [Vec::new(), Vec::new()];
     for (side, starts) in out.iter_mut().enumerate() {
@@ -75,7 +128,18 @@ pub fn toy_starts(toy: &Toy, pairs: usize, seed: u64) -> Result<[Vec<Vec<f32>>; 
                     } else {
                         g.y_bounds()
                     };
-                    vec![(f64::from(EUCLID_START).clamp(lo, hi)) as f32, 0.0]
+                    let mean = match start {
+                        ToyStart::Official => f64::from(EUCLID_START).clamp(lo, hi),
+                        ToyStart::Spread => {
+                            let mut rng = ChaCha8Rng::seed_from_u64(derive_seed(
+                                seed,
+                                0x5350_5244_0000 | ((side as u64) << 8) | k as u64,
+                            ));
+                            let quarter = (hi - lo) / 4.0;
+                            lo + quarter + rng.random::<f64>() * 2.0 * quarter
+                        }
+                    };
+                    vec![mean as f32, 0.0]
                 }
                 Toy::Matrix(g) => {
                     let n = g.action_names(side).len();
@@ -199,11 +263,25 @@ pub struct ToyRecord {
     pub nash: [Strategy; 2],
     /// Each player's distance to it: `max |P - P*|` over actions, or `|x - x*|`.
     pub distance: [f64; 2],
-    /// The distance each player must be within to count as converged.
+    /// The distance each player must be within to count as having reached the listed point.
     pub tolerance: [f64; 2],
+    /// Whether both players ended within `tolerance` of the listed equilibrium.
+    pub at_listed: bool,
+    /// Whether the listed equilibrium is only a local saddle (④-C).
+    #[serde(default)]
+    pub listed_local: bool,
+    /// Whether the final pair is an ε-NE: `exploitability <= nash_conv_tolerance`.
     pub converged: bool,
     /// The exact NashConv of the final pair (the sum of both best-response gains).
     pub exploitability: f64,
+    /// ε: 1% of the payoff range (matrix games), 0.1% of the range of `f` over the box
+    /// (Euclidean games).
+    pub nash_conv_tolerance: f64,
+    /// Where the Euclidean policies started.
+    pub start: ToyStart,
+    /// Optimiser steps each side took ([`Solution::optimizer_steps`]).
+    #[serde(default)]
+    pub optimizer_steps: u64,
     pub samples: u64,
     pub train_samples: u64,
     pub eval_samples: u64,
@@ -243,12 +321,31 @@ pub fn distance_to_nash(
     (d, tol)
 }
 
+/// The NashConv a converged run of `toy` stays within (see the module docs).
+pub fn nash_conv_tolerance(toy: &Toy) -> f64 {
+    match toy {
+        Toy::Matrix(g) => {
+            let all = g.payoff().iter().flatten();
+            let hi = all.clone().cloned().fold(f64::NEG_INFINITY, f64::max);
+            let lo = all.cloned().fold(f64::INFINITY, f64::min);
+            MATRIX_NASHCONV * (hi - lo)
+        }
+        Toy::Euclid(g) => euclid_nash_conv_tolerance(g),
+    }
+}
+
+fn euclid_nash_conv_tolerance(g: &EuclidGame) -> f64 {
+    let [lo, hi] = g.f_range();
+    EUCLID_NASHCONV * (hi - lo)
+}
+
 /// Runs `method` on the toy game `game` (a registry description) with `seed`, on the
 /// current rayon pool.
 pub fn run_toy(
     game: &str,
     method: Method,
     seed: u64,
+    start: ToyStart,
     cfg: &SolverConfig,
     progress: &mut super::Progress,
 ) -> Result<(ToyRecord, Solution)> {
@@ -261,7 +358,7 @@ pub fn run_toy(
     let problem = Problem {
         game: g.as_ref(),
         layouts: [toy_layout(&spec, 0), toy_layout(&spec, 1)],
-        starts: toy_starts(&toy, cfg.pairs, seed)?,
+        starts: toy_starts(&toy, cfg.pairs, seed, start)?,
     };
     let sol = solve(method, &problem, cfg, seed, progress)?;
     let policies = [
@@ -274,6 +371,7 @@ pub fn run_toy(
         .exploitability(&policies[0], &policies[1])
         .map_err(|e| anyhow!("{e}"))?
         .nash_conv;
+    let nash_conv_tolerance = nash_conv_tolerance(&toy);
     let p_first = match &policies {
         [Strategy::Mixed(p), Strategy::Mixed(q)] if p.len() == 2 && q.len() == 2 => {
             Some([p[0], q[0]])
@@ -291,8 +389,13 @@ pub fn run_toy(
         nash,
         distance,
         tolerance,
-        converged: distance[0] <= tolerance[0] && distance[1] <= tolerance[1],
+        at_listed: distance[0] <= tolerance[0] && distance[1] <= tolerance[1],
+        listed_local: toy.as_euclid().is_some_and(EuclidGame::is_local_nash),
+        converged: exploitability <= nash_conv_tolerance,
         exploitability,
+        nash_conv_tolerance,
+        start,
+        optimizer_steps: sol.optimizer_steps,
         samples: sol.samples,
         train_samples: sol.train_samples,
         eval_samples: sol.eval_samples,
@@ -301,11 +404,22 @@ pub fn run_toy(
     Ok((record, sol))
 }
 
-/// Runs every `(game, method, seed, settings)` on `threads` workers, one run per worker at a time, each
+/// One run of an experiment.
+#[derive(Clone, Debug)]
+pub struct ToyRun {
+    /// A registry description.
+    pub game: String,
+    pub method: Method,
+    pub seed: u64,
+    pub start: ToyStart,
+    pub config: SolverConfig,
+}
+
+/// Runs every [`ToyRun`] on `threads` workers, one run per worker at a time, each
 /// run single-threaded (no nested parallelism); `done` sees each record as it finishes.
 /// Records come back in the order of `runs`.
 pub fn experiment(
-    runs: &[(String, Method, u64, SolverConfig)],
+    runs: &[ToyRun],
     threads: usize,
     done: &(dyn Fn(&ToyRecord) + Sync),
 ) -> Result<Vec<ToyRecord>> {
@@ -330,11 +444,18 @@ pub fn experiment(
                 };
                 loop {
                     let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
-                    let Some((game, method, seed, cfg)) = runs.get(i) else {
+                    let Some(ToyRun {
+                        game,
+                        method,
+                        seed,
+                        start,
+                        config: cfg,
+                    }) = runs.get(i)
+                    else {
                         break;
                     };
                     let result = one
-                        .install(|| run_toy(game, *method, *seed, cfg, &mut |_, _| {}))
+                        .install(|| run_toy(game, *method, *seed, *start, cfg, &mut |_, _| {}))
                         .map(|(rec, _)| rec)
                         .with_context(|| format!("{method} on `{game}` with seed {seed}"));
                     if let Ok(rec) = &result {
@@ -369,12 +490,34 @@ fn fmt_strategy(s: &Strategy) -> String {
     }
 }
 
-/// Games in the order they first appear.
-fn games_of(records: &[ToyRecord]) -> Vec<(String, String)> {
-    let mut out: Vec<(String, String)> = Vec::new();
+/// A column of the reports: a game under one start.
+struct Column {
+    game: String,
+    start: ToyStart,
+    /// Its title, with the start when it is not the default.
+    title: String,
+}
+
+impl Column {
+    fn holds(&self, r: &ToyRecord) -> bool {
+        r.game == self.game && r.start == self.start
+    }
+}
+
+/// Games (under each start) in the order they first appear.
+fn games_of(records: &[ToyRecord]) -> Vec<Column> {
+    let mut out: Vec<Column> = Vec::new();
     for r in records {
-        if !out.iter().any(|(g, _)| *g == r.game) {
-            out.push((r.game.clone(), r.title.clone()));
+        if !out.iter().any(|c| c.holds(r)) {
+            let title = match r.start {
+                ToyStart::Spread => r.title.clone(),
+                ToyStart::Official => format!("{}, start {EUCLID_START}", r.title),
+            };
+            out.push(Column {
+                game: r.game.clone(),
+                start: r.start,
+                title,
+            });
         }
     }
     out
@@ -395,41 +538,73 @@ pub fn markdown(records: &[ToyRecord]) -> String {
     let games = games_of(records);
     let methods = methods_of(records);
     let mut s = String::from("# Experiment I: toy games\n\n");
-    s.push_str(
-        "Runs that ended within tolerance of the listed NE (matrix: |P − P*| ≤ 0.05 for every \
-         action of both players; Euclidean: |x − x*| and |y − y*| each within 2% of the \
-         player's interval), and the mean exact NashConv of the final pairs.\n\n",
-    );
-    s.push_str("| method |");
-    for (g, t) in &games {
-        s.push_str(&format!(" {t} (`{g}`) |"));
-    }
-    s.push_str("\n|---|");
-    s.push_str(&"---|".repeat(games.len()));
-    s.push('\n');
-    for m in &methods {
-        s.push_str(&format!("| {m} |"));
-        for (g, _) in &games {
-            let rs: Vec<&ToyRecord> = records
-                .iter()
-                .filter(|r| r.method == *m && r.game == *g)
-                .collect();
-            let ok = rs.iter().filter(|r| r.converged).count();
-            let conv = rs.iter().map(|r| r.exploitability).sum::<f64>() / rs.len().max(1) as f64;
-            s.push_str(&format!(" {ok}/{} (NashConv {conv:.3}) |", rs.len()));
+    let header = |s: &mut String, listed: bool| {
+        s.push_str("| method |");
+        for c in &games {
+            let local = listed && records.iter().any(|r| c.holds(r) && r.listed_local);
+            let note = if local { ", a local saddle" } else { "" };
+            s.push_str(&format!(" {} (`{}`{note}) |", c.title, c.game));
         }
+        s.push_str("\n|---|");
+        s.push_str(&"---|".repeat(games.len()));
         s.push('\n');
-    }
+    };
+    let cells = |s: &mut String, cell: &dyn Fn(&[&ToyRecord]) -> String| {
+        for m in &methods {
+            s.push_str(&format!("| {m} |"));
+            for c in &games {
+                let rs: Vec<&ToyRecord> = records
+                    .iter()
+                    .filter(|r| r.method == *m && c.holds(r))
+                    .collect();
+                s.push_str(&format!(" {} |", cell(&rs)));
+            }
+            s.push('\n');
+        }
+    };
+    s.push_str(
+        "## At the NE\n\nRuns whose final pair is an ε-NE by exact NashConv (ε = 1% of the \
+         payoff range for a matrix game, 0.1% of the range of f over the box for a Euclidean \
+         one), and the mean NashConv.\n\n",
+    );
+    header(&mut s, false);
+    cells(&mut s, &|rs| {
+        let ok = rs.iter().filter(|r| r.converged).count();
+        let conv = rs.iter().map(|r| r.exploitability).sum::<f64>() / rs.len().max(1) as f64;
+        format!("{ok}/{} (NashConv {conv:.3})", rs.len())
+    });
+    s.push_str(
+        "\n## At the listed point\n\nRuns that ended within tolerance of the listed \
+         equilibrium (matrix: |P − P*| ≤ 0.05 for every action of both players; Euclidean: \
+         |x − x*| and |y − y*| each within 2% of the player's interval), and the mean largest \
+         distance. Where the listed point is only a local saddle this counts runs that \
+         reached it, not runs at the NE.\n\n",
+    );
+    header(&mut s, true);
+    cells(&mut s, &|rs| {
+        let ok = rs.iter().filter(|r| r.at_listed).count();
+        let d = rs
+            .iter()
+            .map(|r| r.distance[0].max(r.distance[1]))
+            .sum::<f64>()
+            / rs.len().max(1) as f64;
+        format!("{ok}/{} (distance {d:.3})", rs.len())
+    });
     s.push_str(
         "\n## Every run\n\nPolicies: P(first action) for 2-action matrix games, the \
-         probability vector for larger ones, the mean action for Euclidean games.\n\n\
-         | game | method | seed | player 1 | player 2 | NE | distance | at NE | NashConv | \
-         samples | seconds |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+         probability vector for larger ones, the mean action for Euclidean games. ε-NE: \
+         NashConv ≤ ε; listed: within tolerance of the listed point. Optimiser steps are each \
+         side's (A2C takes one per batch, PPO `update_epochs · num_minibatches`).\n\n\
+         | game | start | method | seed | player 1 | player 2 | listed point | distance | \
+         listed | NashConv | ε | ε-NE | samples | optimiser steps | seconds |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in records {
         s.push_str(&format!(
-            "| {} | {} | {} | {} | {} | ({}, {}) | ({:.3}, {:.3}) | {} | {:.4} | {} | {:.1} |\n",
+            "| {} | {} | {} | {} | {} | {} | ({}, {}) | ({:.3}, {:.3}) | {} | {:.4} | {:.4} | \
+             {} | {} | {} | {:.1} |\n",
             r.title,
+            r.start.name(),
             r.method,
             r.seed,
             fmt_strategy(&r.policies[0]),
@@ -438,9 +613,12 @@ pub fn markdown(records: &[ToyRecord]) -> String {
             fmt_strategy(&r.nash[1]),
             r.distance[0],
             r.distance[1],
-            if r.converged { "yes" } else { "no" },
+            if r.at_listed { "yes" } else { "no" },
             r.exploitability,
+            r.nash_conv_tolerance,
+            if r.converged { "yes" } else { "no" },
             r.samples,
+            r.optimizer_steps,
             r.seconds
         ));
     }
@@ -478,8 +656,9 @@ pub fn svg(records: &[ToyRecord]) -> String {
          font-family=\"sans-serif\" font-size=\"11\">\n<rect width=\"100%\" height=\"100%\" \
          fill=\"white\"/>\n"
     );
-    for (gi, (g, title)) in games.iter().enumerate() {
-        let rs: Vec<&ToyRecord> = records.iter().filter(|r| r.game == *g).collect();
+    for (gi, column) in games.iter().enumerate() {
+        let title = &column.title;
+        let rs: Vec<&ToyRecord> = records.iter().filter(|r| column.holds(r)).collect();
         let Some(first) = rs.first() else { continue };
         let ne = [coordinate(&first.nash[0]), coordinate(&first.nash[1])];
         let (x0, y0) = (
@@ -627,6 +806,7 @@ mod tests {
             "euclid-2s",
             Method::Patrol,
             1,
+            ToyStart::Official,
             &quick(150, 1e-3),
             &mut |_, _| {},
         )
@@ -666,6 +846,7 @@ mod tests {
             "matching-pennies",
             Method::Patrol,
             3,
+            ToyStart::Official,
             &cfg,
             &mut |log: &IterationLog, pops: &Populations| {
                 if log.iteration == 0 {
@@ -715,6 +896,7 @@ mod tests {
                 &game,
                 Method::Patrol,
                 seed,
+                ToyStart::Official,
                 &quick(60, 1e-3),
                 &mut |_, _| {},
             )
@@ -727,7 +909,10 @@ mod tests {
                 ],
                 "{rec:?}"
             );
-            assert!(rec.converged, "{rec:?}");
+            // At this small budget the pair reaches the pure NE's neighbourhood (every
+            // probability within 0.05), not yet an ε-NE at 1% of the payoff range: a
+            // softmax policy's gradient shrinks with p(1 - p) as it nears a pure strategy.
+            assert!(rec.at_listed && rec.exploitability < 0.25, "{rec:?}");
         }
     }
 
@@ -745,6 +930,7 @@ mod tests {
                 &game,
                 Method::Patrol,
                 seed,
+                ToyStart::Official,
                 &quick(150, 1e-3),
                 &mut |_, _| {},
             )
@@ -756,9 +942,9 @@ mod tests {
     #[test]
     fn matrix_starts_are_seeded_off_the_equilibrium_and_shared_by_methods() {
         let toy = load_toy("matching-pennies").unwrap();
-        let a = toy_starts(&toy, 2, 7).unwrap();
-        assert_eq!(a, toy_starts(&toy, 2, 7).unwrap());
-        assert_ne!(a, toy_starts(&toy, 2, 8).unwrap());
+        let a = toy_starts(&toy, 2, 7, ToyStart::Official).unwrap();
+        assert_eq!(a, toy_starts(&toy, 2, 7, ToyStart::Official).unwrap());
+        assert_ne!(a, toy_starts(&toy, 2, 8, ToyStart::Official).unwrap());
         for side in &a {
             for p in side {
                 let s = softmax(p);
@@ -766,10 +952,73 @@ mod tests {
             }
         }
         let e = load_toy("euclid-4c").unwrap();
-        assert_eq!(toy_starts(&e, 2, 3).unwrap()[1][1], vec![3.5, 0.0]);
+        assert_eq!(
+            toy_starts(&e, 2, 3, ToyStart::Official).unwrap()[1][1],
+            vec![3.5, 0.0]
+        );
         // ④-S plays in [-2, 2]: the official 3.5 is clamped to the box's edge.
         let s = load_toy("euclid-4s").unwrap();
-        assert_eq!(toy_starts(&s, 2, 3).unwrap()[0][0], vec![2.0, 0.0]);
+        assert_eq!(
+            toy_starts(&s, 2, 3, ToyStart::Official).unwrap()[0][0],
+            vec![2.0, 0.0]
+        );
+    }
+
+    #[test]
+    fn spread_starts_lie_in_the_middle_half_and_differ_by_seed_only() {
+        let e = load_toy("euclid-4c").unwrap();
+        let means = |seed| -> Vec<f32> {
+            toy_starts(&e, 2, seed, ToyStart::Spread)
+                .unwrap()
+                .iter()
+                .flatten()
+                .map(|p| {
+                    assert_eq!(p[1], 0.0, "log-std starts at 0");
+                    p[0]
+                })
+                .collect()
+        };
+        let mut all = Vec::new();
+        for seed in 0..8 {
+            let m = means(seed);
+            // Every method of a seed starts from the same point.
+            assert_eq!(m, means(seed));
+            // ±50 box: the middle half is [-25, 25].
+            assert!(m.iter().all(|x| (-25.0..=25.0).contains(x)), "{m:?}");
+            all.extend(m);
+        }
+        all.sort_by(f32::total_cmp);
+        all.dedup();
+        assert_eq!(all.len(), 32, "every seed, side and pair starts elsewhere");
+        assert!(all[0] < -10.0 && all[31] > 10.0, "{all:?}");
+        assert_eq!(ToyStart::parse("official").unwrap(), ToyStart::Official);
+        assert!(
+            ToyStart::parse("3.5")
+                .unwrap_err()
+                .to_string()
+                .contains("spread")
+        );
+    }
+
+    #[test]
+    fn convergence_is_scored_by_nash_conv_apart_from_the_listed_point() {
+        let pennies = load_toy("matching-pennies").unwrap();
+        assert!((nash_conv_tolerance(&pennies) - 0.02).abs() < 1e-12);
+        // ④-C: the range of f = x^3 - 9x^2 - 2y^2x^2 over the ±50 box is
+        // [f(-50, ±50), f(50, 0)] = [-12647500, 102500].
+        let e = load_toy("euclid-4c").unwrap();
+        let tol = nash_conv_tolerance(&e);
+        assert!(
+            (tol - 0.001 * (102_500.0 + 12_647_500.0)).abs() < 1.0,
+            "{tol}"
+        );
+        let nash_conv = |x: f64, y: f64| {
+            e.exploitability(&Strategy::Point(x), &Strategy::Point(y))
+                .unwrap()
+                .nash_conv
+        };
+        // The listed local saddle (6, 0) is far from an ε-NE; (-50, 0) is the NE.
+        assert!(nash_conv(6.0, 0.0) > 1e5 && nash_conv(-50.0, 0.0) < 1e-6);
     }
 
     #[test]
@@ -788,7 +1037,7 @@ mod tests {
         let problem = Problem {
             game: g.as_ref(),
             layouts: [toy_layout(&spec, 0), toy_layout(&spec, 1)],
-            starts: toy_starts(&toy, cfg.pairs, 5).unwrap(),
+            starts: toy_starts(&toy, cfg.pairs, 5, ToyStart::Official).unwrap(),
         };
         for m in Method::ALL {
             let mut states: Vec<RunState> = Vec::new();
@@ -851,7 +1100,7 @@ mod tests {
         cfg.ppo.threads = Some(3);
         for m in [Method::Patrol, Method::SelfPlay] {
             let mut seen = Vec::new();
-            run_toy("euclid-2s", m, 1, &cfg, &mut |_, _| {
+            run_toy("euclid-2s", m, 1, ToyStart::Official, &cfg, &mut |_, _| {
                 seen.push((
                     rayon::current_thread_index().is_some(),
                     rayon::current_num_threads(),
@@ -867,8 +1116,12 @@ mod tests {
         let cfg = quick(3, 3e-4);
         let mut budgets = Vec::new();
         for m in Method::ALL {
-            let (rec, sol) = run_toy("euclid-3s", m, 2, &cfg, &mut |_, _| {}).unwrap();
+            let (rec, sol) =
+                run_toy("euclid-3s", m, 2, ToyStart::Official, &cfg, &mut |_, _| {}).unwrap();
             assert_eq!(sol.side_iterations, 3 * 2 * 2, "{m}");
+            // A2C takes one optimiser step per batch, PPO 4 epochs x 4 minibatches.
+            let per_batch = if m == Method::SelfPlayVb { 1 } else { 16 };
+            assert_eq!(sol.optimizer_steps, 3 * 2 * 2 * per_batch, "{m}");
             budgets.push((m, rec.train_samples));
         }
         assert!(budgets.iter().all(|b| b.1 == budgets[0].1), "{budgets:?}");
@@ -887,6 +1140,7 @@ mod tests {
             "euclid-2s",
             Method::IteratedAdversarial,
             3,
+            ToyStart::Official,
             &cfg,
             &mut |_: &IterationLog, p: &Populations| seen.push(p.clone()),
         )
@@ -910,7 +1164,15 @@ mod tests {
             symmetric: true,
             ..quick(2, 1e-3)
         };
-        let (rec, sol) = run_toy("euclid-2s", Method::SelfPlay, 1, &cfg, &mut |_, _| {}).unwrap();
+        let (rec, sol) = run_toy(
+            "euclid-2s",
+            Method::SelfPlay,
+            1,
+            ToyStart::Official,
+            &cfg,
+            &mut |_, _| {},
+        )
+        .unwrap();
         assert_eq!(sol.policies[0], sol.policies[1]);
         assert_eq!(rec.policies[0], rec.policies[1]);
     }
@@ -926,6 +1188,7 @@ mod tests {
             "matching-pennies",
             Method::SelfPlayVa,
             1,
+            ToyStart::Official,
             &cfg,
             &mut |_, _| {},
         )
@@ -941,6 +1204,87 @@ mod tests {
         }
         assert_eq!(r, 6);
         assert!(sol.eval_samples > 0);
+    }
+
+    #[test]
+    fn standard_self_play_draws_past_opponents_and_latest_plays_the_latest() {
+        let cfg = quick(4, 1e-3);
+        for m in [Method::SelfPlay, Method::SelfPlayVb] {
+            let (_, sol) = run_toy(
+                "matching-pennies",
+                m,
+                3,
+                ToyStart::Official,
+                &cfg,
+                &mut |_, _| {},
+            )
+            .unwrap();
+            // Round r (0-based) draws from the r + 1 snapshots kept so far (the start and
+            // one per earlier round), both sides independently.
+            let chosen: Vec<[usize; 2]> = sol.log[1..]
+                .iter()
+                .flat_map(|e| e.opponents.clone())
+                .collect();
+            assert_eq!(chosen.len(), 8, "{m}");
+            for (r, o) in chosen.iter().enumerate() {
+                assert!(o[0] <= r && o[1] <= r, "{m} round {r}: {o:?}");
+            }
+            assert!(
+                chosen.iter().enumerate().any(|(r, o)| o[0] < r || o[1] < r),
+                "{m} always drew the latest: {chosen:?}"
+            );
+        }
+        // self-play-latest always plays the other side's current policy: nothing to log.
+        let (_, sol) = run_toy(
+            "matching-pennies",
+            Method::SelfPlayLatest,
+            3,
+            ToyStart::Official,
+            &cfg,
+            &mut |_, _| {},
+        )
+        .unwrap();
+        assert!(sol.log.iter().all(|e| e.opponents.is_empty()));
+        let e = Method::parse("self-play-past").unwrap_err().to_string();
+        assert!(e.contains("now called `self-play`"), "{e}");
+    }
+
+    #[test]
+    fn a_checkpoint_of_an_older_format_is_refused() {
+        use crate::solvers::{Checkpoints, RunState, solve_resumable};
+        let toy = load_toy("matching-pennies").unwrap();
+        let g = toy.clone().into_game();
+        let spec = g.spec().clone();
+        let cfg = quick(1, 1e-3);
+        let problem = Problem {
+            game: g.as_ref(),
+            layouts: [toy_layout(&spec, 0), toy_layout(&spec, 1)],
+            starts: toy_starts(&toy, cfg.pairs, 5, ToyStart::Official).unwrap(),
+        };
+        let mut states: Vec<RunState> = Vec::new();
+        let mut keep = |s: &RunState| {
+            states.push(s.clone());
+            Ok(())
+        };
+        let mut ck = Checkpoints {
+            from: None,
+            save: Some(&mut keep),
+        };
+        solve_resumable(Method::SelfPlay, &problem, &cfg, 5, &mut |_, _| {}, &mut ck).unwrap();
+        // A checkpoint from before formats were recorded (then `self-play` was the latest).
+        let mut old = serde_json::to_value(&states[0]).unwrap();
+        old.as_object_mut().unwrap().remove("format");
+        let mut ck = Checkpoints {
+            from: Some(serde_json::from_value(old).unwrap()),
+            save: None,
+        };
+        let e = solve_resumable(Method::SelfPlay, &problem, &cfg, 5, &mut |_, _| {}, &mut ck)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("another version") && e.contains("--force"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -968,6 +1312,7 @@ mod tests {
             "euclid-2s",
             Method::SelfPlay,
             0,
+            ToyStart::Official,
             &quick(2, 1e-3),
             &mut |_, _| {},
         )
