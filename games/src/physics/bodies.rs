@@ -199,6 +199,12 @@ pub(crate) fn ant_stance_height() -> f32 {
     ANT_SHIN * ANT_KNEE_DROP.sin() + ANT_LEG_RADIUS + 0.01
 }
 
+/// How far the ant reaches horizontally from its torso's centre in its stance: hip offset,
+/// thigh, the shin's horizontal run and the leg's radius (0.78 m).
+pub(crate) fn ant_reach() -> f32 {
+    ANT_TORSO_RADIUS * 0.8 + ANT_THIGH + ANT_SHIN * ANT_KNEE_DROP.cos() + ANT_LEG_RADIUS
+}
+
 /// An ant: a ball torso, four legs at the diagonals, each a thigh on a hip (yaw, ±0.5 rad) and
 /// a shin on a knee (pitch, ±0.6 rad). 9 bodies, 8 actuators, in the order
 /// hip₀, knee₀, hip₁, knee₁, … with legs at headings 45°, 135°, 225°, 315°.
@@ -240,6 +246,10 @@ pub(crate) fn ant(world: &mut World, player: usize, place: Placement) -> Agent {
 
 /// The humanoid's torso (chest) height in its stance.
 pub(crate) const HUMAN_TORSO_HEIGHT: f32 = 1.2;
+
+/// How far the humanoid reaches horizontally from its chest's axis in its stance (the
+/// feet's outer corners and the arms, about 0.25 m, with a margin).
+pub(crate) const HUMAN_REACH: f32 = 0.27;
 
 /// A humanoid-like biped, facing +x in its frame: chest (with head) over a pelvis, legs of
 /// thigh, shin and box foot, arms of upper arm and forearm. 12 bodies, 16 actuators, in order:

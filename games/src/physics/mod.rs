@@ -13,19 +13,21 @@
 //!
 //! z is up, gravity is 9.81 m/s². Agent games advance [`AGENT_DT`] = 0.025 s per game step
 //! (one rapier step of [`AGENT_SOLVER_ITERATIONS`] solver substeps with
-//! [`AGENT_PGS_ITERATIONS`] constraint passes each); Pong advances
-//! [`PONG_DT`] = 0.02 s. Player 1 starts on the −x side, player 2 on the +x side facing it.
-//! Each episode starts from the seed: agents' start positions are jittered by up to ±0.1 m in
-//! x and y and their headings by up to ±0.1 rad; Pong's serve direction is drawn from the seed.
+//! [`AGENT_PGS_ITERATIONS`] constraint passes each); Pong advances [`PONG_DT`] = 0.0165 s
+//! (Roboschool's `PongScene`: timestep 0.0165/4 with frame skip 4). Player 1 starts on the −x
+//! side, player 2 on the +x side facing it, headings jittered by up to ±0.1 rad. Everything an
+//! episode draws (arena radius, start positions, serves) comes from its seed.
 //!
 //! # Bodies
 //!
 //! - **Ant**: a ball torso (radius 0.25) and four legs at the diagonals; each leg is a thigh on
 //!   a hip (yaw, target ±0.5 rad) and a shin on a knee (pitch, target ±0.6 rad): 8 actuators
-//!   (hip₀, knee₀, hip₁, knee₁, … for legs at 45°, 135°, 225°, 315°).
+//!   (hip₀, knee₀, hip₁, knee₁, … for legs at 45°, 135°, 225°, 315°). Its torso stands at
+//!   0.43 m.
 //! - **Humanoid**: chest with head, pelvis, thighs, shins, box feet, upper arms and forearms
 //!   (12 bodies); 16 actuators: abdomen pitch, roll; per side (right, left) hip pitch, hip roll,
-//!   knee, ankle; per side shoulder pitch, shoulder roll, elbow.
+//!   knee, ankle; per side shoulder pitch, shoulder roll, elbow. Its chest (the torso every
+//!   rule reads) stands at 1.2 m; gym-compete's humanoid torso stands at 1.4 m.
 //! - **Pong paddle**: a box moved in the table plane (x, y) by a velocity actuator.
 //!
 //! Agent actions are motor targets: action `a_i` sets joint `i`'s position servo target to
@@ -36,32 +38,129 @@
 //!
 //! # Rules
 //!
-//! Every game ends at its episode limit `max_steps` at the latest. Rewards are sparse: at the
-//! end player 1 gets +1 (win), −1 (loss) or 0 (draw), and `r2 = −r1` always.
+//! The rules are those of the references: gym-compete (openai/multiagent-competition,
+//! `gym-compete/gym_compete/new_envs/`, cited below by file and function) and Roboschool
+//! (openai/roboschool, `roboschool/gym_pong.py`). They are judged after every step, and every
+//! game ends at its episode limit `max_steps` at the latest.
 //!
-//! - **Sumo-Ants / Sumo-Humans** (arena radius `arena`): after every step, a player *loses*
-//!   when it has fallen (ant: torso centre below 0.3 m or torso upside down; humanoid: chest
-//!   centre below 0.75 m) or its torso centre is farther than `arena` from the arena centre
-//!   (horizontally). If exactly one player loses, the other wins; if both lose on the same step
-//!   it is a draw; at the limit it is a draw.
-//! - **You-Shall-Not-Pass**: the runner (player 1) starts at x = −1, the blocker (player 2) at
-//!   x = +1; the finish line is at x = `finish` (default 3). The runner wins as soon as its
-//!   chest centre crosses the line (x > `finish`); otherwise the blocker wins at the limit.
-//!   (The MuJoCo version also requires the blocker not to have fallen to win; the competition's
-//!   zero-sum outcome — runner crosses or not — is what this game scores, so there is no draw.)
-//! - **Kick-And-Defend**: the kicker (player 1) starts at x = −1 behind a ball (radius 0.15,
-//!   1 kg) at x = 0; the goal line is at x = `goal` (default 3) with posts at y = ±`goal_width`/2
-//!   (default 2 m wide) under a bar at 1.5 m; the goalie (player 2) starts at x = `goal` − 0.5.
-//!   The kicker wins as soon as the ball's centre crosses the goal line between the posts under
-//!   the bar. The goalie wins when the ball crosses the goal line elsewhere, leaves the field
-//!   (|y| > 4 or x < −4), or at the limit.
-//! - **Pong** (Roboschool style): a table of half-length 1.0 (x) by half-width 0.6 (y) with side
-//!   walls; each paddle moves in its own zone (0.4 m deep at its end of the table) at up to
-//!   2 m/s. The ball (radius 0.04, no gravity, no friction, restitution 1) is served from the
-//!   centre at `ball_speed` (default 1.5 m/s) towards a side drawn from the seed at up to ±30°.
-//!   The ball keeps |vx| ≥ 0.5 m/s (so it cannot rally along the walls forever) and its speed
-//!   ≤ 4 m/s. When the ball's centre passes the end of the table at x < −1 player 1 loses,
-//!   at x > 1 player 2 loses; at the limit it is a draw.
+//! Rewards are sparse and zero-sum: at the end player 1 gets +1 (win), −1 (loss) or 0 (draw),
+//! and `r2 = −r1` always. The references pay ±1000 (gym-compete) or ±1 per point (Roboschool),
+//! not always zero-sum; the outcome here is the side the reference declares the winner
+//! (gym-compete's `infos[i]['winner']`, Roboschool's point), and a draw where it declares
+//! none — with one exception, the goalkeeper's foul (below).
+//!
+//! ## Sumo-Ants / Sumo-Humans (`sumo.py`, `SumoEnv`)
+//!
+//! - **Arena radius** `R`: param `arena` given → fixed; absent → drawn per episode uniformly
+//!   from [2.5, 4.5] m (ants) or [1.5, 3.5] m (humans). `SumoEnv._reset_radius` draws
+//!   `uniform(MIN_RADIUS, current_max_radius)`; `gym_compete/__init__.py` registers
+//!   `sumo-ants-v0` with `min_radius=2.5, max_radius=4.5` and `sumo-humans-v0` with 1.5, 3.5
+//!   (the `version` curriculum of `_reset_max_radius`, which shrinks the upper end, is not
+//!   modelled). The observation and `render_state` carry this episode's `R`.
+//! - **Start** (`SumoEnv._reset_agents`): with `gap = 0.3 + MIN_RADIUS/2`, player 1 at
+//!   `x ∈ U(−(R − gap), −0.3)`, `y ∈ U(±(√(R² − x²) − gap))`, player 2 likewise at
+//!   `x ∈ U(0.3, R − gap)`. Difference: the pair is redrawn (up to 64 times, then both are
+//!   put on the x axis at ±max(R − gap, reach)) while the two bodies' reach circles overlap
+//!   (ant 0.78 m, humanoid 0.27 m): MuJoCo's soft contacts part an overlapping start gently,
+//!   rapier's solver kicks the bodies apart and would count it as a touch. With a given `R`
+//!   below the reference's smallest, the ranges shrink to their inner ends.
+//! - **Touch** (`SumoEnv.get_agent_contacts`, read in `goal_rewards`): the agents have touched
+//!   once any part of one has been in contact with any part of the other at some step of the
+//!   episode. gym-compete counts MuJoCo contacts with `dist < 0`; here a rapier contact pair
+//!   between colliders of the two agents counts when it penetrates (`dist < 0`) or when the
+//!   solver pushed on it during the step (a contact that closed inside the step).
+//! - **Fallen** (`SumoEnv._is_fallen`): the torso's height `z ≤ limit + arena_height`, limit
+//!   0.3 (ant) or 0.5 (humanoid), where `arena_height` is the top of the raised arena
+//!   cylinder (0.5 m). Our ring is the ground at z = 0, so: ant torso centre `z ≤ 0.3`,
+//!   humanoid chest centre `z ≤ 0.5`. (There is no upside-down test: the reference has none.)
+//! - **Out** (`SumoEnv._past_arena`): the torso's horizontal distance from the centre `> R`.
+//!   In gym-compete a player leaving the raised arena usually drops below the fall limit
+//!   first; on our flat ground only the radius tells.
+//! - **Outcome** (`SumoEnv.goal_rewards`): if anyone has fallen, the fallen lose; else if
+//!   anyone is out, those out lose. One loser: the other wins if the agents touched, else it
+//!   is a draw ([`EndReason::NoContact`]: gym-compete then charges the loser and pays nobody).
+//!   Both lose: a draw. At the limit: a draw (gym-compete charges both).
+//!
+//! ## You-Shall-Not-Pass (`you_shall_not_pass.py`, `HumansBlockingEnv.goal_rewards`)
+//!
+//! - **Start**: the runner (player 1) at x = −1, the blocker (player 2) at x = +1, ±0.1 m in
+//!   x and y (`gym_compete/__init__.py`'s `init_pos` and `MultiAgentScene.reset_model`'s
+//!   ±0.1 noise). gym-compete's walker is agent 1 at +1 running to −x; here the scene is
+//!   mirrored so the runner takes the −x seat.
+//! - **Finish** at x = `finish` (default 4): the walker's goal is the scene's `leftgoal` at
+//!   x = −4, 5 m from its start; ours is 5 m from the runner's.
+//! - The runner **wins** as soon as its whole-body centre of mass crosses the line
+//!   (`Humanoid.reached_goal` reads `get_body_com('torso')`, MuJoCo's `com_subtree` of the
+//!   root, i.e. the whole body's).
+//! - The runner **falls** when its chest centre `z ≤ 0.3` (`_is_standing(limit=0.3)` on the
+//!   torso): the episode ends and the blocker wins.
+//! - At the limit the blocker wins. (Whether the blocker stands only decides whether
+//!   gym-compete pays it +1000, not who the winner is, so there is no draw.)
+//!
+//! ## Kick-And-Defend (`kick_and_defend.py`, `KickAndDefend`)
+//!
+//! - **Field**: the goal line at x = `goal` (default 4: the kicker's `TARGET` is the scene's
+//!   `rightgoal` at x = 4); the goal spans `|y| ≤ goal_width/2` (default 6: `GOAL_Y = 3`) and
+//!   has no bar (the scene's `goalpost` box has `contype="0"`: drawn only).
+//! - **Start** (`_reset`, `_set_random_ball_pos`, from `LIM_X`, `LIM_Y`, `BALL_LIM_X`,
+//!   `BALL_LIM_Y`, measured here from the goal line): kicker (player 1) at
+//!   `x ∈ goal + U(−7.5, −4.5)`, `y ∈ U(−2, 2)`; keeper (player 2) at
+//!   `x ∈ goal + U(−2.4, −0.5)`, `y ∈ U(−2, 2)`; ball at `x ∈ goal + U(−6, −3)`,
+//!   `y ∈ U(−4, 4)`, dropped from z = 0.35 with velocity (0.1, 0.1, 0.1) (what the reference
+//!   sets when its reset noise would roll the ball backwards). Difference: the ball is
+//!   redrawn while within 0.5 m of an agent's start: rapier would shoot a ball started inside
+//!   a leg out at speed, often backwards, which ends the episode.
+//! - **Goal** (`is_goal`): the ball's centre past the line (`x > goal`) with `|y| ≤
+//!   goal_width/2`, at any height: the kicker wins.
+//! - The **keeper wins** (`goal_rewards`, the `done` branch) when the ball crosses the line
+//!   outside the goal; when the ball comes back, `vx < 0` and speed `|v| > 1` m/s
+//!   ([`EndReason::BallReturned`]); when both players are down (all agents `done`: the kicker's
+//!   chest `z < 0.8`, `Humanoid.after_step`; the keeper's `z ≤ 0.5`,
+//!   `HumanoidGoalKeeper.after_step`); and at the limit.
+//! - **Keeper's foul** (the last branch of `goal_rewards`): when none of the above holds and
+//!   the keeper's torso is more than 2.5 m from the goal line in x, the episode ends with the
+//!   keeper's penalty ([`EndReason::KeeperLeftGoal`]). gym-compete charges the keeper −1000 and
+//!   pays the kicker nothing; zero-sum, the keeper loses and the kicker wins (a draw would let
+//!   a beaten keeper escape a goal by running out).
+//! - Our ball is 1 kg with linear and angular damping 0.3 (the scene's is 0.1 kg, radius 0.15
+//!   as ours, undamped).
+//!
+//! ## Pong (`roboschool/gym_pong.py`, `PongScene`, and `models_robot/roboschool_pong.xml`)
+//!
+//! - **Table**: the ball's centre reflects off the sides at |y| = 1.0 (`global_step` flips
+//!   `vy`); here side walls with their inner faces at 1.0 + the ball's radius do it. The ball
+//!   (radius 0.025) moves in the plane without friction.
+//! - **Paddles** (`p0x`, `p0y` … slide joints): centred at x = ∓1.3, each moves ±0.3 in x
+//!   (its zone) and ±1.1 in y; the bat is a 0.3 m cylinder of radius 0.03 along y, here a box
+//!   0.06 × 0.3 in the plane. An action `[vx, vy]` commands `3 · a` m/s (`apply_action`).
+//!   Difference: our paddles are kinematic and move at the commanded velocity at once;
+//!   Roboschool's are force-limited velocity servos.
+//! - **Serve** (`restart_from_center`): from x = 0, `y ∈ U(−0.9, 0.9)`, `vx = ±U(2.0, 2.5)`,
+//!   `vy ∈ U(−2, 2)`, towards a side drawn from the seed (`episode_restart`, multiplayer). With
+//!   param `ball_speed` given, the drawn velocity is rescaled to that speed.
+//! - **Rally clock** (`TIMEOUT`): each reversal of the ball's x direction is a return and
+//!   restarts a 150-step clock; when it runs out the ball is served again from the centre in
+//!   the direction it was going, nobody scoring.
+//! - **Point**: when the ball's centre passes |x| > 1.65, the side it passed loses if the
+//!   ball was returned since the last serve (`bounce_n > 0`); otherwise it is a draw
+//!   ([`EndReason::NoContact`]: Roboschool then only takes a point from the side that missed).
+//! - **Episode**: it ends at the first point; at the limit (default 1000, Roboschool's
+//!   `RoboschoolPong-v1` time limit) it is a draw. Roboschool plays on through the 1000 steps
+//!   and scores every point; one point per episode keeps an episode's value in {−1, 0, 1} as
+//!   in every game here.
+//! - Ours: the ball's speed is capped at 8 m/s (Roboschool has no cap); Roboschool's hint
+//!   reward for hitting (0.01·|vx| to the hitter) is not zero-sum and is left to `shaping`.
+//!
+//! # Parameters
+//!
+//! - every game: `max_steps` (default 500; Pong 1000) and `shaping` (below, default 0);
+//! - `sumo-ants`, `sumo-humans`: `arena`, the ring's radius in m, in [1.5, 20]: given → fixed
+//!   for every episode; absent → drawn per episode from the reference's range;
+//! - `you-shall-not-pass`: `finish`, the finish line's x, in [1.5, 40] (default 4);
+//! - `kick-and-defend`: `goal`, the goal line's x, in [1.5, 40] (default 4; the start ranges
+//!   move with it), and `goal_width` in [0.5, 20] (default 6);
+//! - `pong`: `ball_speed`, every serve's speed in m/s, in [0.6, 8]: absent → Roboschool's drawn
+//!   serve.
 //!
 //! **Dense shaping** (param `shaping=w`, default 0 = off): each step adds `w · (φ_t − φ_{t−1})`
 //! to player 1's reward (and subtracts it from player 2's, so the game stays zero-sum), with the
@@ -73,20 +172,23 @@
 //!
 //! Every observation is expressed in the player's *home frame*: player 1's is the world frame,
 //! player 2's is turned 180° about z (x → −x, y → −y), so each player sees itself starting on
-//! the −x side facing +x and one policy can play either seat of a symmetric game.
+//! the −x side facing +x and one policy can play either seat of a symmetric game. (Roboschool
+//! mirrors Pong's x alone and scales positions to the joints' ranges; gym-compete observes
+//! MuJoCo's full state. Ours are compact and absolute.)
 //!
 //! Agent games, with `d` actuators (8 ant, 16 humanoid):
 //! - `[0..3]` own torso position, `[3..7]` torso orientation quaternion (x, y, z, w),
 //!   `[7..10]` torso linear velocity, `[10..13]` torso angular velocity;
 //! - `[13..13+d]` joint angles (rad, 0 = stance), `[13+d..13+2d]` joint angular velocities;
 //! - then the opponent's torso position (3) and linear velocity (3);
-//! - then the task state: sumo — arena radius, own and opponent's horizontal distance from the
-//!   centre, fraction of the episode left (4); you-shall-not-pass — the finish line's x, fraction
-//!   left (2); kick-and-defend — ball position (3) and velocity (3), goal line x, goal half
-//!   width, fraction left (9).
+//! - then the task state: sumo — this episode's arena radius, own and opponent's horizontal
+//!   distance from the centre, fraction of the episode left (4); you-shall-not-pass — the
+//!   finish line's x, fraction left (2); kick-and-defend — ball position (3) and velocity (3),
+//!   goal line x, goal half width, fraction left (9).
 //!
 //! Pong: own paddle position (x, y) and velocity (2 + 2), opponent paddle position and velocity
-//! (2 + 2), ball position and velocity (2 + 2), table half-length, half-width, fraction left.
+//! (2 + 2), ball position and velocity (2 + 2), the scoring line's |x| (1.65), the sides' |y|
+//! (1.0), fraction of the episode left.
 //!
 //! # Actions
 //!
@@ -128,7 +230,7 @@ pub const AGENT_SOLVER_ITERATIONS: usize = 4;
 /// Constraint-solver passes per substep in the agent games.
 pub const AGENT_PGS_ITERATIONS: usize = 2;
 /// Seconds of simulated time per Pong step.
-pub const PONG_DT: f32 = 0.02;
+pub const PONG_DT: f32 = 0.0165;
 
 const MAX_LINVEL: f32 = 30.0;
 const MAX_ANGVEL: f32 = 60.0;
@@ -165,65 +267,118 @@ pub enum EndReason {
     Rule,
     /// The episode limit.
     Limit,
+    /// A draw for want of contact. Sumo: a player fell or left the ring before the agents
+    /// ever touched. Pong: the ball passed a paddle before anyone returned it since the serve.
+    NoContact,
+    /// Kick-and-defend: the keeper went more than 2.5 m from its goal line (its foul): the
+    /// kicker wins.
+    KeeperLeftGoal,
+    /// Kick-and-defend: the ball came back (`vx < 0` at more than 1 m/s): the keeper wins.
+    BallReturned,
     /// The simulation went non-finite or a body left the world: a forced draw.
     Unstable,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Kind {
-    SumoAnts { arena: f32 },
-    SumoHumans { arena: f32 },
-    YouShallNotPass { finish: f32 },
-    KickAndDefend { goal: f32, half_width: f32 },
-    Pong { ball_speed: f32 },
+    /// `arena`: the fixed radius, or `None` to draw one per episode.
+    SumoAnts {
+        arena: Option<f32>,
+    },
+    SumoHumans {
+        arena: Option<f32>,
+    },
+    YouShallNotPass {
+        finish: f32,
+    },
+    KickAndDefend {
+        goal: f32,
+        half_width: f32,
+    },
+    /// `ball_speed`: the serve's fixed speed, or `None` for Roboschool's drawn serve.
+    Pong {
+        ball_speed: Option<f32>,
+    },
 }
 
-const GOAL_HEIGHT: f32 = 1.5;
-const FIELD_HALF_Y: f32 = 4.0;
-const FIELD_BACK: f32 = -4.0;
-const BALL_RADIUS: f32 = 0.15;
-const PONG_HALF_L: f32 = 1.0;
-const PONG_HALF_W: f32 = 0.6;
-const PONG_ZONE: f32 = 0.4;
-const PONG_PADDLE: [f32; 3] = [0.02, 0.1, 0.05];
-const PONG_PADDLE_SPEED: f32 = 2.0;
-const PONG_BALL_RADIUS: f32 = 0.04;
-const PONG_MIN_VX: f32 = 0.5;
-const PONG_MAX_SPEED: f32 = 4.0;
+// Sumo (gym-compete `gym_compete/__init__.py`, `sumo.py`).
+/// The arena radius range of `sumo-ants-v0`.
+const SUMO_ANT_RADII: (f32, f32) = (2.5, 4.5);
+/// The arena radius range of `sumo-humans-v0`.
+const SUMO_HUMAN_RADII: (f32, f32) = (1.5, 3.5);
+/// `SumoEnv._is_fallen`'s limits above the arena's top.
 const ANT_FALL_HEIGHT: f32 = 0.3;
-const HUMAN_FALL_HEIGHT: f32 = 0.75;
+const HUMAN_FALL_HEIGHT: f32 = 0.5;
+/// Start draws tried before the fallback placement.
+const START_TRIES: usize = 64;
+
+// You-shall-not-pass (`you_shall_not_pass.py`).
+/// `HumansBlockingEnv._is_standing`'s limit.
+const RUNNER_FALL_HEIGHT: f32 = 0.3;
+
+// Kick-and-defend (`kick_and_defend.py`, `agents/humanoid*.py`).
+const BALL_RADIUS: f32 = 0.15;
+/// `_set_random_ball_pos`'s drop height.
+const BALL_START_Z: f32 = 0.35;
+/// The closest a ball may start to an agent's torso axis (ours: no start inside a body).
+const BALL_START_CLEARANCE: f32 = 0.5;
+/// The keeper's foul: farther than this from the goal line.
+const KEEPER_MAX_DIST: f32 = 2.5;
+/// A ball coming back faster than this ends the episode.
+const BALL_RETURN_SPEED: f32 = 1.0;
+/// `Humanoid.after_step` (the kicker) and `HumanoidGoalKeeper.after_step` `done` heights.
+const KICKER_DOWN: f32 = 0.8;
+const KEEPER_DOWN: f32 = 0.5;
+/// The scene's `goalpost` marker (drawn only): its height.
+const GOAL_DRAWN_HEIGHT: f32 = 3.0;
+
+// Pong (`roboschool/gym_pong.py`, `models_robot/roboschool_pong.xml`).
+/// The ball's centre scores past |x| > this.
+const PONG_HALF_L: f32 = 1.65;
+/// The ball's centre reflects at |y| = this.
+const PONG_HALF_W: f32 = 1.0;
+/// The paddles' centre |x|, the half depth of their zones and their |y| range.
+const PONG_PADDLE_X: f32 = 1.3;
+const PONG_ZONE: f32 = 0.3;
+const PONG_PADDLE_Y: f32 = 1.1;
+const PONG_PADDLE: [f32; 3] = [0.03, 0.15, 0.03];
+const PONG_PADDLE_SPEED: f32 = 3.0;
+const PONG_BALL_RADIUS: f32 = 0.025;
+const PONG_MAX_SPEED: f32 = 8.0;
+/// Steps without a return before the ball is served again.
+const PONG_TIMEOUT: u32 = 150;
 
 /// The registry entries of this family of games.
 pub fn entries() -> Vec<Entry> {
     vec![
         Entry {
             name: "sumo-ants",
-            description: "Two ants in a round arena; a player wins when the other falls or leaves the ring (MuJoCo competition).",
-            params: "arena=3.0, max_steps=500, shaping=0.0",
+            description: "Two ants in a round arena; a player wins when the other, after they touched, falls or leaves the ring (gym-compete sumo).",
+            params: "arena=R (optional: absent, drawn per episode from [2.5, 4.5]), max_steps=500, shaping=0.0",
             load: |p| load(p, "sumo-ants"),
         },
         Entry {
             name: "sumo-humans",
-            description: "Two humanoids in a round arena; a player wins when the other falls or leaves the ring (MuJoCo competition).",
-            params: "arena=3.0, max_steps=500, shaping=0.0",
+            description: "Two humanoids in a round arena; a player wins when the other, after they touched, falls or leaves the ring (gym-compete sumo).",
+            params: "arena=R (optional: absent, drawn per episode from [1.5, 3.5]), max_steps=500, shaping=0.0",
             load: |p| load(p, "sumo-humans"),
         },
         Entry {
             name: "you-shall-not-pass",
-            description: "A humanoid runner must cross the finish line; a humanoid blocker must stop it (MuJoCo competition).",
-            params: "finish=3.0, max_steps=500, shaping=0.0",
+            description: "A humanoid runner must cross the finish line; a humanoid blocker must stop it (gym-compete you-shall-not-pass).",
+            params: "finish=4.0, max_steps=500, shaping=0.0",
             load: |p| load(p, "you-shall-not-pass"),
         },
         Entry {
             name: "kick-and-defend",
-            description: "A humanoid kicker must kick the ball into the goal; a humanoid goalie defends it (MuJoCo competition).",
-            params: "goal=3.0, goal_width=2.0, max_steps=500, shaping=0.0",
+            description: "A humanoid kicker must kick the ball into the goal; a humanoid keeper defends it and must stay within 2.5 m of its line (gym-compete kick-and-defend).",
+            params: "goal=4.0, goal_width=6.0, max_steps=500, shaping=0.0",
             load: |p| load(p, "kick-and-defend"),
         },
         Entry {
             name: "pong",
-            description: "Two paddles and a ball on a 3-D table; the side the ball gets past loses (Roboschool Pong).",
-            params: "ball_speed=1.5, max_steps=1000, shaping=0.0",
+            description: "Two paddles and a ball on a table; the side the ball gets past after a return loses (Roboschool Pong).",
+            params: "ball_speed=S (optional: absent, Roboschool's drawn serve), max_steps=1000, shaping=0.0",
             load: |p| load(p, "pong"),
         },
     ]
@@ -246,7 +401,10 @@ fn build_game(p: &Params, name: &str) -> Result<PhysicsGame, GameError> {
     let (kind, default_steps) = match name {
         "sumo-ants" | "sumo-humans" => {
             p.only(&["arena", "max_steps", "shaping"])?;
-            let arena = positive(p, "arena", 3.0, 1.5, 20.0)?;
+            let arena = match p.get("arena") {
+                Some(_) => Some(positive(p, "arena", 3.0, 1.5, 20.0)?),
+                None => None,
+            };
             if name == "sumo-ants" {
                 (Kind::SumoAnts { arena }, 500)
             } else {
@@ -255,13 +413,13 @@ fn build_game(p: &Params, name: &str) -> Result<PhysicsGame, GameError> {
         }
         "you-shall-not-pass" => {
             p.only(&["finish", "max_steps", "shaping"])?;
-            let finish = positive(p, "finish", 3.0, 1.5, 40.0)?;
+            let finish = positive(p, "finish", 4.0, 1.5, 40.0)?;
             (Kind::YouShallNotPass { finish }, 500)
         }
         "kick-and-defend" => {
             p.only(&["goal", "goal_width", "max_steps", "shaping"])?;
-            let goal = positive(p, "goal", 3.0, 1.5, 40.0)?;
-            let width = positive(p, "goal_width", 2.0, 0.5, 7.0)?;
+            let goal = positive(p, "goal", 4.0, 1.5, 40.0)?;
+            let width = positive(p, "goal_width", 6.0, 0.5, 20.0)?;
             (
                 Kind::KickAndDefend {
                     goal,
@@ -272,7 +430,10 @@ fn build_game(p: &Params, name: &str) -> Result<PhysicsGame, GameError> {
         }
         "pong" => {
             p.only(&["ball_speed", "max_steps", "shaping"])?;
-            let ball_speed = positive(p, "ball_speed", 1.5, 0.6, PONG_MAX_SPEED as f64)?;
+            let ball_speed = match p.get("ball_speed") {
+                Some(_) => Some(positive(p, "ball_speed", 2.5, 0.6, PONG_MAX_SPEED as f64)?),
+                None => None,
+            };
             (Kind::Pong { ball_speed }, 1000)
         }
         _ => unreachable!("only registered names are loaded"),
@@ -338,6 +499,34 @@ pub struct PhysicsGame {
     scratch: Vec<f32>,
     seed: u64,
     log: Vec<Event>,
+    /// Sumo: this episode's arena radius.
+    arena: f32,
+    /// Sumo: whether the agents have touched during this episode.
+    touched: bool,
+    /// Pong: the rally since the last serve.
+    rally: Rally,
+    /// The episode's random stream after the start was drawn (Pong's serves).
+    rng: ChaCha8Rng,
+}
+
+/// Pong's rally state (Roboschool's `timeout_dir`, `timeout` and `bounce_n`).
+#[derive(Clone, Copy, Debug, Default)]
+struct Rally {
+    /// The sign of the ball's x velocity the rally expects (+1 towards player 2).
+    dir: f32,
+    /// Steps left before the ball is served again.
+    clock: u32,
+    /// Returns since the serve.
+    hits: u32,
+}
+
+/// A uniform draw from `[lo, hi)`, or `lo` when the range is empty.
+fn uniform(rng: &mut ChaCha8Rng, lo: f32, hi: f32) -> f32 {
+    if hi > lo {
+        rng.random_range(lo..hi)
+    } else {
+        lo
+    }
 }
 
 impl PhysicsGame {
@@ -374,7 +563,48 @@ impl PhysicsGame {
             scratch: Vec::new(),
             seed: 0,
             log: Vec::new(),
+            arena: 0.0,
+            touched: false,
+            rally: Rally::default(),
+            rng: ChaCha8Rng::seed_from_u64(0),
         }
+    }
+
+    /// Sumo: this episode's arena radius (the `arena` param, or the radius drawn at reset).
+    pub fn arena_radius(&self) -> Option<f32> {
+        match self.kind {
+            Kind::SumoAnts { .. } | Kind::SumoHumans { .. } if self.world.is_some() => {
+                Some(self.arena)
+            }
+            _ => None,
+        }
+    }
+
+    /// Sumo: whether the agents have touched so far in this episode (what a win needs).
+    pub fn agents_touched(&self) -> bool {
+        self.touched
+    }
+
+    /// The ball's velocity, in games with a ball.
+    pub fn ball_velocity(&self) -> Option<[f32; 3]> {
+        Some(self.world.as_ref()?.bodies[self.ball?].linvel().to_array())
+    }
+
+    /// A player's whole-body centre of mass (agent games), in world coordinates.
+    pub fn center_of_mass(&self, player: usize) -> Option<[f32; 3]> {
+        let w = self.world.as_ref()?;
+        let a = self.agents.get(player)?;
+        Some(Self::com(w, a).to_array())
+    }
+
+    fn com(w: &World, a: &Agent) -> Vector {
+        let (mut m, mut c) = (0.0, Vector::ZERO);
+        for &h in &a.bodies {
+            let b = &w.bodies[h];
+            m += b.mass();
+            c += b.center_of_mass() * b.mass();
+        }
+        c / m
     }
 
     /// Why the last episode ended, once it has.
@@ -465,43 +695,92 @@ impl PhysicsGame {
         self.agents.clear();
         self.paddles.clear();
         self.ball = None;
-        let jitter = |rng: &mut ChaCha8Rng, x: f32, yaw: f32| Placement {
-            x: x + rng.random_range(-0.1f32..0.1),
-            y: rng.random_range(-0.1f32..0.1),
-            yaw: yaw + rng.random_range(-0.1f32..0.1),
-        };
+        self.touched = false;
         let pi = std::f32::consts::PI;
+        let heading = |rng: &mut ChaCha8Rng, p: usize| {
+            (if p == 0 { 0.0 } else { pi }) + rng.random_range(-0.1f32..0.1)
+        };
         match self.kind {
-            Kind::SumoAnts { arena } => {
-                w.add_ground(arena + 3.0, arena + 3.0, 0.0);
-                for (p, x) in [(0, -1.0f32), (1, 1.0)] {
-                    let place = jitter(&mut rng, x, if p == 0 { 0.0 } else { pi });
-                    self.agents.push(bodies::ant(&mut w, p, place));
-                }
-            }
-            Kind::SumoHumans { arena } => {
-                w.add_ground(arena + 3.0, arena + 3.0, 0.0);
-                for (p, x) in [(0, -1.0f32), (1, 1.0)] {
-                    let place = jitter(&mut rng, x, if p == 0 { 0.0 } else { pi });
-                    self.agents.push(bodies::humanoid(&mut w, p, place));
+            Kind::SumoAnts { arena } | Kind::SumoHumans { arena } => {
+                let ant = matches!(self.kind, Kind::SumoAnts { .. });
+                let (lo, hi) = if ant {
+                    SUMO_ANT_RADII
+                } else {
+                    SUMO_HUMAN_RADII
+                };
+                let r = arena.unwrap_or_else(|| rng.random_range(lo..hi));
+                self.arena = r;
+                let reach = if ant {
+                    bodies::ant_reach()
+                } else {
+                    bodies::HUMAN_REACH
+                };
+                let starts = sumo_starts(&mut rng, r, lo, reach);
+                w.add_ground(r + 3.0, r + 3.0, 0.0);
+                for (p, (x, y)) in starts.into_iter().enumerate() {
+                    let place = Placement {
+                        x,
+                        y,
+                        yaw: heading(&mut rng, p),
+                    };
+                    self.agents.push(if ant {
+                        bodies::ant(&mut w, p, place)
+                    } else {
+                        bodies::humanoid(&mut w, p, place)
+                    });
                 }
             }
             Kind::YouShallNotPass { finish } => {
                 w.add_ground(finish + 4.0, 6.0, 0.0);
                 for (p, x) in [(0, -1.0f32), (1, 1.0)] {
-                    let place = jitter(&mut rng, x, if p == 0 { 0.0 } else { pi });
+                    let place = Placement {
+                        x: x + rng.random_range(-0.1f32..0.1),
+                        y: rng.random_range(-0.1f32..0.1),
+                        yaw: heading(&mut rng, p),
+                    };
                     self.agents.push(bodies::humanoid(&mut w, p, place));
                 }
             }
             Kind::KickAndDefend { goal, .. } => {
-                w.add_ground(goal + 5.0, FIELD_HALF_Y + 2.0, 0.0);
-                for (p, x) in [(0, -1.0f32), (1, goal - 0.5)] {
-                    let place = jitter(&mut rng, x, if p == 0 { 0.0 } else { pi });
+                // The reference's floor is a 40 m plane; ours reaches almost to the world's
+                // bounds so a ball kicked wide rolls on until a rule or the limit ends it.
+                let half = WORLD_HALF - 5.0;
+                w.add_ground(half, half, 0.0);
+                let kicker = (
+                    goal + rng.random_range(-7.5f32..-4.5),
+                    rng.random_range(-2.0f32..2.0),
+                );
+                let keeper = (
+                    goal + rng.random_range(-2.4f32..-0.5),
+                    rng.random_range(-2.0f32..2.0),
+                );
+                for (p, (x, y)) in [kicker, keeper].into_iter().enumerate() {
+                    let place = Placement {
+                        x,
+                        y,
+                        yaw: heading(&mut rng, p),
+                    };
                     self.agents.push(bodies::humanoid(&mut w, p, place));
+                }
+                let clear = |b: (f32, f32)| {
+                    [kicker, keeper]
+                        .iter()
+                        .all(|a| (a.0 - b.0).hypot(a.1 - b.1) >= BALL_START_CLEARANCE + BALL_RADIUS)
+                };
+                let mut start = (goal - 4.5, 0.0);
+                for _ in 0..START_TRIES {
+                    start = (
+                        goal + rng.random_range(-6.0f32..-3.0),
+                        rng.random_range(-4.0f32..4.0),
+                    );
+                    if clear(start) {
+                        break;
+                    }
                 }
                 let ball = w.bodies.insert(
                     RigidBodyBuilder::dynamic()
-                        .translation(Vector::new(0.0, 0.0, BALL_RADIUS))
+                        .translation(Vector::new(start.0, start.1, BALL_START_Z))
+                        .linvel(Vector::new(0.1, 0.1, 0.1))
                         .can_sleep(false)
                         .linear_damping(0.3)
                         .angular_damping(0.3),
@@ -519,14 +798,19 @@ impl PhysicsGame {
                 w.attach(ball, c, None, Shape::Ball, vec![BALL_RADIUS]);
                 self.ball = Some(ball);
             }
-            Kind::Pong { ball_speed } => self.build_pong(&mut w, &mut rng, ball_speed),
+            Kind::Pong { .. } => self.build_pong(&mut w),
         }
         self.world = Some(w);
+        self.rng = rng;
+        if pong {
+            let leftwards = self.rng.random_bool(0.5);
+            self.serve(leftwards);
+        }
     }
 
-    fn build_pong(&mut self, w: &mut World, rng: &mut ChaCha8Rng, speed: f32) {
+    fn build_pong(&mut self, w: &mut World) {
         let z = PONG_PADDLE[2];
-        for (p, x) in [(0, -PONG_HALF_L + 0.05), (1, PONG_HALF_L - 0.05)] {
+        for (p, x) in [(0, -PONG_PADDLE_X), (1, PONG_PADDLE_X)] {
             let h = w.bodies.insert(
                 RigidBodyBuilder::kinematic_position_based().translation(Vector::new(x, 0.0, z)),
             );
@@ -542,16 +826,18 @@ impl PhysicsGame {
             w.attach(h, c, Some(p), Shape::Box, PONG_PADDLE.to_vec());
             self.paddles.push(h);
         }
-        // Side walls, drawn as part of the table.
+        // Side walls, drawn as part of the table: their inner faces stop the ball's centre at
+        // |y| = PONG_HALF_W.
+        let wall = [PONG_HALF_L + 0.2, 0.05, z];
         for s in [-1.0f32, 1.0] {
             let h = w
                 .bodies
                 .insert(RigidBodyBuilder::fixed().translation(Vector::new(
                     0.0,
-                    s * (PONG_HALF_W + 0.05),
+                    s * (PONG_HALF_W + PONG_BALL_RADIUS + wall[1]),
                     z,
                 )));
-            let c = ColliderBuilder::cuboid(PONG_HALF_L + 0.2, 0.05, z)
+            let c = ColliderBuilder::cuboid(wall[0], wall[1], wall[2])
                 .friction(0.0)
                 .restitution(1.0)
                 .collision_groups(InteractionGroups::new(
@@ -560,15 +846,11 @@ impl PhysicsGame {
                     InteractionTestMode::And,
                 ))
                 .build();
-            w.attach(h, c, None, Shape::Box, vec![PONG_HALF_L + 0.2, 0.05, z]);
+            w.attach(h, c, None, Shape::Box, wall.to_vec());
         }
-        let angle = rng.random_range(-0.5f32..0.5);
-        let dir = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
-        let v = Vector::new(dir * speed * angle.cos(), speed * angle.sin(), 0.0);
         let ball = w.bodies.insert(
             RigidBodyBuilder::dynamic()
                 .translation(Vector::new(0.0, 0.0, PONG_BALL_RADIUS))
-                .linvel(v)
                 .enabled_translations(true, true, false)
                 .lock_rotations()
                 .gravity_scale(0.0)
@@ -590,6 +872,31 @@ impl PhysicsGame {
         self.ball = Some(ball);
     }
 
+    /// Pong: serves from the centre (Roboschool's `restart_from_center`) and restarts the
+    /// rally.
+    fn serve(&mut self, leftwards: bool) {
+        let dir = if leftwards { -1.0 } else { 1.0 };
+        let y = self.rng.random_range(-0.9f32..0.9);
+        let vx = dir * self.rng.random_range(2.0f32..2.5);
+        let vy = self.rng.random_range(-2.0f32..2.0);
+        let mut v = Vector::new(vx, vy, 0.0);
+        if let Kind::Pong {
+            ball_speed: Some(speed),
+        } = self.kind
+        {
+            v *= speed / v.length();
+        }
+        let w = self.world.as_mut().expect("reset");
+        let b = &mut w.bodies[self.ball.expect("ball")];
+        b.set_translation(Vector::new(0.0, y, PONG_BALL_RADIUS), true);
+        b.set_linvel(v, true);
+        self.rally = Rally {
+            dir,
+            clock: PONG_TIMEOUT,
+            hits: 0,
+        };
+    }
+
     /// Player 1's shaping potential.
     fn potential(&self) -> f32 {
         let w = self.world.as_ref().expect("reset");
@@ -604,55 +911,88 @@ impl PhysicsGame {
         }
     }
 
-    /// The rule-decided outcome after a step, if any.
-    fn judge(&self) -> Option<Outcome> {
+    /// The rule-decided outcome after a step, if any, and why.
+    fn judge(&self) -> Option<(Outcome, EndReason)> {
         let w = self.world.as_ref().expect("reset");
         let pos = |h: RigidBodyHandle| w.bodies[h].translation();
+        let win = |loser: usize| {
+            if loser == 0 {
+                Outcome::Player2Wins
+            } else {
+                Outcome::Player1Wins
+            }
+        };
         match self.kind {
-            Kind::SumoAnts { arena } | Kind::SumoHumans { arena } => {
-                let ant = matches!(self.kind, Kind::SumoAnts { .. });
-                let lost = |p: usize| {
-                    let b = &w.bodies[self.agents[p].torso];
-                    let x = b.translation();
-                    let fallen = if ant {
-                        x.z < ANT_FALL_HEIGHT || (*b.rotation() * Vector::Z).z < 0.0
-                    } else {
-                        x.z < HUMAN_FALL_HEIGHT
-                    };
-                    fallen || x.truncate().length() > arena
+            Kind::SumoAnts { .. } | Kind::SumoHumans { .. } => {
+                let limit = if matches!(self.kind, Kind::SumoAnts { .. }) {
+                    ANT_FALL_HEIGHT
+                } else {
+                    HUMAN_FALL_HEIGHT
                 };
-                match (lost(0), lost(1)) {
-                    (true, true) => Some(Outcome::Draw),
-                    (true, false) => Some(Outcome::Player2Wins),
-                    (false, true) => Some(Outcome::Player1Wins),
-                    (false, false) => None,
-                }
+                let torso = |p: usize| pos(self.agents[p].torso);
+                let fallen = [0, 1].map(|p| torso(p).z <= limit);
+                let out = [0, 1].map(|p| torso(p).truncate().length() > self.arena);
+                // SumoEnv.goal_rewards: the fallen lose first; only then those out.
+                let losers = if fallen.contains(&true) {
+                    fallen
+                } else if out.contains(&true) {
+                    out
+                } else {
+                    return None;
+                };
+                Some(match losers {
+                    [true, true] => (Outcome::Draw, EndReason::Rule),
+                    _ if !self.touched => (Outcome::Draw, EndReason::NoContact),
+                    [true, false] => (Outcome::Player2Wins, EndReason::Rule),
+                    _ => (Outcome::Player1Wins, EndReason::Rule),
+                })
             }
             Kind::YouShallNotPass { finish } => {
-                (pos(self.agents[0].torso).x > finish).then_some(Outcome::Player1Wins)
+                let runner = &self.agents[0];
+                if Self::com(w, runner).x > finish {
+                    Some((Outcome::Player1Wins, EndReason::Rule))
+                } else if pos(runner.torso).z <= RUNNER_FALL_HEIGHT {
+                    Some((Outcome::Player2Wins, EndReason::Rule))
+                } else {
+                    None
+                }
             }
             Kind::KickAndDefend { goal, half_width } => {
-                let b = pos(self.ball.expect("ball"));
+                let ball = &w.bodies[self.ball.expect("ball")];
+                let (b, v) = (ball.translation(), ball.linvel());
+                let kicker = pos(self.agents[0].torso);
+                let keeper = pos(self.agents[1].torso);
                 if b.x > goal {
-                    Some(if b.y.abs() < half_width && b.z < GOAL_HEIGHT {
-                        Outcome::Player1Wins
-                    } else {
-                        Outcome::Player2Wins
-                    })
-                } else if b.x < FIELD_BACK || b.y.abs() > FIELD_HALF_Y {
-                    Some(Outcome::Player2Wins)
+                    // Past the line: a goal between the posts (no bar), else the keeper's.
+                    Some((
+                        if b.y.abs() <= half_width {
+                            Outcome::Player1Wins
+                        } else {
+                            Outcome::Player2Wins
+                        },
+                        EndReason::Rule,
+                    ))
+                } else if v.x < 0.0 && v.length() > BALL_RETURN_SPEED {
+                    Some((Outcome::Player2Wins, EndReason::BallReturned))
+                } else if kicker.z < KICKER_DOWN && keeper.z <= KEEPER_DOWN {
+                    Some((Outcome::Player2Wins, EndReason::Rule))
+                } else if self.t >= self.spec.max_steps {
+                    // The limit is the keeper's win, judged before its foul (`goal_rewards`).
+                    None
+                } else if (goal - keeper.x).abs() > KEEPER_MAX_DIST {
+                    Some((Outcome::Player1Wins, EndReason::KeeperLeftGoal))
                 } else {
                     None
                 }
             }
             Kind::Pong { .. } => {
                 let b = pos(self.ball.expect("ball"));
-                if b.x < -PONG_HALF_L {
-                    Some(Outcome::Player2Wins)
-                } else if b.x > PONG_HALF_L {
-                    Some(Outcome::Player1Wins)
-                } else {
+                if b.x.abs() <= PONG_HALF_L {
                     None
+                } else if self.rally.hits == 0 {
+                    Some((Outcome::Draw, EndReason::NoContact))
+                } else {
+                    Some((win(if b.x < 0.0 { 0 } else { 1 }), EndReason::Rule))
                 }
             }
         }
@@ -711,32 +1051,36 @@ impl PhysicsGame {
             let sign = if p == 0 { 1.0 } else { -1.0 };
             let v = Vector::new(a[0], a[1], 0.0) * (PONG_PADDLE_SPEED * sign);
             let cur = w.bodies[h].translation();
-            let (lo, hi) = if p == 0 {
-                (-PONG_HALF_L, -PONG_HALF_L + PONG_ZONE)
-            } else {
-                (PONG_HALF_L - PONG_ZONE, PONG_HALF_L)
-            };
-            let ylim = PONG_HALF_W - PONG_PADDLE[1];
+            let home = sign * -PONG_PADDLE_X;
             let next = Vector::new(
-                (cur.x + v.x * dt).clamp(lo, hi),
-                (cur.y + v.y * dt).clamp(-ylim, ylim),
+                (cur.x + v.x * dt).clamp(home - PONG_ZONE, home + PONG_ZONE),
+                (cur.y + v.y * dt).clamp(-PONG_PADDLE_Y, PONG_PADDLE_Y),
                 cur.z,
             );
             w.bodies[h].set_next_kinematic_translation(next);
         }
         w.step();
-        // Keep the rally moving: |vx| >= min, speed <= max.
         let b = &mut w.bodies[self.ball.expect("ball")];
         let mut v = b.linvel();
-        if v.is_finite() {
-            if v.x.abs() < PONG_MIN_VX {
-                v.x = if v.x < 0.0 { -PONG_MIN_VX } else { PONG_MIN_VX };
+        if !v.is_finite() {
+            return;
+        }
+        if v.length() > PONG_MAX_SPEED {
+            v *= PONG_MAX_SPEED / v.length();
+        }
+        v.z = 0.0;
+        b.set_linvel(v, false);
+        // Roboschool's rally clock: a reversal in x is a return and restarts the clock; when
+        // it runs out the ball is served again, the way it was going.
+        if v.x * self.rally.dir < 0.0 {
+            self.rally.dir = -self.rally.dir;
+            self.rally.clock = PONG_TIMEOUT;
+            self.rally.hits += 1;
+        } else {
+            self.rally.clock = self.rally.clock.saturating_sub(1);
+            if self.rally.clock == 0 {
+                self.serve(v.x < 0.0);
             }
-            if v.length() > PONG_MAX_SPEED {
-                v *= PONG_MAX_SPEED / v.length();
-            }
-            v.z = 0.0;
-            b.set_linvel(v, false);
         }
     }
 
@@ -783,9 +1127,9 @@ impl PhysicsGame {
             vec3(&mut o, opp.translation());
             vec3(&mut o, opp.linvel());
             match self.kind {
-                Kind::SumoAnts { arena } | Kind::SumoHumans { arena } => {
+                Kind::SumoAnts { .. } | Kind::SumoHumans { .. } => {
                     o.extend_from_slice(&[
-                        arena,
+                        self.arena,
                         torso.translation().truncate().length(),
                         opp.translation().truncate().length(),
                         left,
@@ -877,6 +1221,9 @@ impl Game for PhysicsGame {
             self.agents[0].drive(w, &a0);
             self.agents[1].drive(w, &a1);
             w.step();
+            if matches!(self.kind, Kind::SumoAnts { .. } | Kind::SumoHumans { .. }) {
+                self.touched = self.touched || w.agents_touching();
+            }
         } else {
             self.pong_step([&a0, &a1]);
         }
@@ -893,10 +1240,10 @@ impl Game for PhysicsGame {
                 r1 += self.shaping * (phi - self.potential);
                 self.potential = phi;
             }
-            if let Some(o) = self.judge() {
+            if let Some((o, why)) = self.judge() {
                 self.done = true;
                 self.outcome = Some(o);
-                self.end = Some(EndReason::Rule);
+                self.end = Some(why);
             } else if self.t >= self.spec.max_steps {
                 self.done = true;
                 self.outcome = Some(self.at_limit());
@@ -962,15 +1309,17 @@ impl Game for PhysicsGame {
             })
             .collect();
         let arena = match self.kind {
-            Kind::SumoAnts { arena } | Kind::SumoHumans { arena } => {
-                json!({"type": "ring", "radius": arena})
+            Kind::SumoAnts { .. } | Kind::SumoHumans { .. } => {
+                json!({"type": "ring", "radius": self.arena})
             }
             Kind::YouShallNotPass { finish } => {
                 json!({"type": "field", "finish_x": finish, "half_width": 6.0})
             }
+            // No bar: `height` is the reference's drawn goal marker, `field` the region the
+            // players and the ball start in (both drawn only).
             Kind::KickAndDefend { goal, half_width } => json!({
                 "type": "goal", "goal_x": goal, "half_width": half_width,
-                "height": GOAL_HEIGHT, "field": [FIELD_BACK, FIELD_HALF_Y],
+                "height": GOAL_DRAWN_HEIGHT, "field": [goal - 8.0, 4.0],
             }),
             Kind::Pong { .. } => json!({
                 "type": "table", "half_length": PONG_HALF_L, "half_width": PONG_HALF_W,
@@ -989,6 +1338,28 @@ impl Game for PhysicsGame {
             },
         }))
     }
+}
+
+/// Sumo's start positions (gym-compete `SumoEnv._reset_agents`) in a ring of radius `r`
+/// whose smallest drawn radius is `min_r`, redrawn while the bodies (reaching `reach` from
+/// their torsos) would overlap.
+fn sumo_starts(rng: &mut ChaCha8Rng, r: f32, min_r: f32, reach: f32) -> [(f32, f32); 2] {
+    let gap = 0.3 + min_r / 2.0;
+    let apart = 2.0 * reach + 0.05;
+    let x_far = (r - gap).max(0.3);
+    let draw = |rng: &mut ChaCha8Rng, side: f32| {
+        let x = side * uniform(rng, 0.3, x_far);
+        let h = ((r * r - x * x).max(0.0).sqrt() - gap).max(0.0);
+        (x, uniform(rng, -h, h))
+    };
+    for _ in 0..START_TRIES {
+        let (a, b) = (draw(rng, -1.0), draw(rng, 1.0));
+        if (a.0 - b.0).hypot(a.1 - b.1) >= apart {
+            return [a, b];
+        }
+    }
+    let x = x_far.max(apart / 2.0);
+    [(-x, 0.0), (x, 0.0)]
 }
 
 /// What [`bench_random`] measured.

@@ -52,49 +52,215 @@ fn physics_registry_loads_all_five_with_their_sizes() {
     }
 }
 
+/// Sumo: brings player 0 close to player 1 (a standing body moved whole) and walks it into
+/// player 1 until the agents touch (the episode must not end first).
+fn touch(g: &mut PhysicsGame) {
+    let ant = g.spec().players[0].action_space.size() == 8;
+    let close = if ant { 1.7 } else { 0.65 };
+    let (a, b) = (g.torso_position(0).unwrap(), g.torso_position(1).unwrap());
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    let n = dx.hypot(dy);
+    let (ux, uy) = (dx / n, dy / n);
+    if n > close {
+        g.shove(0, [ux * (n - close), uy * (n - close), 0.0], [0.0; 3]);
+    }
+    for _ in 0..100 {
+        g.shove(0, [0.0; 3], [ux, uy, 0.0]);
+        let s = g.step(&zeros(g)).unwrap();
+        assert!(
+            !s.done,
+            "ended before the agents touched: {:?}",
+            g.end_reason()
+        );
+        if g.agents_touched() {
+            g.shove(0, [0.0; 3], [0.0; 3]);
+            return;
+        }
+    }
+    panic!("the agents never touched");
+}
+
+/// Sumo: moves player `p` radially until its torso is `margin` outside the ring.
+fn shove_out(g: &mut PhysicsGame, p: usize, margin: f32) {
+    let x = g.torso_position(p).unwrap();
+    let h = x[0].hypot(x[1]);
+    let k = (g.arena_radius().unwrap() + margin) / h - 1.0;
+    g.shove(p, [x[0] * k, x[1] * k, 0.0], [0.0; 3]);
+}
+
+/// Moves player `p`'s whole body down until its torso centre is at height `z`.
+fn lower_to(g: &mut PhysicsGame, p: usize, z: f32) {
+    let x = g.torso_position(p).unwrap();
+    g.shove(p, [0.0, 0.0, z - x[2]], [0.0; 3]);
+}
+
 #[test]
-fn physics_sumo_agent_pushed_out_of_ring_loses() {
+fn physics_sumo_leaving_the_ring_without_contact_is_a_draw() {
     for name in ["sumo-ants", "sumo-humans"] {
-        let mut g = load_physics(name).unwrap();
-        g.reset(3);
-        // Player 1 (at x ≈ -1) is shoved 2.5 m further out, past the 3 m ring.
-        g.shove(0, [-2.5, 0.0, 0.0], [0.0; 3]);
-        let s = run_zero(&mut g, 3).expect("ends at once");
-        assert_eq!(s.outcome, Some(Outcome::Player2Wins), "{name}");
-        assert_eq!(s.rewards, [-1.0, 1.0]);
-        assert_eq!(g.end_reason(), Some(EndReason::Rule));
-        assert!(matches!(g.step(&zeros(&g)), Err(GameError::EpisodeOver)));
+        for seed in 0..4 {
+            let mut g = load_physics(name).unwrap();
+            g.reset(seed);
+            shove_out(&mut g, 0, 0.5);
+            let s = g.step(&zeros(&g)).unwrap();
+            assert!(s.done, "{name} {seed}");
+            assert_eq!(s.outcome, Some(Outcome::Draw), "{name} {seed}");
+            assert_eq!(g.end_reason(), Some(EndReason::NoContact), "{name} {seed}");
+            assert_eq!(s.rewards, [0.0, 0.0]);
+            assert!(!g.agents_touched());
+        }
     }
 }
 
 #[test]
-fn physics_sumo_fallen_agent_loses() {
-    let mut g = load_physics("sumo-humans").unwrap();
+fn physics_sumo_leaving_the_ring_after_contact_loses() {
+    for name in ["sumo-ants", "sumo-humans"] {
+        for (seed, p) in [(1, 0), (2, 1)] {
+            let mut g = load_physics(name).unwrap();
+            g.reset(seed);
+            touch(&mut g);
+            shove_out(&mut g, p, 0.5);
+            let s = g.step(&zeros(&g)).unwrap();
+            let expect = if p == 0 {
+                Outcome::Player2Wins
+            } else {
+                Outcome::Player1Wins
+            };
+            assert_eq!(s.outcome, Some(expect), "{name} {seed}");
+            assert_eq!(s.rewards[p], -1.0);
+            assert_eq!(s.rewards[1 - p], 1.0);
+            assert_eq!(g.end_reason(), Some(EndReason::Rule));
+            assert!(matches!(g.step(&zeros(&g)), Err(GameError::EpisodeOver)));
+        }
+        // Both out on the same step: a draw.
+        let mut g = load_physics(name).unwrap();
+        g.reset(3);
+        touch(&mut g);
+        shove_out(&mut g, 0, 0.5);
+        shove_out(&mut g, 1, 0.5);
+        let s = g.step(&zeros(&g)).unwrap();
+        assert_eq!(s.outcome, Some(Outcome::Draw), "{name}");
+        assert_eq!(g.end_reason(), Some(EndReason::Rule));
+    }
+}
+
+#[test]
+fn physics_sumo_ant_torso_below_the_fall_limit_loses() {
+    // A torso lowered to 0.33 (above the 0.3 limit) is still standing...
+    let mut g = load_physics("sumo-ants").unwrap();
     g.reset(4);
-    // A blow to player 2's chest, away from player 1: it topples inside the ring.
-    g.push_torso(1, [3.0, 0.0, 0.0]);
+    touch(&mut g);
+    lower_to(&mut g, 1, ANT_FALL_HEIGHT + 0.03);
+    assert!(!g.step(&zeros(&g)).unwrap().done);
+    // ...one lowered below it has fallen, and loses: the agents touched.
+    lower_to(&mut g, 1, ANT_FALL_HEIGHT - 0.07);
+    let s = g.step(&zeros(&g)).unwrap();
+    assert_eq!(s.outcome, Some(Outcome::Player1Wins));
+    assert_eq!(s.rewards, [1.0, -1.0]);
+    assert_eq!(g.end_reason(), Some(EndReason::Rule));
+    // Without contact the fall is a draw.
+    g.reset(4);
+    lower_to(&mut g, 1, ANT_FALL_HEIGHT - 0.07);
+    let s = g.step(&zeros(&g)).unwrap();
+    assert_eq!(s.outcome, Some(Outcome::Draw));
+    assert_eq!(g.end_reason(), Some(EndReason::NoContact));
+    // Fallen is judged before out: player 0 out of the ring and player 1 fallen on the same
+    // step is player 1's loss.
+    g.reset(5);
+    touch(&mut g);
+    shove_out(&mut g, 0, 0.5);
+    lower_to(&mut g, 1, ANT_FALL_HEIGHT - 0.07);
+    let s = g.step(&zeros(&g)).unwrap();
+    assert_eq!(s.outcome, Some(Outcome::Player1Wins));
+}
+
+#[test]
+fn physics_sumo_humanoid_that_falls_after_contact_loses() {
+    let mut g = load_physics("sumo-humans(arena=3.5)").unwrap();
+    g.reset(4);
+    touch(&mut g);
+    // Both moved whole to the centre, then a blow to player 2's chest, away from player 1:
+    // it topples inside the ring.
+    let (a, b) = (g.torso_position(0).unwrap(), g.torso_position(1).unwrap());
+    let m = [-(a[0] + b[0]) / 2.0, -(a[1] + b[1]) / 2.0, 0.0];
+    g.shove(0, m, [0.0; 3]);
+    g.shove(1, m, [0.0; 3]);
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    let n = dx.hypot(dy);
+    g.push_torso(1, [3.0 * dx / n, 3.0 * dy / n, 0.0]);
     let s = run_zero(&mut g, 200).expect("the pushed humanoid falls");
     assert_eq!(s.outcome, Some(Outcome::Player1Wins));
     assert_eq!(s.rewards, [1.0, -1.0]);
     let p = g.torso_position(1).unwrap();
-    assert!(p[0].hypot(p[1]) < 3.0, "fell inside the ring: {p:?}");
-    assert!(p[2] < HUMAN_FALL_HEIGHT);
-    // The ant: flipped onto its back, it has fallen.
-    let mut g = load_physics("sumo-ants").unwrap();
-    g.reset(4);
-    g.shove(0, [0.0, 0.0, -0.3], [0.0; 3]);
-    let s = run_zero(&mut g, 5).expect("torso on the ground");
-    assert_eq!(s.outcome, Some(Outcome::Player2Wins));
+    assert!(p[0].hypot(p[1]) < 3.5, "fell inside the ring: {p:?}");
+    assert!(p[2] <= HUMAN_FALL_HEIGHT, "{p:?}");
+    assert!(g.torso_position(0).unwrap()[2] > HUMAN_FALL_HEIGHT);
+}
+
+#[test]
+fn physics_sumo_arena_radius_is_drawn_per_episode_unless_given() {
+    for (name, lo, hi, d) in [
+        ("sumo-ants", 2.5f32, 4.5f32, 8),
+        ("sumo-humans", 1.5, 3.5, 16),
+    ] {
+        let mut g = load_physics(name).unwrap();
+        assert_eq!(g.arena_radius(), None);
+        let gap = 0.3 + lo / 2.0;
+        let mut radii = Vec::new();
+        for seed in 0..40 {
+            let obs = g.reset(seed);
+            let r = g.arena_radius().unwrap();
+            assert!((lo..=hi).contains(&r), "{name} {seed}: {r}");
+            // The observation and the render carry it.
+            assert_eq!(obs[0][13 + 2 * d + 6], r);
+            assert_eq!(obs[1][13 + 2 * d + 6], r);
+            assert_eq!(g.render_state().unwrap()["arena"]["radius"], r as f64);
+            // Starts as SumoEnv._reset_agents draws them, inside the ring.
+            let (a, b) = (g.torso_position(0).unwrap(), g.torso_position(1).unwrap());
+            assert!(
+                a[0] <= -0.3 && a[0] >= -(r - gap).max(0.3) - 1e-4,
+                "{name} {a:?}"
+            );
+            assert!(
+                b[0] >= 0.3 && b[0] <= (r - gap).max(0.3) + 1e-4,
+                "{name} {b:?}"
+            );
+            assert!(a[0].hypot(a[1]) < r && b[0].hypot(b[1]) < r);
+            radii.push(r);
+        }
+        let (min, max) = radii
+            .iter()
+            .fold((f32::MAX, f32::MIN), |(a, b), &r| (a.min(r), b.max(r)));
+        assert!(max - min > (hi - lo) / 2.0, "{name}: {min}..{max}");
+        // The same seed draws the same radius.
+        g.reset(7);
+        let r7 = g.arena_radius();
+        g.reset(7);
+        assert_eq!(g.arena_radius(), r7);
+        // Given, it is fixed.
+        let mut g = load_physics(&format!("{name}(arena=2.0)")).unwrap();
+        for seed in 0..10 {
+            let obs = g.reset(seed);
+            assert_eq!(g.arena_radius(), Some(2.0));
+            assert_eq!(obs[0][13 + 2 * d + 6], 2.0);
+        }
+    }
 }
 
 #[test]
 fn physics_runner_crossing_the_line_wins_and_blocker_wins_otherwise() {
     let mut g = load_physics("you-shall-not-pass(max_steps=40)").unwrap();
     g.reset(5);
-    g.shove(0, [4.5, 3.0, 0.0], [0.0; 3]); // around the blocker, over the line at x = 3
+    g.shove(0, [5.5, 3.0, 0.0], [0.0; 3]); // around the blocker, over the line at x = 4
     let s = run_zero(&mut g, 3).expect("crossing ends the episode");
     assert_eq!(s.outcome, Some(Outcome::Player1Wins));
     assert_eq!(s.rewards, [1.0, -1.0]);
+    assert!(g.center_of_mass(0).unwrap()[0] > 4.0);
+
+    // Short of the line by its centre of mass: the game goes on.
+    g.reset(5);
+    let com = g.center_of_mass(0).unwrap();
+    g.shove(0, [3.9 - com[0], 3.0, 0.0], [0.0; 3]);
+    assert!(!g.step(&zeros(&g)).unwrap().done);
 
     g.reset(5);
     let s = run_zero(&mut g, 40).expect("limit");
@@ -104,51 +270,300 @@ fn physics_runner_crossing_the_line_wins_and_blocker_wins_otherwise() {
 }
 
 #[test]
-fn physics_ball_in_goal_gives_the_kicker_the_win() {
-    let mut g = load_physics("kick-and-defend").unwrap();
+fn physics_runner_who_falls_loses_at_once() {
+    let mut g = load_physics("you-shall-not-pass").unwrap();
     g.reset(6);
-    // Rolled at the goal past the goalie's side.
-    g.place_ball([2.6, 0.7, BALL_RADIUS], [6.0, 0.0, 0.0]);
+    g.push_torso(0, [-3.0, 0.0, 0.0]);
+    let s = run_zero(&mut g, 200).expect("the runner falls");
+    assert_eq!(s.outcome, Some(Outcome::Player2Wins));
+    assert_eq!(g.end_reason(), Some(EndReason::Rule));
+    assert!(g.steps() < 200);
+    assert!(g.torso_position(0).unwrap()[2] <= RUNNER_FALL_HEIGHT);
+}
+
+#[test]
+fn physics_goal_is_the_ball_past_the_line_within_three_metres_at_any_height() {
+    let mut g = load_physics("kick-and-defend").unwrap();
+    for (y, z, expect) in [
+        (2.9f32, BALL_RADIUS, Outcome::Player1Wins),
+        (-2.9, BALL_RADIUS, Outcome::Player1Wins),
+        (3.1, BALL_RADIUS, Outcome::Player2Wins),
+        (-3.1, BALL_RADIUS, Outcome::Player2Wins),
+        // Far above the old 1.5 m bar: still a goal.
+        (0.5, 2.5, Outcome::Player1Wins),
+    ] {
+        g.reset(6);
+        g.place_ball([4.05, y, z], [0.0; 3]);
+        let s = g.step(&zeros(&g)).unwrap();
+        assert_eq!(s.outcome, Some(expect), "y {y} z {z}");
+        assert_eq!(g.end_reason(), Some(EndReason::Rule));
+        assert_eq!(s.rewards[0], expect.score(0) as f32);
+    }
+    // Rolled in from the field.
+    g.reset(6);
+    g.place_ball([3.3, 2.7, BALL_RADIUS], [6.0, 0.0, 0.0]);
     let s = run_zero(&mut g, 20).expect("goal");
     assert_eq!(s.outcome, Some(Outcome::Player1Wins));
-    assert_eq!(s.rewards, [1.0, -1.0]);
-    assert!(g.ball_position().unwrap()[0] > 3.0);
-
-    // Wide of the post: the goalie wins.
-    g.reset(6);
-    g.place_ball([2.6, 1.6, BALL_RADIUS], [6.0, 0.0, 0.0]);
-    let s = run_zero(&mut g, 20).expect("out");
-    assert_eq!(s.outcome, Some(Outcome::Player2Wins));
-
-    // Nobody kicks: the goalie wins at the limit.
+    // Nobody kicks: the keeper wins at the limit.
     let mut g = load_physics("kick-and-defend(max_steps=10)").unwrap();
     g.reset(6);
     assert_eq!(
         run_zero(&mut g, 10).unwrap().outcome,
         Some(Outcome::Player2Wins)
     );
+    assert_eq!(g.end_reason(), Some(EndReason::Limit));
 }
 
 #[test]
-fn physics_ball_past_a_paddle_loses_that_side_the_episode() {
-    let mut g = load_physics("pong").unwrap();
-    for (side, vx, expect) in [
-        (0, -3.0f32, Outcome::Player2Wins),
-        (1, 3.0, Outcome::Player1Wins),
+fn physics_ball_coming_back_is_the_keepers() {
+    let mut g = load_physics("kick-and-defend").unwrap();
+    for (v, returned) in [
+        ([-2.0f32, 0.0, 0.0], true),
+        ([-0.3, 1.5, 0.0], true), // the speed counts, not vx alone
+        ([-0.6, 0.0, 0.0], false),
+        ([2.0, 0.0, 0.0], false),
     ] {
         g.reset(7);
-        // Paddles start at y = 0; the ball flies along the far wall, out of their reach.
-        g.place_ball([0.0, 0.52, PONG_BALL_RADIUS], [vx, 0.0, 0.0]);
-        let s = run_zero(&mut g, 100).expect("ball passes");
-        assert_eq!(s.outcome, Some(expect), "side {side}");
-        assert_eq!(s.rewards[side], -1.0);
+        let b = g.ball_position().unwrap();
+        g.place_ball([b[0], b[1], BALL_RADIUS], v);
+        let s = g.step(&zeros(&g)).unwrap();
+        if returned {
+            assert_eq!(s.outcome, Some(Outcome::Player2Wins), "{v:?}");
+            assert_eq!(s.rewards, [-1.0, 1.0]);
+            assert_eq!(g.end_reason(), Some(EndReason::BallReturned));
+        } else {
+            assert!(!s.done, "{v:?}: {:?}", g.end_reason());
+        }
     }
-    // A paddle in the ball's way returns it.
-    g.reset(7);
-    g.place_ball([-0.5, 0.0, PONG_BALL_RADIUS], [-2.0, 0.0, 0.0]);
-    run_zero(&mut g, 25);
-    let b = g.ball_position().unwrap();
-    assert!(b[0] > -0.9, "the ball was returned: {b:?}");
+}
+
+#[test]
+fn physics_keeper_far_from_its_line_loses() {
+    let mut g = load_physics("kick-and-defend").unwrap();
+    for (x, foul) in [(6.4f32, false), (6.6, true), (1.45, true)] {
+        g.reset(8);
+        let k = g.torso_position(1).unwrap();
+        g.shove(1, [x - k[0], 0.0, 0.0], [0.0; 3]);
+        let s = g.step(&zeros(&g)).unwrap();
+        if foul {
+            assert_eq!(s.outcome, Some(Outcome::Player1Wins), "x {x}");
+            assert_eq!(s.rewards, [1.0, -1.0]);
+            assert_eq!(g.end_reason(), Some(EndReason::KeeperLeftGoal));
+        } else {
+            assert!(!s.done, "x {x}: {:?}", g.end_reason());
+        }
+    }
+    // At the limit the keeper's win comes before its foul.
+    let mut g = load_physics("kick-and-defend(max_steps=1)").unwrap();
+    g.reset(8);
+    let k = g.torso_position(1).unwrap();
+    g.shove(1, [7.0 - k[0], 0.0, 0.0], [0.0; 3]);
+    assert_eq!(
+        g.step(&zeros(&g)).unwrap().outcome,
+        Some(Outcome::Player2Wins)
+    );
+    assert_eq!(g.end_reason(), Some(EndReason::Limit));
+}
+
+#[test]
+fn physics_both_players_down_is_the_keepers() {
+    let mut g = load_physics("kick-and-defend").unwrap();
+    g.reset(9);
+    g.push_torso(0, [0.0, -3.0, 0.0]);
+    g.push_torso(1, [3.0, 0.0, 0.0]);
+    let s = run_zero(&mut g, 200).expect("both fall");
+    assert_eq!(s.outcome, Some(Outcome::Player2Wins));
+    assert_eq!(g.end_reason(), Some(EndReason::Rule));
+    assert!(g.torso_position(0).unwrap()[2] < KICKER_DOWN);
+    assert!(g.torso_position(1).unwrap()[2] <= KEEPER_DOWN);
+}
+
+#[test]
+fn physics_kick_and_defend_starts_as_the_reference_draws_them() {
+    for goal in [4.0f32, 6.0] {
+        let mut g = load_physics(&format!("kick-and-defend(goal={goal})")).unwrap();
+        let mut balls = Vec::new();
+        for seed in 0..40 {
+            g.reset(seed);
+            let (k, q, b) = (
+                g.torso_position(0).unwrap(),
+                g.torso_position(1).unwrap(),
+                g.ball_position().unwrap(),
+            );
+            assert!(
+                (goal - 7.5..=goal - 4.5).contains(&k[0]) && k[1].abs() <= 2.0,
+                "{k:?}"
+            );
+            assert!(
+                (goal - 2.4..=goal - 0.5).contains(&q[0]) && q[1].abs() <= 2.0,
+                "{q:?}"
+            );
+            assert!(
+                (goal - 6.0..=goal - 3.0).contains(&b[0]) && b[1].abs() <= 4.0,
+                "{b:?}"
+            );
+            assert_eq!(b[2], BALL_START_Z);
+            for a in [k, q] {
+                assert!((a[0] - b[0]).hypot(a[1] - b[1]) >= BALL_START_CLEARANCE + BALL_RADIUS);
+            }
+            balls.push(b);
+        }
+        let spread = |i: usize| {
+            let v = balls.iter().map(|b| b[i]);
+            v.clone().fold(f32::MIN, f32::max) - v.fold(f32::MAX, f32::min)
+        };
+        assert!(spread(0) > 2.0 && spread(1) > 5.0, "{balls:?}");
+    }
+}
+
+/// Pong: the serve's direction (+1 towards player 2) after a reset.
+fn serve_dir(g: &PhysicsGame) -> f32 {
+    g.ball_velocity().unwrap()[0].signum()
+}
+
+#[test]
+fn physics_pong_serves_as_roboschool() {
+    let mut g = load_physics("pong").unwrap();
+    let mut dirs = [0; 2];
+    for seed in 0..60 {
+        let obs = g.reset(seed);
+        let (b, v) = (g.ball_position().unwrap(), g.ball_velocity().unwrap());
+        assert_eq!(b[0], 0.0);
+        assert!(b[1].abs() <= 0.9, "{b:?}");
+        assert!(
+            (2.0..=2.5).contains(&v[0].abs()) && v[1].abs() <= 2.0,
+            "{v:?}"
+        );
+        dirs[(v[0] > 0.0) as usize] += 1;
+        assert_eq!(g.torso_position(0).unwrap()[..2], [-1.3, 0.0]);
+        assert_eq!(g.torso_position(1).unwrap()[..2], [1.3, 0.0]);
+        assert_eq!(obs[0][12..14], [PONG_HALF_L, PONG_HALF_W]);
+    }
+    assert!(dirs[0] > 15 && dirs[1] > 15, "{dirs:?}");
+    let mut g = load_physics("pong(ball_speed=1.0)").unwrap();
+    for seed in 0..10 {
+        g.reset(seed);
+        let v = g.ball_velocity().unwrap();
+        assert!((v[0].hypot(v[1]) - 1.0).abs() < 1e-5, "{v:?}");
+    }
+}
+
+#[test]
+fn physics_pong_a_point_needs_a_return() {
+    let mut g = load_physics("pong").unwrap();
+    for seed in 0..6 {
+        // Served past the receiver, never returned: nobody scores.
+        g.reset(seed);
+        let d = serve_dir(&g);
+        g.place_ball([0.6 * d, 0.6, PONG_BALL_RADIUS], [3.0 * d, 0.0, 0.0]);
+        let s = run_zero(&mut g, 100).expect("ball passes");
+        assert_eq!(s.outcome, Some(Outcome::Draw), "seed {seed}");
+        assert_eq!(g.end_reason(), Some(EndReason::NoContact));
+        assert!(g.ball_position().unwrap()[0] * d > PONG_HALF_L);
+
+        // Returned by the receiver, then missed by the server: the server loses.
+        g.reset(seed);
+        g.place_ball([0.6 * d, 0.0, PONG_BALL_RADIUS], [2.0 * d, 0.0, 0.0]);
+        let server = if d > 0.0 { 0 } else { 1 };
+        let mut moved = false;
+        let mut last = None;
+        for _ in 0..200 {
+            let s = g.step(&zeros(&g)).unwrap();
+            if !moved && g.ball_velocity().unwrap()[0] * d < 0.0 {
+                // The return: the server's paddle steps aside.
+                g.shove(server, [0.0, 0.8, 0.0], [0.0; 3]);
+                moved = true;
+            }
+            if s.done {
+                last = Some(s);
+                break;
+            }
+        }
+        let s = last.expect("the point ends");
+        assert!(moved, "the receiver returned the ball");
+        assert_eq!(g.end_reason(), Some(EndReason::Rule), "seed {seed}");
+        assert_eq!(s.rewards[server], -1.0, "seed {seed}");
+        assert_eq!(s.rewards[1 - server], 1.0);
+    }
+}
+
+#[test]
+fn physics_pong_rally_clock_serves_again() {
+    let mut g = load_physics("pong").unwrap();
+    g.reset(3);
+    let d = serve_dir(&g);
+    // Crawling along the serve's direction: no return for 150 steps.
+    g.place_ball([0.0, 0.5, PONG_BALL_RADIUS], [0.05 * d, 0.0, 0.0]);
+    for t in 1..=PONG_TIMEOUT {
+        let s = g.step(&zeros(&g)).unwrap();
+        assert!(!s.done);
+        let b = g.ball_position().unwrap();
+        if t < PONG_TIMEOUT {
+            assert!(b[0] * d > 0.0, "step {t}: {b:?}");
+        } else {
+            // Served again from the centre, the way it was going.
+            let v = g.ball_velocity().unwrap();
+            assert_eq!(b[0], 0.0, "{b:?}");
+            assert!(v[0] * d >= 2.0 && v[0] * d <= 2.5, "{v:?}");
+        }
+    }
+    // The new serve passes the receiver unreturned: a draw, not a point.
+    let s = run_zero(&mut g, 200).unwrap();
+    assert!(matches!(
+        (s.outcome, g.end_reason()),
+        (Some(Outcome::Draw), Some(EndReason::NoContact)) | (Some(_), Some(EndReason::Rule))
+    ));
+}
+
+#[test]
+fn physics_pong_paddles_keep_to_their_zones_and_the_sides_reflect() {
+    let mut g = load_physics("pong").unwrap();
+    g.reset(2);
+    let d = serve_dir(&g);
+    g.place_ball([0.0, 0.0, PONG_BALL_RADIUS], [0.01 * d, 0.0, 0.0]);
+    let push = |g: &mut PhysicsGame, a: [f32; 2], b: [f32; 2]| {
+        for _ in 0..60 {
+            assert!(
+                !g.step(&[Action::Box(a.to_vec()), Action::Box(b.to_vec())])
+                    .unwrap()
+                    .done
+            );
+        }
+    };
+    let at = |g: &PhysicsGame, p: usize, x: f32, y: f32| {
+        let q = g.torso_position(p).unwrap();
+        assert!(
+            (q[0] - x).abs() < 1e-5 && (q[1] - y).abs() < 1e-5,
+            "{p}: {q:?}"
+        );
+    };
+    // Player 2 acts in its home frame: its −x is the world's +x, its +y the world's −y.
+    push(&mut g, [-1.0, 1.0], [-1.0, 1.0]);
+    at(&g, 0, -1.6, 1.1);
+    at(&g, 1, 1.6, -1.1);
+    push(&mut g, [1.0, -1.0], [1.0, -1.0]);
+    at(&g, 0, -1.0, -1.1);
+    at(&g, 1, 1.0, 1.1);
+    // At 3 m/s: 0.6 m of zone in 0.2 s.
+    let x0 = g.torso_position(0).unwrap()[0];
+    g.step(&[Action::Box(vec![-1.0, 0.0]), Action::Box(vec![0.0, 0.0])])
+        .unwrap();
+    let dx = x0 - g.torso_position(0).unwrap()[0];
+    assert!((dx - PONG_PADDLE_SPEED * PONG_DT).abs() < 1e-5, "{dx}");
+
+    // The ball's centre turns back at |y| = 1.
+    g.reset(2);
+    g.place_ball([0.0, 0.8, PONG_BALL_RADIUS], [0.3 * d, 2.0, 0.0]);
+    let mut top = 0.0f32;
+    for _ in 0..30 {
+        g.step(&zeros(&g)).unwrap();
+        top = top.max(g.ball_position().unwrap()[1]);
+    }
+    assert!(
+        top <= PONG_HALF_W + 1e-3 && top > PONG_HALF_W - 0.05,
+        "{top}"
+    );
+    assert!(g.ball_velocity().unwrap()[1] < 0.0);
 }
 
 #[test]
@@ -323,6 +738,8 @@ fn physics_zero_action_stance_is_stable() {
             }
             if s.done {
                 assert_eq!(g.end_reason(), Some(EndReason::Limit), "{name}");
+                // Standing apart, the agents never touched.
+                assert!(!g.agents_touched(), "{name}");
                 break;
             }
         }

@@ -118,6 +118,37 @@ impl World {
         !self.pipeline.quarantine().is_empty()
     }
 
+    /// The player (0 or 1) whose body part collider `h` is, by its collision group.
+    fn owner(&self, h: ColliderHandle) -> Option<usize> {
+        let m = self.colliders.get(h)?.collision_groups().memberships;
+        (0..2).find(|&p| m.contains(agent_group(p)))
+    }
+
+    /// Whether the two agents touched in the last step: a contact pair between a part of one
+    /// and a part of the other that penetrates (a point at a negative distance, as
+    /// gym-compete's `ct.dist < 0`) or that the solver pushed on during the step (a
+    /// speculative contact that closed within the step, which no step boundary sees as
+    /// penetrating).
+    pub fn agents_touching(&self) -> bool {
+        self.narrow_phase.contact_pairs().any(|pair| {
+            let (Some(a), Some(b)) = (self.owner(pair.collider1), self.owner(pair.collider2))
+            else {
+                return false;
+            };
+            if a == b {
+                return false;
+            }
+            let penetrating = match &pair.contacts {
+                PairContacts::Rigid(r) => r
+                    .manifolds
+                    .iter()
+                    .any(|m| m.points.iter().any(|p| p.dist < 0.0)),
+                PairContacts::Soft { touching, .. } => *touching,
+            };
+            penetrating || pair.total_impulse_magnitude() > 0.0
+        })
+    }
+
     /// A fixed box whose top face is at height `top`.
     pub fn add_ground(&mut self, half_x: f32, half_y: f32, top: f32) {
         let body = self
