@@ -4,6 +4,7 @@ mod attack;
 mod bench;
 mod bench_games;
 mod commands;
+mod crossplay;
 mod tournament;
 mod train;
 

@@ -518,6 +518,10 @@ pub enum ExperimentKind {
     /// method) with the PPO or the action-deviation attack, several runs per victim and
     /// side; writes results.json, results.md and attacks.svg.
     Attacks(crate::attack::AttackExperimentArgs),
+    /// Experiment II: trains every method --runs times per game (or takes the runs already
+    /// in --out), plays every player-1 bot against every player-2 bot of the same run, and
+    /// writes the paper's Tables 2-4: results.json, results.md and an SVG heat map per game.
+    Crossplay(crate::crossplay::CrossplayArgs),
 }
 
 #[derive(Args)]
@@ -574,6 +578,7 @@ pub fn experiment(a: ExperimentArgs) -> Result<()> {
     match a.which {
         ExperimentKind::Toy(t) => toy_experiment(t),
         ExperimentKind::Attacks(t) => crate::attack::attack_experiment(t),
+        ExperimentKind::Crossplay(t) => crate::crossplay::crossplay(t),
     }
 }
 

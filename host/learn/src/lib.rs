@@ -23,6 +23,8 @@
 //!   adversary guests, with their curves and, on toy games, exact values;
 //! - [`deviation`]: the action-deviation attack's surrogate (learned victim models in candle,
 //!   their gradient into the attacker's action);
+//! - [`crossplay`]: Experiment II (cross-play tables of PATROL against each baseline, paired
+//!   t-tests, Markdown and SVG);
 //! - [`experiments`]: Experiments III-IV (attack curves per victim method, paired t-tests,
 //!   Markdown and SVG);
 //! - [`certify`]: certificates (the value against the NE partner, the Hoeffding ε, the
@@ -36,6 +38,7 @@ pub mod bench;
 pub mod bounds;
 pub mod certify;
 pub mod checkpoint;
+pub mod crossplay;
 pub mod deviation;
 pub mod experiments;
 pub mod init;
