@@ -51,7 +51,7 @@ pub struct TrainArgs {
     pub policy: Option<PathBuf>,
     /// Every solver setting as JSON (a `SolverConfig`; missing fields take their defaults).
     /// Without it a toy game trains with Experiment I's settings for its kind (matrix or
-    /// Euclidean), any other game with the defaults.
+    /// Euclidean), any other game with the multi-step defaults (CleanRL PPO, l = 4, M = 32).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
     /// PATROL iterations I (the baselines get the same training budget).
@@ -86,7 +86,8 @@ const TRAIN_OUTPUTS: [&str; 5] = [
 ];
 
 /// The solver settings: the `--config` file if given, else Experiment I's settings for a
-/// toy game of `toy` kind, else the defaults; `--iterations` overrides I.
+/// toy game of `toy` kind, else the multi-step games' ([`SolverConfig::multi_step`]);
+/// `--iterations` overrides I.
 fn read_config(
     path: Option<&Path>,
     toy: Option<ToyKind>,
@@ -99,7 +100,7 @@ fn read_config(
                 .with_context(|| format!("`{}` is not a solver config", p.display()))?
         }
         (None, Some(kind)) => experiment_config(kind),
-        (None, None) => SolverConfig::default(),
+        (None, None) => SolverConfig::multi_step(),
     };
     if let Some(i) = iterations {
         cfg.iterations = i;

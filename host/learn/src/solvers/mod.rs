@@ -172,6 +172,28 @@ impl Default for SolverConfig {
 }
 
 impl SolverConfig {
+    /// The defaults for multi-step games (the physics games, Pong, the macro RTS), where the
+    /// paper gives no settings: PPO as CleanRL's `ppo_continuous_action.py`
+    /// ([`PpoConfig::default`]: batch 2,048, 10 epochs × 32 minibatches, lr 3e-4 annealed over
+    /// each learner's run), `l` = 4 PPO iterations per learner per PATROL iteration, and
+    /// `M` = 32 episodes per value estimate, near the official MuJoCo code's 30 per pair.
+    /// M only has to tell the K opponents apart: the table's cells share their episode seeds
+    /// (common random numbers), so their differences are far more precise than each cell's
+    /// Hoeffding ε (0.48 for ±1 outcomes at M = 32, p = 0.05); a certificate estimates its
+    /// value afresh with its own M. At the toy defaults' M = 1,000 the table took 96% of a
+    /// Sumo-Ants run's samples.
+    pub fn multi_step() -> SolverConfig {
+        SolverConfig {
+            inner_iterations: 4,
+            eval_episodes: 32,
+            ppo: PpoConfig {
+                threads: None,
+                ..PpoConfig::default()
+            },
+            ..SolverConfig::default()
+        }
+    }
+
     /// PPO iterations each side trains in a run: `I · K · l`.
     pub fn side_budget(&self) -> u64 {
         self.iterations as u64 * self.pairs.max(1) as u64 * u64::from(self.inner_iterations)
