@@ -141,9 +141,12 @@
 //! - **Rally clock** (`TIMEOUT`): each reversal of the ball's x direction is a return and
 //!   restarts a 150-step clock; when it runs out the ball is served again from the centre in
 //!   the direction it was going, nobody scoring.
-//! - **Point**: when the ball's centre passes |x| > 1.65, the side it passed loses if the
-//!   ball was returned since the last serve (`bounce_n > 0`); otherwise it is a draw
-//!   ([`EndReason::NoContact`]: Roboschool then only takes a point from the side that missed).
+//! - **Point**: when the ball's centre passes |x| > 1.65, the side it passed loses.
+//!   Roboschool always takes a point from that side and gives one to the other only if the
+//!   ball was returned since the last serve (`bounce_n > 0`); either way the side that
+//!   missed falls behind, and the zero-sum outcome keeps the sign of that score difference
+//!   (a missed serve counts as a loss, not a draw: otherwise a bot that never returns a
+//!   serve could not lose to one).
 //! - **Episode**: it ends at the first point; at the limit (default 1000, Roboschool's
 //!   `RoboschoolPong-v1` time limit) it is a draw. Roboschool plays on through the 1000 steps
 //!   and scores every point; one point per episode keeps an episode's value in {−1, 0, 1} as
@@ -267,8 +270,8 @@ pub enum EndReason {
     Rule,
     /// The episode limit.
     Limit,
-    /// A draw for want of contact. Sumo: a player fell or left the ring before the agents
-    /// ever touched. Pong: the ball passed a paddle before anyone returned it since the serve.
+    /// A draw for want of contact (Sumo: a player fell or left the ring before the agents
+    /// ever touched).
     NoContact,
     /// Kick-and-defend: the keeper went more than 2.5 m from its goal line (its foul): the
     /// kicker wins.
@@ -509,15 +512,13 @@ pub struct PhysicsGame {
     rng: ChaCha8Rng,
 }
 
-/// Pong's rally state (Roboschool's `timeout_dir`, `timeout` and `bounce_n`).
+/// Pong's rally state (Roboschool's `timeout_dir` and `timeout`).
 #[derive(Clone, Copy, Debug, Default)]
 struct Rally {
     /// The sign of the ball's x velocity the rally expects (+1 towards player 2).
     dir: f32,
     /// Steps left before the ball is served again.
     clock: u32,
-    /// Returns since the serve.
-    hits: u32,
 }
 
 /// A uniform draw from `[lo, hi)`, or `lo` when the range is empty.
@@ -893,7 +894,6 @@ impl PhysicsGame {
         self.rally = Rally {
             dir,
             clock: PONG_TIMEOUT,
-            hits: 0,
         };
     }
 
@@ -989,8 +989,6 @@ impl PhysicsGame {
                 let b = pos(self.ball.expect("ball"));
                 if b.x.abs() <= PONG_HALF_L {
                     None
-                } else if self.rally.hits == 0 {
-                    Some((Outcome::Draw, EndReason::NoContact))
                 } else {
                     Some((win(if b.x < 0.0 { 0 } else { 1 }), EndReason::Rule))
                 }
@@ -1075,7 +1073,6 @@ impl PhysicsGame {
         if v.x * self.rally.dir < 0.0 {
             self.rally.dir = -self.rally.dir;
             self.rally.clock = PONG_TIMEOUT;
-            self.rally.hits += 1;
         } else {
             self.rally.clock = self.rally.clock.saturating_sub(1);
             if self.rally.clock == 0 {

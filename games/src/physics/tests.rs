@@ -449,16 +449,19 @@ fn physics_pong_serves_as_roboschool() {
 }
 
 #[test]
-fn physics_pong_a_point_needs_a_return() {
+fn physics_pong_the_side_that_misses_loses() {
     let mut g = load_physics("pong").unwrap();
     for seed in 0..6 {
-        // Served past the receiver, never returned: nobody scores.
+        // Served past the receiver, never returned: Roboschool takes the receiver's point
+        // (and gives the server none), so the receiver is behind: it loses.
         g.reset(seed);
         let d = serve_dir(&g);
+        let receiver = if d > 0.0 { 1 } else { 0 };
         g.place_ball([0.6 * d, 0.6, PONG_BALL_RADIUS], [3.0 * d, 0.0, 0.0]);
         let s = run_zero(&mut g, 100).expect("ball passes");
-        assert_eq!(s.outcome, Some(Outcome::Draw), "seed {seed}");
-        assert_eq!(g.end_reason(), Some(EndReason::NoContact));
+        assert_eq!(s.rewards[receiver], -1.0, "seed {seed}");
+        assert_eq!(s.rewards[1 - receiver], 1.0, "seed {seed}");
+        assert_eq!(g.end_reason(), Some(EndReason::Rule));
         assert!(g.ball_position().unwrap()[0] * d > PONG_HALF_L);
 
         // Returned by the receiver, then missed by the server: the server loses.
@@ -507,12 +510,19 @@ fn physics_pong_rally_clock_serves_again() {
             assert!(v[0] * d >= 2.0 && v[0] * d <= 2.5, "{v:?}");
         }
     }
-    // The new serve passes the receiver unreturned: a draw, not a point.
+    // The new serve passes the receiver unreturned: the receiver's point.
     let s = run_zero(&mut g, 200).unwrap();
-    assert!(matches!(
-        (s.outcome, g.end_reason()),
-        (Some(Outcome::Draw), Some(EndReason::NoContact)) | (Some(_), Some(EndReason::Rule))
-    ));
+    assert!(
+        matches!(
+            (s.outcome, g.end_reason()),
+            (
+                Some(Outcome::Player1Wins | Outcome::Player2Wins),
+                Some(EndReason::Rule)
+            )
+        ),
+        "{:?}",
+        s.outcome
+    );
 }
 
 #[test]
