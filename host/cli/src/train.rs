@@ -299,6 +299,11 @@ pub fn train(a: TrainArgs) -> Result<()> {
         toy.as_ref().map(Toy::kind),
         a.iterations,
     )?;
+    // Multi-step games with dense shaping train on it, annealed to the sparse reward over
+    // the first half of the run (the defaults only: a --config says what it wants).
+    if a.config.is_none() && toy.is_none() && game.boxed_clone().set_shaping(0.0).is_ok() {
+        cfg.anneal_shaping = Some(SolverConfig::DEFAULT_SHAPING);
+    }
     // Toy games' payoffs are bounded by their spec: the value table carries Hoeffding's ε.
     if cfg.reward_range.is_none() && toy.is_some() {
         let s = game.value_scale();

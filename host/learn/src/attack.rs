@@ -365,13 +365,9 @@ fn trained_attack(
             let step = match cfg.anneal_shaping {
                 Some((w0, frac)) => {
                     let progress = done as f64 / iterations as f64;
-                    let w = if frac > 0.0 {
-                        (f64::from(w0) * (1.0 - progress / frac)).max(0.0)
-                    } else {
-                        0.0
-                    };
+                    let w = crate::learner::annealed_weight(w0, frac, progress);
                     train_game
-                        .set_shaping(w as f32)
+                        .set_shaping(w)
                         .map_err(|e| anyhow!("annealed shaping: {e}"))?;
                     1
                 }

@@ -132,6 +132,17 @@ pub struct TrainStats {
     pub logs: Vec<UpdateLog>,
 }
 
+/// A dense shaping weight annealed to 0: `w0` at `progress` 0, falling linearly to 0 at
+/// `progress = fraction` (0 from the start when `fraction` is 0), as gym-compete's and Gleave
+/// et al.'s training anneal their dense reward.
+pub fn annealed_weight(w0: f32, fraction: f64, progress: f64) -> f32 {
+    if fraction > 0.0 {
+        (f64::from(w0) * (1.0 - progress / fraction)).max(0.0) as f32
+    } else {
+        0.0
+    }
+}
+
 /// The default critic of a policy: the actor's hidden layers (and their activation) with one
 /// output; bias-only (a learned scalar) when the actor has no layers, as in the toy games.
 pub fn default_critic(layout: &Layout) -> Layout {

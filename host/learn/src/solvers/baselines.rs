@@ -246,27 +246,32 @@ pub fn baseline(
     let l = cfg.inner_iterations;
     let per_iteration = cfg.pairs.max(1);
     let rounds = cfg.iterations * per_iteration;
-    let train =
-        |learner: &mut Learner, side: usize, opp: &Opponent, iters: u32| -> Result<TrainStats> {
-            let layout = &problem.layouts[1 - side];
-            let factory = || -> Result<Box<dyn Player>> {
-                Ok(match opp {
-                    Opponent::Fixed(p, _) => Box::new(NativePolicy::new("opponent", layout, p)?),
-                    Opponent::Mixture(pool) => {
-                        Box::new(MixturePlayer::new(layout.clone(), pool.clone())?)
-                    }
-                })
-            };
-            let seed = learner_seed(side);
-            if method == Method::SelfPlayVb {
-                let mut a2c = cfg.a2c.clone();
-                a2c.envs = cfg.ppo.envs;
-                a2c.steps_per_env = cfg.ppo.steps_per_env;
-                learner.train_a2c_against(game, side, &factory, iters, &a2c, seed, &mut |_| {})
-            } else {
-                learner.train_against(game, side, &factory, iters, &cfg.ppo, seed, &mut |_| {})
-            }
+    let mut train_game = super::TrainGame::new(game, cfg)?;
+    let train = |learner: &mut Learner,
+                 side: usize,
+                 opp: &Opponent,
+                 iters: u32,
+                 game: &dyn patrol_games::Game|
+     -> Result<TrainStats> {
+        let layout = &problem.layouts[1 - side];
+        let factory = || -> Result<Box<dyn Player>> {
+            Ok(match opp {
+                Opponent::Fixed(p, _) => Box::new(NativePolicy::new("opponent", layout, p)?),
+                Opponent::Mixture(pool) => {
+                    Box::new(MixturePlayer::new(layout.clone(), pool.clone())?)
+                }
+            })
         };
+        let seed = learner_seed(side);
+        if method == Method::SelfPlayVb {
+            let mut a2c = cfg.a2c.clone();
+            a2c.envs = cfg.ppo.envs;
+            a2c.steps_per_env = cfg.ppo.steps_per_env;
+            learner.train_a2c_against(game, side, &factory, iters, &a2c, seed, &mut |_| {})
+        } else {
+            learner.train_against(game, side, &factory, iters, &cfg.ppo, seed, &mut |_| {})
+        }
+    };
 
     if method == Method::IteratedAdversarial {
         // Chunks of l iterations of the side in its best-response phase; player 2 (the
@@ -280,7 +285,8 @@ pub fn baseline(
                 0
             };
             let frozen = learners[1 - side].params();
-            let stats = train(&mut learners[side], side, &Opponent::Fixed(frozen, 0), l)?;
+            let g = train_game.at(game, c as f64 / chunks as f64)?;
+            let stats = train(&mut learners[side], side, &Opponent::Fixed(frozen, 0), l, g)?;
             meter.train += stats.samples;
             returns[side] = stats.last_mean_return;
             if (c + 1) % (2 * per_iteration) == 0 {
@@ -350,7 +356,8 @@ pub fn baseline(
                 if let Opponent::Fixed(_, i) = &opp {
                     chosen[side] = *i;
                 }
-                let stats = train(&mut learners[side], side, &opp, l)?;
+                let g = train_game.at(game, r as f64 / rounds as f64)?;
+                let stats = train(&mut learners[side], side, &opp, l, g)?;
                 meter.train += stats.samples;
                 returns[side] = stats.last_mean_return;
             }

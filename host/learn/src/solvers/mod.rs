@@ -149,6 +149,13 @@ pub struct SolverConfig {
     /// Whether the game is symmetric (both sides interchangeable): self-play methods then
     /// train one policy and play it on both sides, as the paper describes.
     pub symmetric: bool,
+    /// Dense shaping annealed to the sparse reward, as gym-compete and the official code
+    /// train: `[w0, fraction]`, the game's shaping weight (`Game::set_shaping`) starts at `w0`
+    /// and falls linearly to 0 over the first `fraction` of the run. Only the learners'
+    /// rollouts are shaped; value tables and every evaluation play the game as given.
+    /// `None` (the default) trains on the game as given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub anneal_shaping: Option<(f32, f64)>,
 }
 
 impl Default for SolverConfig {
@@ -167,11 +174,16 @@ impl Default for SolverConfig {
             va_snapshot_every: 10,
             adversarial_phase: 40,
             symmetric: false,
+            anneal_shaping: None,
         }
     }
 }
 
 impl SolverConfig {
+    /// The shaping `patrol train` anneals on games that have it, without a `--config`:
+    /// weight 1 falling to 0 over the first half of the run (the attack's default too).
+    pub const DEFAULT_SHAPING: (f32, f64) = (1.0, 0.5);
+
     /// The defaults for multi-step games (the physics games, Pong, the macro RTS), where the
     /// paper gives no settings: PPO as CleanRL's `ppo_continuous_action.py`
     /// ([`PpoConfig::default`]: batch 2,048, 10 epochs × 32 minibatches, lr 3e-4 annealed over
@@ -182,6 +194,8 @@ impl SolverConfig {
     /// Hoeffding ε (0.48 for ±1 outcomes at M = 32, p = 0.05); a certificate estimates its
     /// value afresh with its own M. At the toy defaults' M = 1,000 the table took 96% of a
     /// Sumo-Ants run's samples.
+    ///
+    /// `patrol train` adds [`Self::DEFAULT_SHAPING`] on games with dense shaping.
     pub fn multi_step() -> SolverConfig {
         SolverConfig {
             inner_iterations: 4,
@@ -286,6 +300,14 @@ impl SolverConfig {
             .collect();
         if !wrong.is_empty() {
             return Err(anyhow!("{}", wrong.join("; ")));
+        }
+        if let Some((w0, frac)) = self.anneal_shaping
+            && !(w0.is_finite() && w0 >= 0.0 && (0.0..=1.0).contains(&frac))
+        {
+            return Err(anyhow!(
+                "anneal_shaping is [{w0}, {frac}]: the start weight must be finite and at \
+                 least 0, the fraction of the run it anneals over in [0, 1] (e.g. [1, 0.5])"
+            ));
         }
         if self.va_pool == 0 || self.va_snapshot_every == 0 || self.adversarial_phase == 0 {
             return Err(anyhow!(
@@ -593,6 +615,45 @@ impl RunState {
     }
 }
 
+/// The game the learners train in: with [`SolverConfig::anneal_shaping`], a copy whose
+/// shaping weight follows the schedule ([`crate::learner::annealed_weight`]); otherwise the
+/// game as given.
+pub(crate) struct TrainGame {
+    shaped: Option<(Box<dyn Game>, f32, f64)>,
+}
+
+impl TrainGame {
+    pub fn new(game: &dyn Game, cfg: &SolverConfig) -> Result<Self> {
+        let shaped = match cfg.anneal_shaping {
+            None => None,
+            Some((w0, frac)) => {
+                let mut g = game.boxed_clone();
+                g.set_shaping(w0).map_err(|e| {
+                    anyhow!(
+                        "anneal_shaping: `{}` cannot be shaped: {e}",
+                        game.spec().name
+                    )
+                })?;
+                Some((g, w0, frac))
+            }
+        };
+        Ok(TrainGame { shaped })
+    }
+
+    /// The game to train in at `progress` (0 at the start of the run, 1 at its end).
+    pub fn at<'a>(&'a mut self, game: &'a dyn Game, progress: f64) -> Result<&'a dyn Game> {
+        match &mut self.shaped {
+            None => Ok(game),
+            Some((g, w0, frac)) => {
+                let w = crate::learner::annealed_weight(*w0, *frac, progress);
+                g.set_shaping(w)
+                    .map_err(|e| anyhow!("anneal_shaping: {e}"))?;
+                Ok(&**g)
+            }
+        }
+    }
+}
+
 /// Sample and time accounting shared by the solvers.
 #[derive(Clone, Debug)]
 pub(crate) struct Meter {
@@ -643,6 +704,38 @@ impl Meter {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn shaping_anneals_and_a_game_without_it_is_refused() {
+        use crate::learner::annealed_weight;
+        assert_eq!(annealed_weight(1.0, 0.5, 0.0), 1.0);
+        assert_eq!(annealed_weight(1.0, 0.5, 0.25), 0.5);
+        assert_eq!(annealed_weight(1.0, 0.5, 0.75), 0.0);
+        assert_eq!(annealed_weight(2.0, 0.0, 0.0), 0.0);
+        let game = patrol_games::load_game("matching-pennies").unwrap();
+        let cfg = SolverConfig {
+            anneal_shaping: Some((1.0, 0.5)),
+            ..SolverConfig::default()
+        };
+        let e = TrainGame::new(game.as_ref(), &cfg)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("cannot be shaped"), "{e}");
+        let pong = patrol_games::load_game("pong").unwrap();
+        let mut t = TrainGame::new(pong.as_ref(), &cfg).unwrap();
+        assert!(t.at(pong.as_ref(), 0.3).is_ok());
+        let bad = SolverConfig {
+            anneal_shaping: Some((1.0, 2.0)),
+            ..SolverConfig::default()
+        };
+        assert!(
+            bad.check()
+                .unwrap_err()
+                .to_string()
+                .contains("anneal_shaping")
+        );
+    }
 
     #[test]
     fn annealing_spans_each_learners_own_run() {

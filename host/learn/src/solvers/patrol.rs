@@ -125,6 +125,7 @@ pub fn patrol(
         }
     };
     let mut pops = current(&learners);
+    let mut train_game = super::TrainGame::new(game, cfg)?;
     for t in log.len() - 1..cfg.iterations {
         let mut opponents = Vec::with_capacity(k_pairs);
         let mut returns = [0.0f64; 2];
@@ -143,8 +144,9 @@ pub fn patrol(
                     )
                 };
                 let learner = &mut learners[side][k];
+                let g = train_game.at(game, t as f64 / cfg.iterations as f64)?;
                 let stats = learner.train_against(
-                    game,
+                    g,
                     side,
                     &factory,
                     cfg.inner_iterations,
