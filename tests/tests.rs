@@ -6,6 +6,7 @@ mod util;
 mod attacks;
 mod bots;
 mod cli_errors;
+mod competent;
 mod crossplay;
 mod matches;
 mod parity;

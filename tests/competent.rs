@@ -1,0 +1,48 @@
+//! The trained PATROL bots committed under `docs/bots/` meet issue 16's bar: against the
+//! zero-action guest (`builtin:constant`) and the uniform guest, in either seat, a win rate
+//! whose 95% lower bound (Wilson) is at least 0.7.
+
+use crate::util::ok;
+
+/// Plays `p1` against `p2` on `game`; player `seat`'s win rate and its lower bound.
+fn win_rate(game: &str, p1: &str, p2: &str, seat: usize, episodes: &str) -> (f64, f64) {
+    let out: serde_json::Value = serde_json::from_str(&ok(&[
+        "match",
+        "--game",
+        game,
+        "--p1",
+        p1,
+        "--p2",
+        p2,
+        "--episodes",
+        episodes,
+        "--seed",
+        "7",
+        "--json",
+    ]))
+    .unwrap();
+    let w = &out["players"][seat]["win_rate"];
+    (w["value"].as_f64().unwrap(), w["low"].as_f64().unwrap())
+}
+
+fn check_bar(game: &str, dir: &str) {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/bots");
+    let bot = |seat: u8| {
+        root.join(dir)
+            .join(format!("p{seat}.wasm"))
+            .to_str()
+            .unwrap()
+            .to_string()
+    };
+    for opp in ["builtin:constant", "builtin:uniform"] {
+        let (w, low) = win_rate(game, &bot(1), opp, 0, "300");
+        assert!(low >= 0.7, "{game} player 1 against {opp}: {w} (low {low})");
+        let (w, low) = win_rate(game, opp, &bot(2), 1, "300");
+        assert!(low >= 0.7, "{game} player 2 against {opp}: {w} (low {low})");
+    }
+}
+
+#[test]
+fn competent_pong_bots_beat_the_zero_action_and_uniform_guests() {
+    check_bar("pong", "pong");
+}
