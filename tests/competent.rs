@@ -25,7 +25,7 @@ fn win_rate(game: &str, p1: &str, p2: &str, seat: usize, episodes: &str) -> (f64
     (w["value"].as_f64().unwrap(), w["low"].as_f64().unwrap())
 }
 
-fn check_bar(game: &str, dir: &str) {
+fn check_bar(game: &str, dir: &str, episodes: &str) {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/bots");
     let bot = |seat: u8| {
         root.join(dir)
@@ -35,14 +35,21 @@ fn check_bar(game: &str, dir: &str) {
             .to_string()
     };
     for opp in ["builtin:constant", "builtin:uniform"] {
-        let (w, low) = win_rate(game, &bot(1), opp, 0, "300");
+        let (w, low) = win_rate(game, &bot(1), opp, 0, episodes);
         assert!(low >= 0.7, "{game} player 1 against {opp}: {w} (low {low})");
-        let (w, low) = win_rate(game, opp, &bot(2), 1, "300");
+        let (w, low) = win_rate(game, opp, &bot(2), 1, episodes);
         assert!(low >= 0.7, "{game} player 2 against {opp}: {w} (low {low})");
     }
 }
 
 #[test]
 fn competent_pong_bots_beat_the_zero_action_and_uniform_guests() {
-    check_bar("pong", "pong");
+    check_bar("pong", "pong", "300");
+}
+
+#[test]
+fn competent_starcraft_bots_beat_the_zero_action_and_uniform_guests() {
+    // The macro RTS's bar also asks them to beat the rush, economy and tech scripts, which
+    // these bots do not all do yet (see the README): only the part they meet is held here.
+    check_bar("starcraft", "starcraft", "150");
 }
