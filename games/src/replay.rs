@@ -202,7 +202,7 @@ function line3(a, b, color, width) {
 function fitCamera() {
   const a = frames.length ? frames[0].arena || {} : {};
   if (a.type === "ring") { dist = a.radius * 3.2; }
-  else if (a.type === "table") { dist = 3.2; target = [0, 0, 0]; }
+  else if (a.type === "table") { dist = 2.9 * (a.half_length || 1.1); target = [0, 0, 0]; }
   else if (a.type === "goal") { dist = 11; target = [a.goal_x / 2, 0, 0.5]; }
   else if (a.type === "field") { dist = 11; target = [a.finish_x / 2, 0, 0.5]; }
 }
@@ -233,6 +233,20 @@ function drawArena(a) {
 }
 function drawBodies(f) {
   drawArena(f.arena);
+  // The ball's path up to this frame (Pong, Kick-And-Defend): where it went and came back.
+  f.bodies.forEach((b, k) => {
+    if (b.shape !== "ball" || b.player != null) return;
+    ctx.strokeStyle = "#ff8f0099"; ctx.lineWidth = 1.5; ctx.beginPath();
+    let started = false;
+    for (let i = 0; i <= cur; i++) {
+      const q = frames[i].bodies && frames[i].bodies[k];
+      if (!q) continue;
+      const p = project(q.pos);
+      if (started) ctx.lineTo(p[0], p[1]); else ctx.moveTo(p[0], p[1]);
+      started = true;
+    }
+    ctx.stroke();
+  });
   const items = f.bodies.map(b => {
     const col = COL[b.player == null ? 2 : b.player];
     const s = b.size;
@@ -351,7 +365,9 @@ function tick(ts) {
   }
   requestAnimationFrame(tick);
 }
-fitCamera(); show(0); requestAnimationFrame(tick);
+// `#frame=N` (or `#frame=end`) opens the replay at that frame, e.g. for a screenshot.
+const at = /frame=(\d+|end)/.exec(location.hash);
+fitCamera(); show(at ? (at[1] === "end" ? frames.length - 1 : +at[1]) : 0); requestAnimationFrame(tick);
 </script></body></html>
 "##;
 
