@@ -259,6 +259,7 @@ pub fn crossplay(a: CrossplayArgs) -> Result<()> {
                 "train_samples": summary["train_samples"],
                 "optimizer_steps": summary["optimizer_steps"],
                 "seconds": summary["seconds"],
+                "eval_seconds": summary["eval_seconds"],
             }));
         }
         // Each method's bot of each seat in each run.

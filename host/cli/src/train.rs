@@ -481,6 +481,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
         "side_iterations": sol.side_iterations,
         "optimizer_steps": sol.optimizer_steps,
         "seconds": sol.seconds,
+        "eval_seconds": sol.eval_seconds,
         "picked": sol.picked,
         "final_table": sol.final_table,
         "final_log": sol.log.last(),

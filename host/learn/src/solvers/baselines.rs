@@ -190,6 +190,7 @@ pub fn baseline(
                 train_samples: meter.train,
                 eval_samples: meter.eval,
                 seconds: meter.seconds(),
+                eval_seconds: meter.eval_seconds,
                 log: log.to_vec(),
                 table: None,
                 history: [0, 1].map(|s| {
@@ -342,9 +343,11 @@ pub fn baseline(
                         for &cand in &cands {
                             let them = (&problem.layouts[other], cand);
                             let (p1, p2) = if side == 0 { (me, them) } else { (them, me) };
+                            let started = std::time::Instant::now();
                             let (v, steps) =
                                 estimate_pair(game, p1, p2, cfg.eval_episodes, eval_seed)?;
                             meter.eval += steps;
+                            meter.eval_seconds += started.elapsed().as_secs_f64();
                             values.push(v);
                         }
                         let best = strongest_past_opponent(&values, side);
@@ -414,6 +417,7 @@ pub fn baseline(
         side_iterations: cfg.side_budget(),
         optimizer_steps: cfg.optimizer_steps(method),
         seconds: meter.seconds(),
+        eval_seconds: meter.eval_seconds,
         log,
     })
 }

@@ -364,6 +364,10 @@ pub struct IterationLog {
     pub train_samples: u64,
     pub eval_samples: u64,
     pub seconds: f64,
+    /// Of `seconds`, those spent estimating values (PATROL's table, self-play-VA's search);
+    /// the rest trained.
+    #[serde(default)]
+    pub eval_seconds: f64,
     /// PATROL: `max_i min_j V(π1_i, π2_j)`, the estimated maximin value.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub maximin: Option<f64>,
@@ -420,6 +424,9 @@ pub struct Solution {
     pub eval_samples: u64,
     /// PPO (or A2C) iterations each side was trained for.
     pub side_iterations: u64,
+    /// Of `seconds`, those spent estimating values (the rest trained).
+    #[serde(default)]
+    pub eval_seconds: f64,
     /// Optimiser (Adam) steps each side took: `side_iterations · update_epochs ·
     /// num_minibatches` under PPO, `side_iterations` under A2C (self-play-VB), whose batch
     /// is PPO's; PPO's `target_kl`, when set, may stop an iteration's epochs earlier.
@@ -532,6 +539,8 @@ pub struct RunState {
     pub train_samples: u64,
     pub eval_samples: u64,
     pub seconds: f64,
+    #[serde(default)]
+    pub eval_seconds: f64,
     pub log: Vec<IterationLog>,
     /// PATROL: the values of the table after the last refit, as f64 bit patterns.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -662,6 +671,8 @@ pub(crate) struct Meter {
     before: f64,
     pub train: u64,
     pub eval: u64,
+    /// Seconds spent estimating values, resumed runs included.
+    pub eval_seconds: f64,
 }
 
 impl Meter {
@@ -671,6 +682,7 @@ impl Meter {
             before: 0.0,
             train: 0,
             eval: 0,
+            eval_seconds: 0.0,
         }
     }
 
@@ -680,6 +692,7 @@ impl Meter {
             before: state.seconds,
             train: state.train_samples,
             eval: state.eval_samples,
+            eval_seconds: state.eval_seconds,
             ..Meter::new()
         }
     }
@@ -696,6 +709,7 @@ impl Meter {
             train_samples: self.train,
             eval_samples: self.eval,
             seconds: self.seconds(),
+            eval_seconds: self.eval_seconds,
             ..IterationLog::default()
         }
     }

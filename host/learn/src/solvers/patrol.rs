@@ -60,6 +60,7 @@ pub fn patrol(
     // The table's episode seeds: refit `r` (0 before training, then one per pair update).
     let eval_seed = |r: usize| derive_seed(seed ^ EVAL_STREAM, r as u64);
     let refit = |pops: &Populations, r: usize, meter: &mut Meter| {
+        let started = std::time::Instant::now();
         let (table, steps) = estimate_table(
             game,
             &problem.layouts,
@@ -71,6 +72,7 @@ pub fn patrol(
             eval_seed(r),
         )?;
         meter.eval += steps;
+        meter.eval_seconds += started.elapsed().as_secs_f64();
         Ok::<_, anyhow::Error>(table)
     };
     let table_log = |meter: &Meter, t: usize, table: &super::ValueTable| IterationLog {
@@ -96,6 +98,7 @@ pub fn patrol(
                 train_samples: meter.train,
                 eval_samples: meter.eval,
                 seconds: meter.seconds(),
+                eval_seconds: meter.eval_seconds,
                 log: log.to_vec(),
                 table: Some(table_bits(table)),
                 history: Default::default(),
@@ -186,6 +189,7 @@ pub fn patrol(
         side_iterations: cfg.side_budget(),
         optimizer_steps: cfg.optimizer_steps(Method::Patrol),
         seconds: meter.seconds(),
+        eval_seconds: meter.eval_seconds,
         log,
     })
 }

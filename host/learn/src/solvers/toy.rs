@@ -819,6 +819,11 @@ mod tests {
         let last = sol.log[150].gap.unwrap();
         assert!(last <= first, "gap {first} -> {last}");
         assert_eq!(sol.train_samples, 150 * 2 * 2 * 2 * 256);
+        // The table's share of the time is measured apart.
+        assert!(
+            sol.eval_seconds > 0.0 && sol.eval_seconds < sol.seconds,
+            "{sol:?}"
+        );
     }
 
     #[test]
