@@ -1079,13 +1079,8 @@ pub fn attack_experiment(a: AttackExperimentArgs) -> Result<()> {
     };
     let checkpoint = folder.path("checkpoint.json");
     if status == patrol_learn::output::RunStatus::Unfinished && checkpoint.exists() {
-        let text = std::fs::read_to_string(&checkpoint)?;
-        let done: AttackExperiment = serde_json::from_str(&text).with_context(|| {
-            format!(
-                "`{}` is damaged; pass --force to start again",
-                checkpoint.display()
-            )
-        })?;
+        let done: AttackExperiment =
+            patrol_learn::output::read_saved(&checkpoint, "pass --force to start again")?;
         exp.attacks = done.attacks;
         exp.references = done.references;
         eprintln!("resuming: {} attacks already done", exp.attacks.len());

@@ -16,7 +16,7 @@ use clap::Args;
 use patrol_learn::bounds::MAX_RUNS;
 use patrol_learn::crossplay::{self, MatchResult};
 use patrol_learn::matches::{MatchConfig, derive_seed, play_match};
-use patrol_learn::output::write_atomic;
+use patrol_learn::output::{read_saved, write_atomic};
 use patrol_learn::solvers::toy::ToyStart;
 use patrol_learn::solvers::{Method, SolverConfig};
 use serde_json::json;
@@ -186,14 +186,7 @@ pub fn crossplay(a: CrossplayArgs) -> Result<()> {
     let limits = a.run.limits()?;
     let matches_path = a.out.join("matches.json");
     let mut played: Vec<MatchResult> = if matches_path.exists() {
-        let text = std::fs::read_to_string(&matches_path)
-            .with_context(|| format!("cannot read `{}`", matches_path.display()))?;
-        serde_json::from_str(&text).with_context(|| {
-            format!(
-                "`{}` is damaged; remove it to play the matches again",
-                matches_path.display()
-            )
-        })?
+        read_saved(&matches_path, "remove it to play the matches again")?
     } else {
         Vec::new()
     };

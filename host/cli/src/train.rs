@@ -14,7 +14,7 @@ use patrol_learn::bounds::MAX_RUNS;
 use patrol_learn::certify::TrainingRecord;
 use patrol_learn::init::{ACTOR_OUTPUT_GAIN, init_params};
 use patrol_learn::matches::{derive_seed, instantiate_for};
-use patrol_learn::output::{RunFolder, RunStatus, write_atomic};
+use patrol_learn::output::{RunFolder, RunStatus, read_saved, write_atomic};
 use patrol_learn::solvers::toy::{
     self, ToyRecord, ToyRun, ToyStart, experiment_config, strategy, toy_layout,
 };
@@ -337,16 +337,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
     // An interrupted run: its state after the last iteration it finished, and the curve up
     // to there (a curve line is written before the checkpoint of its iteration).
     let (from, curve) = if status == RunStatus::Unfinished && checkpoint_path.exists() {
-        let state: RunState = serde_json::from_str(
-            &std::fs::read_to_string(&checkpoint_path)
-                .with_context(|| format!("cannot read `{}`", checkpoint_path.display()))?,
-        )
-        .with_context(|| {
-            format!(
-                "`{}` is damaged; pass --force to start the run again",
-                checkpoint_path.display()
-            )
-        })?;
+        let state: RunState = read_saved(&checkpoint_path, "pass --force to start the run again")?;
         let text = std::fs::read_to_string(&curve_path).unwrap_or_default();
         let lines: Vec<String> = text.lines().map(str::to_string).collect();
         if lines.len() < state.log.len() {
@@ -695,14 +686,7 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
     // An interrupted experiment: the runs it finished.
     let checkpoint = folder.path("checkpoint.json");
     let done: Vec<ToyRecord> = if status == RunStatus::Unfinished && checkpoint.exists() {
-        let text = std::fs::read_to_string(&checkpoint)
-            .with_context(|| format!("cannot read `{}`", checkpoint.display()))?;
-        serde_json::from_str(&text).with_context(|| {
-            format!(
-                "`{}` is damaged; pass --force to start again",
-                checkpoint.display()
-            )
-        })?
+        read_saved(&checkpoint, "pass --force to start again")?
     } else {
         Vec::new()
     };

@@ -39,6 +39,16 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     Ok(())
 }
 
+/// Reads the JSON state an interrupted command saved at `path` (a checkpoint, the matches
+/// played so far). A file that cannot be read or parsed is an error naming it and saying
+/// what to do (`remedy`, e.g. "pass --force to start again").
+pub fn read_saved<T: serde::de::DeserializeOwned>(path: &Path, remedy: &str) -> Result<T> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read `{}`", path.display()))?;
+    serde_json::from_str(&text)
+        .with_context(|| format!("`{}` is damaged; {remedy}", path.display()))
+}
+
 /// Refuses to replace an existing `path` unless `force`; `flag` names the option it came
 /// from.
 pub fn check_new_file(path: &Path, flag: &str, force: bool) -> Result<()> {

@@ -1077,16 +1077,7 @@ mod tests {
             }
         }
         // Another seed's checkpoint is refused.
-        let mut states = Vec::new();
-        let mut keep = |s: &RunState| {
-            states.push(s.clone());
-            Ok(())
-        };
-        let mut ck = Checkpoints {
-            from: None,
-            save: Some(&mut keep),
-        };
-        solve_resumable(Method::SelfPlay, &problem, &cfg, 5, &mut |_, _| {}, &mut ck).unwrap();
+        let mut states = saved_states(Method::SelfPlay, &problem, &cfg, 5);
         let mut ck = Checkpoints {
             from: states.pop(),
             save: None,
@@ -1254,9 +1245,30 @@ mod tests {
         assert!(e.contains("now called `self-play`"), "{e}");
     }
 
+    /// Every state a run of `method` saves, in order.
+    fn saved_states(
+        method: Method,
+        problem: &Problem,
+        cfg: &SolverConfig,
+        seed: u64,
+    ) -> Vec<crate::solvers::RunState> {
+        let mut states = Vec::new();
+        let mut keep = |s: &crate::solvers::RunState| {
+            states.push(s.clone());
+            Ok(())
+        };
+        let mut ck = crate::solvers::Checkpoints {
+            from: None,
+            save: Some(&mut keep),
+        };
+        crate::solvers::solve_resumable(method, problem, cfg, seed, &mut |_, _| {}, &mut ck)
+            .unwrap();
+        states
+    }
+
     #[test]
     fn a_checkpoint_of_an_older_format_is_refused() {
-        use crate::solvers::{Checkpoints, RunState, solve_resumable};
+        use crate::solvers::{Checkpoints, solve_resumable};
         let toy = load_toy("matching-pennies").unwrap();
         let g = toy.clone().into_game();
         let spec = g.spec().clone();
@@ -1266,16 +1278,7 @@ mod tests {
             layouts: [toy_layout(&spec, 0), toy_layout(&spec, 1)],
             starts: toy_starts(&toy, cfg.pairs, 5, ToyStart::Official).unwrap(),
         };
-        let mut states: Vec<RunState> = Vec::new();
-        let mut keep = |s: &RunState| {
-            states.push(s.clone());
-            Ok(())
-        };
-        let mut ck = Checkpoints {
-            from: None,
-            save: Some(&mut keep),
-        };
-        solve_resumable(Method::SelfPlay, &problem, &cfg, 5, &mut |_, _| {}, &mut ck).unwrap();
+        let states = saved_states(Method::SelfPlay, &problem, &cfg, 5);
         // A checkpoint from before formats were recorded (then `self-play` was the latest).
         let mut old = serde_json::to_value(&states[0]).unwrap();
         old.as_object_mut().unwrap().remove("format");
