@@ -27,12 +27,15 @@ fn after_help() -> String {
     format!(
         "\
 Outputs: every file is written to a temporary name beside it and renamed into place, so an
-interrupted command leaves old files whole. A run folder (train, experiment, attack and
-demo --out DIR) records its arguments in DIR/run.json: the same command on an unfinished run
+interrupted command leaves old files whole. A run folder (train, experiment toy and attacks,
+attack and demo --out DIR) records its arguments in DIR/run.json: the same command on an unfinished run
 resumes it from its checkpoint (an attack starts again); a finished run, a folder made with
 other arguments, or a non-empty folder that is not a run folder is refused unless --force is
 given (which discards that command's files in DIR and starts again). A tournament's folder
 holds its SQLite store: the same command resumes it, another tournament's store is refused.
+experiment crossplay --out DIR holds one train run folder per method and run (each refuses
+other settings) and the matches played: the same command continues it, a larger --runs adds
+runs, and its results are recomputed from what DIR holds.
 A single output file (new-bot --out, replay --out/--json, certify --out/--embed, keygen
 --out) that exists is refused unless --force is given.
 
@@ -76,7 +79,8 @@ enum Command {
     /// Train both sides of a game with PATROL or a baseline; writes the bots, the training
     /// curve (JSON lines) and a summary.
     Train(train::TrainArgs),
-    /// Re-run an experiment of the paper (`toy`: Experiment I on the toy games).
+    /// Re-run an experiment of the paper (`toy`: Experiment I; `crossplay`: II; `attacks`:
+    /// III-IV).
     Experiment(train::ExperimentArgs),
     /// Attack a frozen bot: train an adversarial policy with PPO (black box, the victim
     /// sandboxed), or play a submitted self-adapting adversary; writes the curve, a summary
