@@ -17,12 +17,12 @@ use patrol_learn::bounds::MAX_RUNS;
 use patrol_learn::crossplay::{self, MatchResult};
 use patrol_learn::matches::{MatchConfig, derive_seed, play_match};
 use patrol_learn::output::{read_saved, write_atomic};
+use patrol_learn::solvers::Method;
 use patrol_learn::solvers::toy::ToyStart;
-use patrol_learn::solvers::{Method, SolverConfig};
 use serde_json::json;
 use sha2::{Digest, Sha256};
 
-use crate::commands::{RunOpts, parse_episodes, parse_threads, read_fields_file};
+use crate::commands::{RunOpts, parse_episodes, parse_threads};
 use crate::train::{TRAIN_DONE, TrainArgs, train};
 
 #[derive(Args)]
@@ -155,14 +155,9 @@ pub fn crossplay(a: CrossplayArgs) -> Result<()> {
     if a.runs == 0 || a.runs > MAX_RUNS {
         bail!("--runs must be 1 to {MAX_RUNS}");
     }
+    // The same reading and checks as `patrol train`'s, before any training.
     let symmetric = match &a.config {
-        Some(p) => {
-            let text = read_fields_file(p, "config")?;
-            let cfg: SolverConfig = serde_json::from_str(&text)
-                .with_context(|| format!("`{}` is not a solver config", p.display()))?;
-            cfg.check()?;
-            cfg.symmetric
-        }
+        Some(p) => crate::train::read_config(Some(p), None, a.iterations)?.symmetric,
         None => false,
     };
     // Every game first, so a misspelt one is reported before hours of training.

@@ -88,7 +88,7 @@ const TRAIN_OUTPUTS: [&str; 5] = [
 /// The solver settings: the `--config` file if given, else Experiment I's settings for a
 /// toy game of `toy` kind, else the multi-step games' ([`SolverConfig::multi_step`]);
 /// `--iterations` overrides I.
-fn read_config(
+pub(crate) fn read_config(
     path: Option<&Path>,
     toy: Option<ToyKind>,
     iterations: Option<usize>,
