@@ -58,10 +58,12 @@ pub fn run_with_stats(
     progress: &mut (dyn FnMut(u64, u64) + Send),
 ) -> Result<(Report, tournament::RunStats)> {
     o.config.check()?;
-    let entries = tournament::load_entries(runtime, &o.entries, &o.config.limits, o.game)?;
+    // What runs, is stored (a resume compares it) and is reported: the chunk filled in.
+    let config = o.config.resolved(o.game.spec().max_steps);
+    let entries = tournament::load_entries(runtime, &o.entries, &config.limits, o.game)?;
     let args = json!({
         "game": o.game_name,
-        "config": o.config,
+        "config": config,
         "entries": entries.iter().map(|e| json!([e.name, e.sha256])).collect::<Vec<_>>(),
     })
     .to_string();
@@ -118,10 +120,10 @@ pub fn run_with_stats(
         st.put_entries(&entries.iter().map(|e| e.stored()).collect::<Vec<_>>())?;
         st.set_meta("args", &args)?;
     }
-    let total = tournament::schedule(&entries, &o.config).len() as u64;
+    let total = tournament::schedule(&entries, &config).len() as u64;
     // The pool's closure must be Send: the game goes in behind a mutex.
     let proto = std::sync::Mutex::new(o.game.boxed_clone());
-    let cfg = &o.config;
+    let cfg = &config;
     let stats = rayon::ThreadPoolBuilder::new()
         .num_threads(o.threads.max(1))
         .build()
@@ -135,7 +137,7 @@ pub fn run_with_stats(
     let exploitability = toy_exploitability(o, &entries);
     let mut report = report::build(
         &o.game_name,
-        &o.config,
+        &config,
         &st.entries()?,
         &st.chunks()?,
         &exploitability,

@@ -1,5 +1,6 @@
-//! The tournament's report: the cross-play table with Wilson intervals, ratings (Elo from
-//! `skillratings`, and a Bradley-Terry maximum-likelihood fit with intervals), faults and
+//! The tournament's report: the cross-play table with Wilson intervals, ratings (Elo and
+//! Glicko-2 from `skillratings`, and a Bradley-Terry maximum-likelihood fit with
+//! intervals), faults and
 //! disqualifications, and for toy games each entry's exact exploitability; as JSON,
 //! Markdown and a self-contained HTML page with an SVG heat map.
 
@@ -7,6 +8,9 @@ use patrol_learn::stats::{Estimate, Moments, wilson};
 use serde::Serialize;
 use skillratings::Outcomes;
 use skillratings::elo::{EloConfig, EloRating, elo};
+use skillratings::glicko2::{
+    Glicko2Config, Glicko2Rating, confidence_interval, glicko2_rating_period,
+};
 
 use crate::config::TournamentConfig;
 use crate::store::{ChunkKey, ChunkResult, StoredEntry};
@@ -44,6 +48,9 @@ pub struct EntryReport {
     pub losses: u64,
     pub score: Estimate,
     pub elo: f64,
+    /// Glicko-2 rating with its 95% interval (rating ± 1.96 deviations), one rating period
+    /// per round of chunks.
+    pub glicko2: Estimate,
     /// Bradley-Terry log-strength (0 on average) with its 95% interval.
     pub bradley_terry: Option<Estimate>,
     pub faults: u64,
@@ -248,6 +255,7 @@ pub fn build(
             elo_r[b] = y;
         }
     }
+    let glicko = glicko2_periods(n, chunks, &ix);
     let bt_fit = bradley_terry(playing.len(), &bt_games);
     let bt: Vec<(f64, f64)> = (0..n)
         .map(|k| bt_ix(k).map_or((f64::NAN, f64::NAN), |x| bt_fit[x]))
@@ -311,6 +319,14 @@ pub fn build(
             losses: losses[k],
             score,
             elo: elo_r[k].rating,
+            glicko2: {
+                let (low, high) = confidence_interval(&glicko[k]);
+                Estimate {
+                    value: glicko[k].rating,
+                    low,
+                    high,
+                }
+            },
             bradley_terry: played.then(|| {
                 let (b, s) = bt[k];
                 Estimate {
@@ -347,6 +363,45 @@ pub fn build(
 }
 
 /// `w` wins, `d` draws and `l` losses in an evenly interleaved order.
+/// Glicko-2 over rating periods: period `c` holds chunk `c` of every pair, each entry's
+/// results in it rated against its opponents' ratings at the period's start (at most
+/// 100,000 games per chunk, as for Elo). Entries without games in a period only have their
+/// deviation grow, as Glicko-2 prescribes.
+fn glicko2_periods(
+    n: usize,
+    chunks: &[(ChunkKey, ChunkResult)],
+    ix: &dyn Fn(i64) -> Option<usize>,
+) -> Vec<Glicko2Rating> {
+    let cfg = Glicko2Config::new();
+    let mut rating = vec![Glicko2Rating::new(); n];
+    let mut by_period: std::collections::BTreeMap<u64, Vec<&(ChunkKey, ChunkResult)>> =
+        std::collections::BTreeMap::new();
+    for c in chunks {
+        by_period.entry(c.0.2).or_default().push(c);
+    }
+    for period in by_period.values() {
+        let mut results: Vec<Vec<(Glicko2Rating, Outcomes)>> = vec![Vec::new(); n];
+        for ((p1, p2, _), r) in period {
+            let (Some(a), Some(b)) = (ix(*p1), ix(*p2)) else {
+                continue;
+            };
+            for outcome in spread(r.p1_wins, r.draws, r.p2_wins).take(100_000) {
+                results[a].push((rating[b], outcome));
+                let flipped = match outcome {
+                    Outcomes::WIN => Outcomes::LOSS,
+                    Outcomes::LOSS => Outcomes::WIN,
+                    Outcomes::DRAW => Outcomes::DRAW,
+                };
+                results[b].push((rating[a], flipped));
+            }
+        }
+        rating = (0..n)
+            .map(|k| glicko2_rating_period(&rating[k], &results[k], &cfg))
+            .collect();
+    }
+    rating
+}
+
 fn spread(w: u64, d: u64, l: u64) -> impl Iterator<Item = Outcomes> {
     let n = w + d + l;
     (0..n).map(move |k| {
@@ -374,8 +429,8 @@ impl Report {
     pub fn markdown(&self) -> String {
         let mut s = format!(
             "# Tournament on `{}`\n\n{} episodes per ordered pair, seed {}. {}.\n\n\
-             | entry | score | 95% | Elo | Bradley-Terry | W-D-L | faults |\n\
-             |---|---|---|---|---|---|---|\n",
+             | entry | score | 95% | Elo | Glicko-2 [95%] | Bradley-Terry | W-D-L | faults |\n\
+             |---|---|---|---|---|---|---|---|\n",
             self.game, self.episodes_per_pair, self.seed, self.note
         );
         let mut ok: Vec<&EntryReport> = self.entries.iter().filter(|e| e.status == "ok").collect();
@@ -387,7 +442,7 @@ impl Report {
         });
         for e in &ok {
             s.push_str(&format!(
-                "| {}{} | {:.3} | {:.3}-{:.3} | {:.0} | {} | {}-{}-{} | {} |\n",
+                "| {}{} | {:.3} | {:.3}-{:.3} | {:.0} | {:.0} [{:.0}, {:.0}] | {} | {}-{}-{} | {} |\n",
                 e.name,
                 if e.disqualified {
                     " (disqualified)"
@@ -398,6 +453,9 @@ impl Report {
                 e.score.low,
                 e.score.high,
                 e.elo,
+                e.glicko2.value,
+                e.glicko2.low,
+                e.glicko2.high,
                 e.bradley_terry.map_or("-".into(), |b| format!(
                     "{:.2} [{:.2}, {:.2}]",
                     b.value, b.low, b.high
@@ -596,5 +654,33 @@ mod tests {
         // log(70/30) = 0.847 between neighbours, roughly.
         assert!((bt[0].0 - bt[1].0 - 0.847).abs() < 0.15, "{bt:?}");
         assert!(bt[0].1 > 0.0 && bt[0].1 < 0.5);
+    }
+
+    #[test]
+    fn glicko2_orders_by_strength_and_narrows_with_periods() {
+        let chunk = |p1_wins: u64, p2_wins: u64| ChunkResult {
+            episodes: p1_wins + p2_wins,
+            p1_wins,
+            p2_wins,
+            ..ChunkResult::default()
+        };
+        // Entry ids 10, 11, 12: 10 beats 11 beats 12, 70/30 each; two periods.
+        let mut chunks = Vec::new();
+        for c in 0..2 {
+            chunks.push(((10, 11, c), chunk(7, 3)));
+            chunks.push(((11, 12, c), chunk(7, 3)));
+            chunks.push(((10, 12, c), chunk(9, 1)));
+        }
+        let ix = |id: i64| (10..13).contains(&id).then(|| (id - 10) as usize);
+        let one = glicko2_periods(3, &chunks[..3], &ix);
+        let two = glicko2_periods(3, &chunks, &ix);
+        assert!(two[0].rating > two[1].rating && two[1].rating > two[2].rating);
+        for k in 0..3 {
+            assert!(two[k].deviation < one[k].deviation, "{one:?} {two:?}");
+            assert!(one[k].deviation < Glicko2Rating::new().deviation);
+        }
+        // An entry that never played keeps the starting rating.
+        let none = glicko2_periods(4, &chunks, &ix);
+        assert_eq!(none[3].rating, Glicko2Rating::new().rating);
     }
 }

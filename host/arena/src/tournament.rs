@@ -212,7 +212,7 @@ pub struct Item {
 /// Every ordered pair of entries that fit player 1 and player 2, never an entry against
 /// itself, each in `ceil(episodes / chunk)` chunks: the schedule, in order.
 pub fn schedule(entries: &[Entry], cfg: &TournamentConfig) -> Vec<Item> {
-    let chunks = cfg.episodes.div_ceil(cfg.chunk);
+    let chunks = cfg.episodes.div_ceil(cfg.chunk_len());
     let ok = |e: &Entry, s: u8| e.guest.is_some() && e.sides.contains(&s);
     let mut out = Vec::new();
     for (i, a) in entries.iter().enumerate() {
@@ -244,8 +244,8 @@ fn play_chunk(
         b.guest.as_ref().expect("scheduled"),
     );
     let seed = pair_seed(cfg.seed, &a.sha256, &b.sha256);
-    let start = item.chunk * cfg.chunk;
-    let end = (start + cfg.chunk).min(cfg.episodes);
+    let start = item.chunk * cfg.chunk_len();
+    let end = (start + cfg.chunk_len()).min(cfg.episodes);
     let mut g = game.boxed_clone();
     let mut r = ChunkResult::default();
     let fresh = |guest: &Guest, side: usize| -> Tracked {
@@ -340,8 +340,8 @@ impl Player for Broken {
 
 /// A disqualified entry's chunk: every episode a forfeit (both disqualified: draws).
 fn forfeited(item: Item, dq: &HashSet<usize>, cfg: &TournamentConfig) -> ChunkResult {
-    let start = item.chunk * cfg.chunk;
-    let n = (start + cfg.chunk).min(cfg.episodes) - start;
+    let start = item.chunk * cfg.chunk_len();
+    let n = (start + cfg.chunk_len()).min(cfg.episodes) - start;
     let (a, b) = (dq.contains(&item.p1), dq.contains(&item.p2));
     ChunkResult {
         episodes: n,

@@ -127,9 +127,10 @@ fn tournament_suite(episodes: u32, json_only: bool) -> Result<()> {
         episodes: u64::from(episodes),
         ..patrol_arena::TournamentConfig::default()
     };
+    let chunk = cfg.resolved(game.spec().max_steps).chunk_len();
     // Rounds of (1 thread, 2 threads) back to back: the machine's speed drifts between
-    // runs here (up to 2x), so the speed-up is each round's ratio, and the median of them.
-    const ROUNDS: usize = 3;
+    // runs here (up to 2x), so both counts are measured in every round.
+    const ROUNDS: usize = 5;
     let mut per = [Vec::new(), Vec::new()];
     let mut store = [Vec::new(), Vec::new()];
     for round in 0..ROUNDS {
@@ -150,14 +151,17 @@ fn tournament_suite(episodes: u32, json_only: bool) -> Result<()> {
         }
     }
     let mut ratios: Vec<f64> = (0..ROUNDS).map(|r| per[1][r] / per[0][r]).collect();
-    let speedup = median(&mut ratios);
+    let paired = median(&mut ratios);
+    // Other tenants only ever slow a run down, so each thread count's best round is its
+    // least disturbed one; their ratio is the headline, the paired median beside it.
+    let best = |k: usize| per[k].iter().copied().fold(0.0, f64::max);
+    let speedup = best(1) / best(0);
     let mut rows = Vec::new();
     for (k, threads) in [1usize, 2].into_iter().enumerate() {
-        let best = per[k].iter().copied().fold(0.0, f64::max);
         let share = store[k].iter().copied().fold(0.0, f64::max);
         rows.push(json!({
             "what": "tournament", "threads": threads,
-            "episodes_per_sec": best,
+            "episodes_per_sec": best(k),
             "store_share": share,
             "rounds": per[k],
         }));
@@ -190,12 +194,16 @@ fn tournament_suite(episodes: u32, json_only: bool) -> Result<()> {
     rows.push(
         json!({"what": "patrol match, same pairs", "threads": 2, "episodes_per_sec": matched}),
     );
+    rows.push(json!({
+        "what": "speed-up, 2 threads over 1", "best_rounds": speedup,
+        "median_of_paired_rounds": paired, "chunk": chunk,
+    }));
     let _ = std::fs::remove_dir_all(&dir);
     if !json_only {
         let eps = |i: usize| rows[i]["episodes_per_sec"].as_f64().unwrap_or(0.0);
         println!(
             "tournament benchmark (matching pennies, 6 MLP entries 1-64-64-2, 30 ordered pairs x \
-             {episodes} episodes, chunks of 100, fuel)"
+             {episodes} episodes, chunks of {chunk} (the game's default), fuel)"
         );
         println!(
             "  round robin, 1 thread:  {:>9.0} episodes/s, best of {ROUNDS} (store at most {:.1}% of the time)",
@@ -208,7 +216,8 @@ fn tournament_suite(episodes: u32, json_only: bool) -> Result<()> {
             100.0 * rows[1]["store_share"].as_f64().unwrap_or(0.0),
         );
         println!(
-            "  speed-up, 2 threads over 1, median of the rounds' ratios: {speedup:.2}x ({})",
+            "  speed-up, 2 threads over 1: {speedup:.2}x (best rounds); median of the rounds' \
+             ratios {paired:.2}x ({})",
             ratios
                 .iter()
                 .map(|r| format!("{r:.2}"))
