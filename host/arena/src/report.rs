@@ -240,19 +240,32 @@ pub fn build(
             }
         }
     }
-    // Elo, one game at a time: chunk 0 of every pair, then chunk 1, ..., each chunk's
-    // outcomes spread evenly (so no pair's results come in one block).
-    let mut order: Vec<&(ChunkKey, ChunkResult)> = chunks.iter().collect();
-    order.sort_by_key(|((p1, p2, c), _)| (*c, *p1, *p2));
-    for ((p1, p2, _), r) in order {
-        let (Some(a), Some(b)) = (ix(*p1), ix(*p2)) else {
-            continue;
-        };
+    // Elo, one game at a time: chunk 0 of every pair, then chunk 1, ...; within a round of
+    // chunks the pairs take turns game by game, and each chunk's outcomes are spread evenly,
+    // so no pair's results come in one block (Elo depends on the order).
+    for period in periods(chunks).values() {
         // At most 100,000 games per chunk, so a huge chunk costs bounded time.
-        for outcome in spread(r.p1_wins, r.draws, r.p2_wins).take(100_000) {
-            let (x, y) = elo(&elo_r[a], &elo_r[b], &outcome, &elo_cfg);
-            elo_r[a] = x;
-            elo_r[b] = y;
+        let mut games: Vec<_> = period
+            .iter()
+            .filter_map(|((p1, p2, _), r)| {
+                Some((
+                    ix(*p1)?,
+                    ix(*p2)?,
+                    spread(r.p1_wins, r.draws, r.p2_wins).take(100_000),
+                ))
+            })
+            .collect();
+        let mut any = true;
+        while any {
+            any = false;
+            for (a, b, outcomes) in &mut games {
+                if let Some(outcome) = outcomes.next() {
+                    let (x, y) = elo(&elo_r[*a], &elo_r[*b], &outcome, &elo_cfg);
+                    elo_r[*a] = x;
+                    elo_r[*b] = y;
+                    any = true;
+                }
+            }
         }
     }
     let glicko = glicko2_periods(n, chunks, &ix);
@@ -363,6 +376,21 @@ pub fn build(
 }
 
 /// `w` wins, `d` draws and `l` losses in an evenly interleaved order.
+/// The chunks by chunk number (a round of the schedule), each round's in pair order.
+fn periods(
+    chunks: &[(ChunkKey, ChunkResult)],
+) -> std::collections::BTreeMap<u64, Vec<&(ChunkKey, ChunkResult)>> {
+    let mut by: std::collections::BTreeMap<u64, Vec<&(ChunkKey, ChunkResult)>> =
+        std::collections::BTreeMap::new();
+    for c in chunks {
+        by.entry(c.0.2).or_default().push(c);
+    }
+    for v in by.values_mut() {
+        v.sort_by_key(|((p1, p2, _), _)| (*p1, *p2));
+    }
+    by
+}
+
 /// Glicko-2 over rating periods: period `c` holds chunk `c` of every pair, each entry's
 /// results in it rated against its opponents' ratings at the period's start (at most
 /// 100,000 games per chunk, as for Elo). Entries without games in a period only have their
@@ -374,12 +402,7 @@ fn glicko2_periods(
 ) -> Vec<Glicko2Rating> {
     let cfg = Glicko2Config::new();
     let mut rating = vec![Glicko2Rating::new(); n];
-    let mut by_period: std::collections::BTreeMap<u64, Vec<&(ChunkKey, ChunkResult)>> =
-        std::collections::BTreeMap::new();
-    for c in chunks {
-        by_period.entry(c.0.2).or_default().push(c);
-    }
-    for period in by_period.values() {
+    for period in periods(chunks).values() {
         let mut results: Vec<Vec<(Glicko2Rating, Outcomes)>> = vec![Vec::new(); n];
         for ((p1, p2, _), r) in period {
             let (Some(a), Some(b)) = (ix(*p1), ix(*p2)) else {
