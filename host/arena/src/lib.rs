@@ -189,7 +189,7 @@ fn write_replays(
         ) else {
             continue;
         };
-        let seed = patrol_learn::matches::derive_seed(
+        let seed = patrol_learn::seed::derive_seed(
             tournament::pair_seed(o.config.seed, &a.sha256, &b.sha256),
             0,
         );

@@ -6,8 +6,9 @@ use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 use patrol_games::{Game, GameSpec, Outcome};
-use patrol_learn::matches::{derive_seed, fitted, play_episode};
+use patrol_learn::matches::{fitted, play_episode};
 use patrol_learn::player::Player;
+use patrol_learn::seed::derive_seed;
 use patrol_runtime::{Action, Distribution, Guest, GuestError, Limits, Runtime};
 use rayon::prelude::*;
 use sha2::{Digest, Sha256};

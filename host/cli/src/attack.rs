@@ -17,9 +17,10 @@ use patrol_learn::certify::{
     CertificateParts, EstimateConfig, audit_entry, certificate, estimate_value, exact_worst_case,
 };
 use patrol_learn::deviation::DeviationConfig;
-use patrol_learn::matches::{derive_seed, instantiate_for};
+use patrol_learn::matches::instantiate_for;
 use patrol_learn::output::{RunFolder, check_new_file, write_atomic};
 use patrol_learn::ppo::PpoConfig;
+use patrol_learn::seed::derive_seed;
 use patrol_runtime::certificate::{AuditEntry, Certificate, public_key_of};
 use patrol_runtime::{BotInfo, Guest, Limits, Runtime};
 use serde_json::json;

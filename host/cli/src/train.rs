@@ -13,8 +13,9 @@ use patrol_learn::Learner;
 use patrol_learn::bounds::MAX_RUNS;
 use patrol_learn::certify::TrainingRecord;
 use patrol_learn::init::{ACTOR_OUTPUT_GAIN, init_params};
-use patrol_learn::matches::{derive_seed, instantiate_for};
+use patrol_learn::matches::instantiate_for;
 use patrol_learn::output::{RunFolder, RunStatus, read_saved, write_atomic};
+use patrol_learn::seed::derive_seed;
 use patrol_learn::solvers::toy::{
     self, ToyRecord, ToyRun, ToyStart, experiment_config, strategy, toy_layout,
 };

@@ -26,9 +26,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::deviation::{Deviation, DeviationConfig, DeviationLog, Sides};
 use crate::learner::{BatchLoss, Learner};
-use crate::matches::{EpisodeResult, derive_seed, fitted, play_episode, play_factories};
+use crate::matches::{EpisodeResult, fitted, play_episode, play_factories};
 use crate::ppo::PpoConfig;
 use crate::rollout::PlayerFactory;
+use crate::seed::derive_seed;
 use crate::stats::{Estimate, Moments, wilson};
 
 /// The seed stream of evaluation episodes, apart from training's.

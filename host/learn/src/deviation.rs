@@ -42,9 +42,9 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::learner::BatchLoss;
-use crate::matches::derive_seed;
 use crate::ppo::OutputLoss;
 use crate::rollout::Rollout;
+use crate::seed::derive_seed;
 
 /// The surrogate's settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

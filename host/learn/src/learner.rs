@@ -26,13 +26,13 @@ use serde::{Deserialize, Serialize};
 
 use crate::a2c::A2cConfig;
 use crate::init::{ACTOR_OUTPUT_GAIN, init_params};
-use crate::matches::derive_seed;
 use crate::net::{Adam, NetLayout};
 use crate::ppo::{
     LossCoefs, Objective, OutputLoss, PpoConfig, Prepared, UpdateBuffers, UpdateLog,
     UpdateSettings, explained_variance, gae, run_epochs,
 };
 use crate::rollout::{PlayerFactory, Rollout, RolloutConfig, collect};
+use crate::seed::derive_seed;
 
 /// gym's `RunningMeanStd` (count starts at 1e-4), merged batch by batch.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

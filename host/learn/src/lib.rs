@@ -51,6 +51,7 @@ pub mod output;
 pub mod player;
 pub mod ppo;
 pub mod rollout;
+pub mod seed;
 pub mod solvers;
 pub mod stats;
 pub mod value;

@@ -8,14 +8,15 @@
 use std::sync::Mutex;
 
 use anyhow::{Context, Result, anyhow};
-use patrol_games::{Game, Outcome};
-use patrol_runtime::{Action, Guest, Instance};
+use patrol_games::{Game, Outcome, Step};
+use patrol_runtime::{Action, Distribution, Guest, Instance};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::player::{Player, sample, to_game_action, to_runtime_space};
+use crate::seed::derive_seed;
 use crate::stats::{Estimate, Moments, wilson};
 
 /// How to play a match.
@@ -72,16 +73,6 @@ pub struct EpisodeResult {
     pub outcome: Outcome,
 }
 
-/// A seed for item `i` of a run seeded with `seed` (SplitMix64 of both).
-pub fn derive_seed(seed: u64, i: u64) -> u64 {
-    let mut z = seed
-        ^ i.wrapping_mul(0x9E37_79B9_7F4A_7C15)
-            .wrapping_add(0x632B_E59B_D9B4_E019);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
 /// Instantiates `guest` for `player` (0 or 1) of `game` and checks that it fits that side.
 pub fn instantiate_for(guest: &Guest, game: &dyn Game, player: usize) -> Result<Instance> {
     instantiate_for_spec(guest, game.spec(), player)
@@ -108,6 +99,40 @@ pub fn instantiate_for_spec(
     Ok(inst)
 }
 
+/// One step of an episode as [`play_observed`] saw it.
+pub struct Moment<'a> {
+    /// What each player observed before acting.
+    pub obs: &'a [Vec<f32>; 2],
+    /// The distributions the players returned.
+    pub dists: [&'a Distribution; 2],
+    /// The actions drawn from them, with their log-probabilities.
+    pub actions: [&'a Action; 2],
+    pub log_probs: [f32; 2],
+    /// What the game answered.
+    pub step: &'a Step,
+}
+
+/// Sees an episode as it is played: replays record frames, rollouts record one side's
+/// trajectory. Both methods do nothing by default.
+pub trait Observer {
+    /// After the game and both players are reset.
+    fn reset(&mut self, _game: &dyn Game) {}
+    /// After each step (the game already stepped; the players not yet told).
+    fn step(&mut self, _game: &dyn Game, _moment: &Moment) {}
+}
+
+/// An observer that sees the game after reset and after every step, nothing more.
+struct Frames<'a>(&'a mut dyn FnMut(&dyn Game));
+
+impl Observer for Frames<'_> {
+    fn reset(&mut self, game: &dyn Game) {
+        (self.0)(game)
+    }
+    fn step(&mut self, game: &dyn Game, _: &Moment) {
+        (self.0)(game)
+    }
+}
+
 /// Plays one episode. `on_step` sees the game after reset and after every step (replays).
 pub fn play_episode(
     game: &mut dyn Game,
@@ -115,25 +140,48 @@ pub fn play_episode(
     seed: u64,
     on_step: &mut dyn FnMut(&dyn Game),
 ) -> Result<EpisodeResult> {
+    play_observed(game, players, seed, &mut Frames(on_step))
+}
+
+/// The one episode loop (matches, tournaments, pair values, attacks, certificates, replays
+/// and rollouts): the game and the players reset from `seed`, then each step both players
+/// act on their observations, player 1's action is drawn first and player 2's second from
+/// one generator seeded with `seed`, the game steps, `observer` sees it, and each player is
+/// told its reward and the other's action, until the game says it is done.
+pub fn play_observed(
+    game: &mut dyn Game,
+    players: [&mut dyn Player; 2],
+    seed: u64,
+    observer: &mut dyn Observer,
+) -> Result<EpisodeResult> {
     let [p1, p2] = players;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut obs = game.reset(seed);
     p1.reset(derive_seed(seed, 1))?;
     p2.reset(derive_seed(seed, 2))?;
-    on_step(game);
+    observer.reset(game);
     let mut returns = [0.0f64; 2];
     let max_steps = game.spec().max_steps.max(1);
     for t in 0..max_steps {
         let d1 = p1.act(&obs[0])?;
         let d2 = p2.act(&obs[1])?;
-        let (a1, _) = sample(&d1, &mut rng);
-        let (a2, _) = sample(&d2, &mut rng);
+        let (a1, l1) = sample(&d1, &mut rng);
+        let (a2, l2) = sample(&d2, &mut rng);
         let step = game
             .step(&[to_game_action(&a1), to_game_action(&a2)])
             .map_err(|e| anyhow!("the game refused a move: {e}"))?;
         returns[0] += f64::from(step.rewards[0]);
         returns[1] += f64::from(step.rewards[1]);
-        on_step(game);
+        observer.step(
+            game,
+            &Moment {
+                obs: &obs,
+                dists: [&d1, &d2],
+                actions: [&a1, &a2],
+                log_probs: [l1, l2],
+                step: &step,
+            },
+        );
         p1.observe(step.rewards[0], Some(&a2), step.done)?;
         p2.observe(step.rewards[1], Some(&a1), step.done)?;
         obs = step.obs;

@@ -19,14 +19,13 @@ use std::sync::Mutex;
 use anyhow::{Context, Result, anyhow};
 use patrol_games::{Game, PlayerSpec};
 use patrol_runtime::{Action, Distribution, Guest, GuestError, Layout};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::matches::derive_seed;
+use crate::matches::{Moment, Observer, play_observed};
 use crate::native::NativeMlp;
-use crate::player::{Player, sample, to_game_action, to_runtime_space};
+use crate::player::{Player, to_runtime_space};
+use crate::seed::derive_seed;
 
 /// Makes a fresh opponent, once per environment per batch. Called from worker threads.
 pub type PlayerFactory<'a> = dyn Fn() -> Result<Box<dyn Player>> + Sync + 'a;
@@ -278,8 +277,35 @@ pub fn collect(
     Ok(all)
 }
 
-/// One episode with the same seeding and sampling order as [`crate::matches::play_episode`]
-/// (so its outcome is the match's), recording the learner's side.
+/// Records the learner's side of each step (and, if asked, the opponent's observation and
+/// distribution) into a rollout.
+struct Recorder<'a> {
+    side: usize,
+    record_opponent: bool,
+    out: &'a mut Rollout,
+}
+
+impl Observer for Recorder<'_> {
+    fn step(&mut self, _: &dyn Game, m: &Moment) {
+        let (me, them) = (self.side, 1 - self.side);
+        let out = &mut *self.out;
+        out.obs.extend_from_slice(&m.obs[me]);
+        if self.record_opponent {
+            out.opponent_obs.extend_from_slice(&m.obs[them]);
+            distribution_values(m.dists[them], out.opponent_out_size, &mut out.opponent_out);
+        }
+        match m.actions[me] {
+            Action::Discrete(i) => out.actions.push(*i as f32),
+            Action::Box(v) => out.actions.extend_from_slice(v),
+        }
+        out.log_probs.push(m.log_probs[me]);
+        out.rewards.push(m.step.rewards[me]);
+        out.dones.push(m.step.done);
+    }
+}
+
+/// One episode of the one episode loop ([`play_observed`], so its outcome is the match's),
+/// recording the learner's side.
 fn play_recorded(
     game: &mut dyn Game,
     side: usize,
@@ -289,56 +315,15 @@ fn play_recorded(
     record_opponent: bool,
     out: &mut Rollout,
 ) -> Result<()> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut obs = game.reset(seed);
-    let (mine, theirs) = if side == 0 { (1, 2) } else { (2, 1) };
-    me.reset(derive_seed(seed, mine))?;
-    them.reset(derive_seed(seed, theirs))?;
-    let mut ret = 0.0f64;
-    let max_steps = game.spec().max_steps.max(1);
-    for _ in 0..max_steps {
-        let dm = me.act(&obs[side])?;
-        let dt = them.act(&obs[1 - side])?;
-        // Player 1 samples first, as in play_episode.
-        let ((am, lp), (at, _)) = if side == 0 {
-            let a = sample(&dm, &mut rng);
-            (a, sample(&dt, &mut rng))
-        } else {
-            let b = sample(&dt, &mut rng);
-            (sample(&dm, &mut rng), b)
-        };
-        let joint = if side == 0 {
-            [to_game_action(&am), to_game_action(&at)]
-        } else {
-            [to_game_action(&at), to_game_action(&am)]
-        };
-        let step = game
-            .step(&joint)
-            .map_err(|e| anyhow!("the game refused a move: {e}"))?;
-        out.obs.extend_from_slice(&obs[side]);
-        if record_opponent {
-            out.opponent_obs.extend_from_slice(&obs[1 - side]);
-            distribution_values(&dt, out.opponent_out_size, &mut out.opponent_out);
-        }
-        match &am {
-            Action::Discrete(i) => out.actions.push(*i as f32),
-            Action::Box(v) => out.actions.extend_from_slice(v),
-        }
-        out.log_probs.push(lp);
-        out.rewards.push(step.rewards[side]);
-        out.dones.push(step.done);
-        ret += f64::from(step.rewards[side]);
-        me.observe(step.rewards[side], Some(&at), step.done)?;
-        them.observe(step.rewards[1 - side], Some(&am), step.done)?;
-        obs = step.obs;
-        if step.done {
-            out.episode_returns.push(ret);
-            return Ok(());
-        }
-    }
-    Err(anyhow!(
-        "the game did not end within its own limit of {max_steps} steps (a bug in the game)"
-    ))
+    let players: [&mut dyn Player; 2] = if side == 0 { [me, them] } else { [them, me] };
+    let mut recorder = Recorder {
+        side,
+        record_opponent,
+        out,
+    };
+    let result = play_observed(game, players, seed, &mut recorder)?;
+    out.episode_returns.push(result.returns[side]);
+    Ok(())
 }
 
 /// Runs `f` on a pool of `threads` workers, or on the current pool for `None`.

@@ -86,6 +86,30 @@ impl PairEvaluator {
         })
     }
 
+    /// Player 1's mean return over the episodes, and the steps played, in constant memory.
+    /// The sum is taken chunk by chunk (each chunk's returns in order from 0, then the chunk
+    /// sums in order), the same at any thread count.
+    pub fn mean_return(
+        &self,
+        game: &dyn Game,
+        p1: &PlayerFactory,
+        p2: &PlayerFactory,
+        seed: u64,
+    ) -> Result<(f64, u64)> {
+        let chunk = self.chunk.max(1);
+        let (mut sum, mut part, mut steps, mut seen) = (0.0f64, 0.0f64, 0u64, 0u64);
+        crate::matches::play_factories(game, [p1, p2], self.episodes, seed, chunk, &mut |r| {
+            part += r.returns[0];
+            steps += u64::from(r.steps);
+            seen += 1;
+            if seen % chunk == 0 || seen == self.episodes {
+                sum += part;
+                part = 0.0;
+            }
+        })?;
+        Ok((sum / self.episodes.max(1) as f64, steps))
+    }
+
     /// Player 1's return of every episode, in order.
     pub fn returns(
         &self,

@@ -35,10 +35,10 @@ use super::{
 };
 use crate::checkpoint::RngState;
 use crate::learner::{Learner, TrainStats};
-use crate::matches::derive_seed;
 use crate::native::NativeMlp;
 use crate::player::Player;
 use crate::rollout::NativePolicy;
+use crate::seed::derive_seed;
 
 const LEARNER_STREAM: u64 = 0x5041_5452;
 const CHOICE_STREAM: u64 = 0x4348_4f49;

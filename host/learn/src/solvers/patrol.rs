@@ -20,9 +20,9 @@ use super::{
     Solution, SolverConfig, config_text, table_bits,
 };
 use crate::learner::Learner;
-use crate::matches::derive_seed;
 use crate::player::Player;
 use crate::rollout::NativePolicy;
+use crate::seed::derive_seed;
 
 /// Seed streams of a run.
 const LEARNER_STREAM: u64 = 0x5041_5452;

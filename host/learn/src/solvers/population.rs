@@ -8,17 +8,14 @@
 //! within `ε = range · sqrt(ln(2/p) / 2M)` of the true value with probability `1 - p`
 //! (Hoeffding, [`crate::value::hoeffding_epsilon`]).
 
-use std::sync::Mutex;
-
 use anyhow::{Context, Result};
 use patrol_games::Game;
 use patrol_runtime::Layout;
 use serde::{Deserialize, Serialize};
 
-use crate::matches::{derive_seed, fold_chunks, play_episode};
 use crate::player::Player;
 use crate::rollout::NativePolicy;
-use crate::value::hoeffding_epsilon;
+use crate::value::{PairEvaluator, hoeffding_epsilon};
 
 /// Which policy of each side PATROL outputs at the end.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -160,36 +157,18 @@ pub fn estimate_pair(
     episodes: u64,
     seed: u64,
 ) -> Result<(f64, u64)> {
-    const CHUNK: u64 = 256;
-    let proto = Mutex::new(game.boxed_clone());
-    let (mut sum, mut steps) = (0.0, 0);
-    // Chunk sums folded in chunk order: the same sum at any thread count, in constant memory.
-    fold_chunks(
-        episodes.div_ceil(CHUNK),
-        |c| -> Result<(f64, u64)> {
-            let mut g = proto.lock().expect("no panics while cloning").boxed_clone();
-            let mut x = NativePolicy::new("player 1", p1.0, p1.1)?;
-            let mut y = NativePolicy::new("player 2", p2.0, p2.1)?;
-            let (mut sum, mut steps) = (0.0f64, 0u64);
-            for e in c * CHUNK..((c + 1) * CHUNK).min(episodes) {
-                let r = play_episode(
-                    g.as_mut(),
-                    [&mut x as &mut dyn Player, &mut y],
-                    derive_seed(seed, e),
-                    &mut |_| {},
-                )
-                .with_context(|| format!("evaluation episode {e}"))?;
-                sum += r.returns[0];
-                steps += u64::from(r.steps);
-            }
-            Ok((sum, steps))
-        },
-        |(s, n)| {
-            sum += s;
-            steps += n;
-        },
-    )?;
-    Ok((sum / episodes.max(1) as f64, steps))
+    let x =
+        || -> Result<Box<dyn Player>> { Ok(Box::new(NativePolicy::new("player 1", p1.0, p1.1)?)) };
+    let y =
+        || -> Result<Box<dyn Player>> { Ok(Box::new(NativePolicy::new("player 2", p2.0, p2.1)?)) };
+    let evaluator = PairEvaluator {
+        episodes,
+        chunk: 256,
+        ..PairEvaluator::default()
+    };
+    evaluator
+        .mean_return(game, &x, &y, seed)
+        .context("evaluation episodes")
 }
 
 /// Plays every `π1_i` against every `π2_j` for `episodes` episodes each and returns the

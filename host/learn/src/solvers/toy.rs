@@ -39,8 +39,8 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::{Method, Problem, Solution, SolverConfig, solve};
-use crate::matches::derive_seed;
 use crate::ppo::PpoConfig;
+use crate::seed::derive_seed;
 
 /// Where every Euclidean policy's mean starts under [`ToyStart::Official`] (the official
 /// code's initial point), clamped into the player's box.
