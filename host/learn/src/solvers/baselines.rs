@@ -115,7 +115,8 @@ enum Opponent {
     Mixture(Arc<Vec<Arc<Vec<f32>>>>),
 }
 
-/// Runs a baseline (every [`Method`] but PATROL).
+/// Runs a baseline (every [`Method`] but PATROL): starts (or resumes) the run, plays its
+/// rounds, and returns what it trained.
 pub fn baseline(
     method: Method,
     problem: &Problem,
@@ -128,133 +129,191 @@ pub fn baseline(
         return Err(anyhow!("PATROL is not a baseline; call solvers::patrol"));
     }
     problem.check(1)?;
-    let game = problem.game;
-    let symmetric = cfg.symmetric
-        && problem.layouts[0] == problem.layouts[1]
-        && method != Method::IteratedAdversarial;
-    let mut meter = Meter::new();
-    let learner_seed = |side: usize| derive_seed(seed ^ LEARNER_STREAM, side as u64);
-    let mut learners = [
-        Learner::from_params(
-            problem.layouts[0].clone(),
-            problem.starts[0][0].clone(),
-            learner_seed(0),
-        )?,
-        Learner::from_params(
-            problem.layouts[1].clone(),
-            if symmetric {
-                problem.starts[0][0].clone()
-            } else {
-                problem.starts[1][0].clone()
-            },
-            learner_seed(1),
-        )?,
-    ];
-    let mut choice_rng = ChaCha8Rng::seed_from_u64(derive_seed(seed, CHOICE_STREAM));
-    let params = |l: &[Learner; 2]| -> [Vec<f32>; 2] {
-        if symmetric {
-            [l[0].params(), l[0].params()]
-        } else {
-            [l[0].params(), l[1].params()]
-        }
-    };
-    let pops = |p: &[Vec<f32>; 2]| -> Populations { [vec![p[0].clone()], vec![p[1].clone()]] };
-    // Snapshots of each side, oldest first (the starting policy included).
-    let start = params(&learners);
-    let mut history: [Vec<Arc<Vec<f32>>>; 2] = [
-        vec![Arc::new(start[0].clone())],
-        vec![Arc::new(start[1].clone())],
-    ];
-    let mut log = vec![meter.log(method, 0)];
-    // Each side's last training return (NaN until it trains: iterated-adversarial's
-    // player 1 waits for its first phase).
-    let mut returns = if method == Method::IteratedAdversarial {
-        [f64::NAN; 2]
-    } else {
-        [0.0f64; 2]
-    };
-    let save = |save: &mut Option<&mut SaveState>,
-                learners: &[Learner; 2],
-                history: &[Vec<Arc<Vec<f32>>>; 2],
-                choice_rng: &ChaCha8Rng,
-                returns: [f64; 2],
-                meter: &Meter,
-                log: &[IterationLog]| {
-        match save {
-            Some(f) => f(&RunState {
-                method,
-                seed,
-                config: config_text(cfg),
-                iteration: log.len() - 1,
-                learners: [0, 1].map(|s| vec![learners[s].checkpoint()]),
-                train_samples: meter.train,
-                eval_samples: meter.eval,
-                seconds: meter.seconds(),
-                eval_seconds: meter.eval_seconds,
-                log: log.to_vec(),
-                table: None,
-                history: [0, 1].map(|s| {
-                    history[s]
-                        .iter()
-                        .map(|p| p.iter().map(|x| x.to_bits()).collect())
-                        .collect()
-                }),
-                choice_rng: Some(RngState::of(choice_rng)),
-                returns: returns.map(f64::to_bits),
-                format: RunState::FORMAT,
-            }),
-            None => Ok(()),
-        }
-    };
+    let mut run = Run::start(method, problem, cfg, seed)?;
     match checkpoints.from.take() {
-        Some(state) => {
-            let [mut a, mut b] = state.restore_learners()?;
-            let (Some(l0), Some(l1), true) = (a.pop(), b.pop(), a.is_empty() && b.is_empty())
-            else {
-                return Err(anyhow!("the checkpoint does not hold one learner per side"));
-            };
-            learners = [l0, l1];
-            history = state.history.clone().map(|h| {
-                h.into_iter()
-                    .map(|p| Arc::new(p.into_iter().map(f32::from_bits).collect()))
-                    .collect()
-            });
-            choice_rng = state
-                .choice_rng
-                .as_ref()
-                .ok_or_else(|| anyhow!("the checkpoint has no generator state"))?
-                .restore();
-            returns = state.returns.map(f64::from_bits);
-            meter = Meter::resumed(&state);
-            log = state.log;
-        }
+        Some(state) => run.resume(state)?,
         None => {
-            progress(&log[0], &pops(&start));
-            save(
-                &mut checkpoints.save,
-                &learners,
-                &history,
-                &choice_rng,
-                returns,
-                &meter,
-                &log,
-            )?;
+            progress(&run.log[0], &run.populations());
+            run.save(&mut checkpoints.save)?;
         }
     }
     // Logged iterations already done (all but the first on a resumed run).
-    let done = log.len() - 1;
+    let done = run.log.len() - 1;
+    let mut train_game = super::TrainGame::new(problem.game, cfg)?;
+    if method == Method::IteratedAdversarial {
+        run.iterated_adversarial(done, &mut train_game, progress, checkpoints)?;
+    } else {
+        run.rounds(done, &mut train_game, progress, checkpoints)?;
+    }
+    Ok(run.solution())
+}
 
-    let l = cfg.inner_iterations;
-    let per_iteration = cfg.pairs.max(1);
-    let rounds = cfg.iterations * per_iteration;
-    let mut train_game = super::TrainGame::new(game, cfg)?;
-    let train = |learner: &mut Learner,
-                 side: usize,
-                 opp: &Opponent,
-                 iters: u32,
-                 game: &dyn patrol_games::Game|
-     -> Result<TrainStats> {
-        let layout = &problem.layouts[1 - side];
+/// A baseline run: its settings, and the state a checkpoint holds (both learners, each
+/// side's snapshots, the opponent-choice generator, the last training returns, the meter and
+/// the log).
+struct Run<'a> {
+    method: Method,
+    problem: &'a Problem<'a>,
+    cfg: &'a SolverConfig,
+    seed: u64,
+    /// One policy for both sides (a symmetric game under self-play).
+    symmetric: bool,
+    learners: [Learner; 2],
+    /// Snapshots of each side, oldest first (the starting policy included).
+    history: [Vec<Arc<Vec<f32>>>; 2],
+    choice_rng: ChaCha8Rng,
+    /// Each side's last training return (NaN until it trains: iterated-adversarial's
+    /// player 1 waits for its first phase).
+    returns: [f64; 2],
+    meter: Meter,
+    log: Vec<IterationLog>,
+}
+
+impl<'a> Run<'a> {
+    fn start(
+        method: Method,
+        problem: &'a Problem<'a>,
+        cfg: &'a SolverConfig,
+        seed: u64,
+    ) -> Result<Self> {
+        let symmetric = cfg.symmetric
+            && problem.layouts[0] == problem.layouts[1]
+            && method != Method::IteratedAdversarial;
+        let start = |side: usize| {
+            if symmetric {
+                problem.starts[0][0].clone()
+            } else {
+                problem.starts[side][0].clone()
+            }
+        };
+        let learner = |side: usize| {
+            Learner::from_params(
+                problem.layouts[side].clone(),
+                start(side),
+                Self::learner_seed(seed, side),
+            )
+        };
+        let meter = Meter::new();
+        let mut run = Run {
+            method,
+            problem,
+            cfg,
+            seed,
+            symmetric,
+            learners: [learner(0)?, learner(1)?],
+            history: [Vec::new(), Vec::new()],
+            choice_rng: ChaCha8Rng::seed_from_u64(derive_seed(seed, CHOICE_STREAM)),
+            returns: if method == Method::IteratedAdversarial {
+                [f64::NAN; 2]
+            } else {
+                [0.0f64; 2]
+            },
+            log: vec![meter.log(method, 0)],
+            meter,
+        };
+        run.history = run.params().map(|p| vec![Arc::new(p)]);
+        Ok(run)
+    }
+
+    fn learner_seed(seed: u64, side: usize) -> u64 {
+        derive_seed(seed ^ LEARNER_STREAM, side as u64)
+    }
+
+    /// Continues from an interrupted run's state.
+    fn resume(&mut self, state: RunState) -> Result<()> {
+        let [mut a, mut b] = state.restore_learners()?;
+        let (Some(l0), Some(l1), true) = (a.pop(), b.pop(), a.is_empty() && b.is_empty()) else {
+            return Err(anyhow!("the checkpoint does not hold one learner per side"));
+        };
+        self.learners = [l0, l1];
+        self.history = state.history.clone().map(|h| {
+            h.into_iter()
+                .map(|p| Arc::new(p.into_iter().map(f32::from_bits).collect()))
+                .collect()
+        });
+        self.choice_rng = state
+            .choice_rng
+            .as_ref()
+            .ok_or_else(|| anyhow!("the checkpoint has no generator state"))?
+            .restore();
+        self.returns = state.returns.map(f64::from_bits);
+        self.meter = Meter::resumed(&state);
+        self.log = state.log;
+        Ok(())
+    }
+
+    /// Both sides' current policies (one learner's twice when symmetric).
+    fn params(&self) -> [Vec<f32>; 2] {
+        let second = if self.symmetric { 0 } else { 1 };
+        [self.learners[0].params(), self.learners[second].params()]
+    }
+
+    /// The current policies as one-member populations, for the progress callback.
+    fn populations(&self) -> Populations {
+        self.params().map(|p| vec![p])
+    }
+
+    /// The run's state after the last logged iteration.
+    fn state(&self) -> RunState {
+        RunState {
+            method: self.method,
+            seed: self.seed,
+            config: config_text(self.cfg),
+            iteration: self.log.len() - 1,
+            learners: [0, 1].map(|s| vec![self.learners[s].checkpoint()]),
+            train_samples: self.meter.train,
+            eval_samples: self.meter.eval,
+            seconds: self.meter.seconds(),
+            eval_seconds: self.meter.eval_seconds,
+            log: self.log.clone(),
+            table: None,
+            history: self.history.each_ref().map(|h| {
+                h.iter()
+                    .map(|p| p.iter().map(|x| x.to_bits()).collect())
+                    .collect()
+            }),
+            choice_rng: Some(RngState::of(&self.choice_rng)),
+            returns: self.returns.map(f64::to_bits),
+            format: RunState::FORMAT,
+        }
+    }
+
+    fn save(&self, save: &mut Option<&mut SaveState>) -> Result<()> {
+        match save {
+            Some(f) => f(&self.state()),
+            None => Ok(()),
+        }
+    }
+
+    /// Logs iteration `iteration` (with the opponents chosen since the last one), reports it
+    /// and saves the state.
+    fn log_iteration(
+        &mut self,
+        iteration: usize,
+        opponents: Vec<[usize; 2]>,
+        progress: &mut Progress,
+        checkpoints: &mut Checkpoints,
+    ) -> Result<()> {
+        let entry = IterationLog {
+            opponents,
+            train_return: Some(self.returns),
+            ..self.meter.log(self.method, iteration)
+        };
+        progress(&entry, &self.populations());
+        self.log.push(entry);
+        self.save(&mut checkpoints.save)
+    }
+
+    /// `iters` training iterations of `side` against `opp` on `game` (PPO, or A2C for
+    /// self-play-VB), counted in the meter.
+    fn train(
+        &mut self,
+        side: usize,
+        opp: &Opponent,
+        iters: u32,
+        game: &dyn patrol_games::Game,
+    ) -> Result<()> {
+        let layout = &self.problem.layouts[1 - side];
         let factory = || -> Result<Box<dyn Player>> {
             Ok(match opp {
                 Opponent::Fixed(p, _) => Box::new(NativePolicy::new("opponent", layout, p)?),
@@ -263,21 +322,36 @@ pub fn baseline(
                 }
             })
         };
-        let seed = learner_seed(side);
-        if method == Method::SelfPlayVb {
+        let seed = Self::learner_seed(self.seed, side);
+        let cfg = self.cfg;
+        let learner = &mut self.learners[side];
+        let stats: TrainStats = if self.method == Method::SelfPlayVb {
             let mut a2c = cfg.a2c.clone();
             a2c.envs = cfg.ppo.envs;
             a2c.steps_per_env = cfg.ppo.steps_per_env;
-            learner.train_a2c_against(game, side, &factory, iters, &a2c, seed, &mut |_| {})
+            learner.train_a2c_against(game, side, &factory, iters, &a2c, seed, &mut |_| {})?
         } else {
-            learner.train_against(game, side, &factory, iters, &cfg.ppo, seed, &mut |_| {})
-        }
-    };
+            learner.train_against(game, side, &factory, iters, &cfg.ppo, seed, &mut |_| {})?
+        };
+        self.meter.train += stats.samples;
+        self.returns[side] = stats.last_mean_return;
+        Ok(())
+    }
 
-    if method == Method::IteratedAdversarial {
-        // Chunks of l iterations of the side in its best-response phase; player 2 (the
-        // adversary of the fixed player 1) goes first.
-        let chunks = 2 * rounds;
+    /// Iterated adversarial retraining: chunks of `l` iterations of the side in its
+    /// best-response phase against the other frozen; player 2 (the adversary of the fixed
+    /// player 1) goes first.
+    fn iterated_adversarial(
+        &mut self,
+        done: usize,
+        train_game: &mut super::TrainGame,
+        progress: &mut Progress,
+        checkpoints: &mut Checkpoints,
+    ) -> Result<()> {
+        let (cfg, game) = (self.cfg, self.problem.game);
+        let l = cfg.inner_iterations;
+        let per_iteration = cfg.pairs.max(1);
+        let chunks = 2 * cfg.iterations * per_iteration;
         let phase_chunks = (cfg.adversarial_phase as usize).div_ceil(l as usize).max(1);
         for c in done * 2 * per_iteration..chunks {
             let side = if (c / phase_chunks).is_multiple_of(2) {
@@ -285,139 +359,143 @@ pub fn baseline(
             } else {
                 0
             };
-            let frozen = learners[1 - side].params();
+            let frozen = self.learners[1 - side].params();
             let g = train_game.at(game, c as f64 / chunks as f64)?;
-            let stats = train(&mut learners[side], side, &Opponent::Fixed(frozen, 0), l, g)?;
-            meter.train += stats.samples;
-            returns[side] = stats.last_mean_return;
+            self.train(side, &Opponent::Fixed(frozen, 0), l, g)?;
             if (c + 1) % (2 * per_iteration) == 0 {
-                let p = params(&learners);
-                let entry = IterationLog {
-                    train_return: Some(returns),
-                    ..meter.log(method, (c + 1) / (2 * per_iteration))
-                };
-                progress(&entry, &pops(&p));
-                log.push(entry);
-                save(
-                    &mut checkpoints.save,
-                    &learners,
-                    &history,
-                    &choice_rng,
-                    returns,
-                    &meter,
-                    &log,
+                self.log_iteration(
+                    (c + 1) / (2 * per_iteration),
+                    Vec::new(),
+                    progress,
+                    checkpoints,
                 )?;
             }
         }
-    } else {
+        Ok(())
+    }
+
+    /// The other baselines: `I · K` rounds, each training every side (one when symmetric)
+    /// `l` iterations against the opponent its method picks, then taking snapshots.
+    fn rounds(
+        &mut self,
+        done: usize,
+        train_game: &mut super::TrainGame,
+        progress: &mut Progress,
+        checkpoints: &mut Checkpoints,
+    ) -> Result<()> {
+        let (cfg, game) = (self.cfg, self.problem.game);
+        let per_iteration = cfg.pairs.max(1);
+        let rounds = cfg.iterations * per_iteration;
         let mut opponents = Vec::new();
         for r in done * per_iteration..rounds {
-            let snap = params(&learners);
+            let snap = self.params();
             let mut chosen = [0usize; 2];
-            let sides: &[usize] = if symmetric { &[0] } else { &[0, 1] };
+            let sides: &[usize] = if self.symmetric { &[0] } else { &[0, 1] };
             for &side in sides {
-                let other = 1 - side;
-                let opp = match method {
-                    Method::SelfPlayLatest => {
-                        Opponent::Fixed(snap[other].clone(), history[other].len())
-                    }
-                    Method::SelfPlay | Method::SelfPlayVb => {
-                        let i = choice_rng.random_range(0..history[other].len());
-                        Opponent::Fixed(history[other][i].to_vec(), i)
-                    }
-                    Method::SelfPlayVa => {
-                        // Candidates: the last va_pool snapshots and the latest policy.
-                        let from = history[other].len().saturating_sub(cfg.va_pool);
-                        let cands: Vec<&[f32]> = history[other][from..]
-                            .iter()
-                            .map(|p| &p[..])
-                            .chain([snap[other].as_slice()])
-                            .collect();
-                        let mut values = Vec::with_capacity(cands.len());
-                        // Every candidate plays the same episode seeds (common random
-                        // numbers, as PATROL's value table): the comparison between them
-                        // then measures the candidates, not the draws.
-                        let eval_seed =
-                            derive_seed(seed ^ EVAL_STREAM, ((r as u64) << 32) | side as u64);
-                        let me = (&problem.layouts[side], snap[side].as_slice());
-                        for &cand in &cands {
-                            let them = (&problem.layouts[other], cand);
-                            let (p1, p2) = if side == 0 { (me, them) } else { (them, me) };
-                            let started = std::time::Instant::now();
-                            let (v, steps) =
-                                estimate_pair(game, p1, p2, cfg.eval_episodes, eval_seed)?;
-                            meter.eval += steps;
-                            meter.eval_seconds += started.elapsed().as_secs_f64();
-                            values.push(v);
-                        }
-                        let best = strongest_past_opponent(&values, side);
-                        Opponent::Fixed(cands[best].to_vec(), from + best)
-                    }
-                    Method::FictitiousPlay => Opponent::Mixture(Arc::new(history[other].clone())),
-                    Method::Patrol | Method::IteratedAdversarial => unreachable!(),
-                };
+                let opp = self.opponent(side, r, &snap)?;
                 if let Opponent::Fixed(_, i) = &opp {
                     chosen[side] = *i;
                 }
                 let g = train_game.at(game, r as f64 / rounds as f64)?;
-                let stats = train(&mut learners[side], side, &opp, l, g)?;
-                meter.train += stats.samples;
-                returns[side] = stats.last_mean_return;
+                self.train(side, &opp, cfg.inner_iterations, g)?;
             }
-            if symmetric {
-                returns[1] = -returns[0];
+            if self.symmetric {
+                self.returns[1] = -self.returns[0];
             }
-            let p = params(&learners);
-            let keep = match method {
+            let keep = match self.method {
                 Method::SelfPlayVa => (r + 1) % cfg.va_snapshot_every == 0,
                 _ => true,
             };
             if keep {
-                for side in 0..2 {
-                    history[side].push(Arc::new(p[side].clone()));
+                let p = self.params();
+                for (side, p) in p.into_iter().enumerate() {
+                    self.history[side].push(Arc::new(p));
                 }
             }
             if matches!(
-                method,
+                self.method,
                 Method::SelfPlay | Method::SelfPlayVa | Method::SelfPlayVb
             ) {
                 // Indices into the other side's history: [player 1's opponent, player 2's].
-                opponents.push([chosen[0], chosen[1]]);
+                opponents.push(chosen);
             }
             if (r + 1) % per_iteration == 0 {
-                let entry = IterationLog {
-                    opponents: std::mem::take(&mut opponents),
-                    train_return: Some(returns),
-                    ..meter.log(method, (r + 1) / per_iteration)
-                };
-                progress(&entry, &pops(&p));
-                log.push(entry);
-                save(
-                    &mut checkpoints.save,
-                    &learners,
-                    &history,
-                    &choice_rng,
-                    returns,
-                    &meter,
-                    &log,
+                let iteration = (r + 1) / per_iteration;
+                self.log_iteration(
+                    iteration,
+                    std::mem::take(&mut opponents),
+                    progress,
+                    checkpoints,
                 )?;
             }
         }
+        Ok(())
     }
-    let policies = params(&learners);
-    Ok(Solution {
-        method,
-        seed,
-        policies,
-        picked: None,
-        final_table: None,
-        samples: meter.train + meter.eval,
-        train_samples: meter.train,
-        eval_samples: meter.eval,
-        side_iterations: cfg.side_budget(),
-        optimizer_steps: cfg.optimizer_steps(method),
-        seconds: meter.seconds(),
-        eval_seconds: meter.eval_seconds,
-        log,
-    })
+
+    /// Whom `side` trains against in round `r`, by the method; `snap` holds both sides'
+    /// policies at the round's start.
+    fn opponent(&mut self, side: usize, r: usize, snap: &[Vec<f32>; 2]) -> Result<Opponent> {
+        let other = 1 - side;
+        let history = &self.history[other];
+        Ok(match self.method {
+            Method::SelfPlayLatest => Opponent::Fixed(snap[other].clone(), history.len()),
+            Method::SelfPlay | Method::SelfPlayVb => {
+                let i = self.choice_rng.random_range(0..history.len());
+                Opponent::Fixed(history[i].to_vec(), i)
+            }
+            Method::SelfPlayVa => self.strongest_past(side, r, snap)?,
+            Method::FictitiousPlay => Opponent::Mixture(Arc::new(history.clone())),
+            Method::Patrol | Method::IteratedAdversarial => unreachable!(),
+        })
+    }
+
+    /// self-play-VA's opponent: of the other side's last `va_pool` snapshots and its latest
+    /// policy, the one that holds `side`'s value lowest, each evaluated over `M` episodes.
+    fn strongest_past(&mut self, side: usize, r: usize, snap: &[Vec<f32>; 2]) -> Result<Opponent> {
+        let (cfg, problem, other) = (self.cfg, self.problem, 1 - side);
+        let history = &self.history[other];
+        let from = history.len().saturating_sub(cfg.va_pool);
+        let cands: Vec<&[f32]> = history[from..]
+            .iter()
+            .map(|p| &p[..])
+            .chain([snap[other].as_slice()])
+            .collect();
+        let mut values = Vec::with_capacity(cands.len());
+        // Every candidate plays the same episode seeds (common random numbers, as PATROL's
+        // value table): the comparison between them then measures the candidates, not the
+        // draws.
+        let eval_seed = derive_seed(self.seed ^ EVAL_STREAM, ((r as u64) << 32) | side as u64);
+        let me = (&problem.layouts[side], snap[side].as_slice());
+        for &cand in &cands {
+            let them = (&problem.layouts[other], cand);
+            let (p1, p2) = if side == 0 { (me, them) } else { (them, me) };
+            let started = std::time::Instant::now();
+            let (v, steps) = estimate_pair(problem.game, p1, p2, cfg.eval_episodes, eval_seed)?;
+            self.meter.eval += steps;
+            self.meter.eval_seconds += started.elapsed().as_secs_f64();
+            values.push(v);
+        }
+        let best = strongest_past_opponent(&values, side);
+        Ok(Opponent::Fixed(cands[best].to_vec(), from + best))
+    }
+
+    fn solution(self) -> Solution {
+        let policies = self.params();
+        let meter = &self.meter;
+        Solution {
+            method: self.method,
+            seed: self.seed,
+            policies,
+            picked: None,
+            final_table: None,
+            samples: meter.train + meter.eval,
+            train_samples: meter.train,
+            eval_samples: meter.eval,
+            side_iterations: self.cfg.side_budget(),
+            optimizer_steps: self.cfg.optimizer_steps(self.method),
+            seconds: meter.seconds(),
+            eval_seconds: meter.eval_seconds,
+            log: self.log,
+        }
+    }
 }
