@@ -528,39 +528,9 @@ fn shard_grad(
     sh: &mut Shard,
 ) {
     let rows = range.len();
-    let os = actor.obs_size;
-    let x: &[f32] = match obs {
-        Obs::Rows(o) => &o[range.start * os..range.end * os],
-        Obs::Gather(o, idx) => {
-            sh.x.clear();
-            let idx = &idx[range.clone()];
-            for (j, &i) in idx.iter().enumerate() {
-                // The rows are scattered over a batch larger than the cache: ask for the
-                // one after next while copying this one.
-                if let Some(&n) = idx.get(j + 2) {
-                    prefetch_row(&o[n * os..(n + 1) * os]);
-                }
-                sh.x.extend_from_slice(&o[i * os..(i + 1) * os]);
-            }
-            &sh.x
-        }
-    };
+    clear_grads(actor, critic, fused.is_some(), sh);
+    let x = gather_rows(obs, range.clone(), actor.obs_size, &mut sh.x);
     let k = actor.out_size;
-    // The fused path writes every gradient entry of the layers; the rest (a normaliser's,
-    // which stays 0, and a log-std's, written below) is set here. The unfused path adds.
-    sh.actor_grad.resize(actor.total, 0.0);
-    sh.critic_grad.resize(critic.total, 0.0);
-    if fused.is_none() {
-        sh.actor_grad.iter_mut().for_each(|g| *g = 0.0);
-        sh.critic_grad.iter_mut().for_each(|g| *g = 0.0);
-    } else {
-        for (net, g) in [(actor, &mut sh.actor_grad), (critic, &mut sh.critic_grad)] {
-            if let Some((m, s)) = &net.norm {
-                g[m.start..s.end].iter_mut().for_each(|g| *g = 0.0);
-            }
-        }
-    }
-    sh.sums = LossSums::default();
     let (out, values) = match fused {
         Some(f) => f.forward(actor, ap, critic, cp, x, rows, &mut sh.pair_ws),
         None => (
@@ -596,66 +566,18 @@ fn shard_grad(
     }
     logp_all.resize(k, 0.0);
     probs.resize(k, 0.0);
-    let (lo, hi) = (1.0 - c.clip_coef, 1.0 + c.clip_coef);
     for r in 0..rows {
         let i = range.start + r;
         let o = &out[r * k..(r + 1) * k];
         let d = &mut d_out[r * k..(r + 1) * k];
         // log-probability and entropy of the new policy
-        let (logp, ent) = if let Some(ls) = log_std {
-            let a = &mb.actions[i * k..(i + 1) * k];
-            let mut lp = 0.0f32;
-            let mut h = 0.0f32;
-            for j in 0..k {
-                let z = (a[j] - o[j]) / std_dev[j];
-                lp += -0.5 * z * z - ls[j] - 0.5 * LN_2PI;
-                h += ls[j] + 0.5 + 0.5 * LN_2PI;
-            }
-            (lp, h)
-        } else {
-            // Each row's log-softmax and softmax once (one `exp` per logit), kept for the
-            // gradient below.
-            let max = o.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-            let mut sum = 0.0f32;
-            for (p, &z) in probs.iter_mut().zip(o) {
-                *p = (z - max).exp();
-                sum += *p;
-            }
-            let lse = max + sum.ln();
-            let inv_sum = 1.0 / sum;
-            let a = mb.actions[i] as usize;
-            let mut h = 0.0f32;
-            for ((lp, p), &z) in logp_all.iter_mut().zip(probs.iter_mut()).zip(o) {
-                *lp = z - lse;
-                *p *= inv_sum;
-                h -= *p * *lp;
-            }
-            (o[a] - lse, h)
+        let (logp, ent) = match log_std {
+            Some(ls) => gaussian_logp_entropy(&mb.actions[i * k..(i + 1) * k], o, std_dev, ls),
+            None => categorical_logp_entropy(o, mb.actions[i] as usize, probs, logp_all),
         };
         let adv = mb.advantages[i];
         let logratio = logp - mb.old_log_probs[i];
-        let ratio = logratio.exp();
-        let (pg, g_logp) = match c.objective {
-            Objective::ClippedSurrogate => {
-                let pg1 = -adv * ratio;
-                let pg2 = -adv * ratio.clamp(lo, hi);
-                sums.old_approx_kl += f64::from(-logratio);
-                sums.approx_kl += f64::from((ratio - 1.0) - logratio);
-                if (ratio - 1.0).abs() > c.clip_coef {
-                    sums.clipped += 1.0;
-                }
-                if pg2 > pg1 {
-                    (pg2, 0.0)
-                } else {
-                    (pg1, -adv * ratio * inv_b)
-                }
-            }
-            Objective::PolicyGradient => {
-                sums.old_approx_kl += f64::from(-logratio);
-                sums.approx_kl += f64::from((ratio - 1.0) - logratio);
-                (-adv * logp, -adv * inv_b)
-            }
-        };
+        let (pg, g_logp) = policy_loss(c, adv, logp, logratio, inv_b, sums);
         sums.pg += f64::from(pg);
         sums.entropy += f64::from(ent);
         // gradients of log-probability and entropy with respect to the outputs
@@ -675,26 +597,7 @@ fn shard_grad(
                 d[j] = g_logp * (onehot - p) + g_ent * (-p * (lpj + ent));
             }
         }
-        // value loss
-        let v = values[r];
-        let ret = mb.returns[i];
-        let unclipped = (v - ret) * (v - ret);
-        let (vl, g_v) = if c.clip_vloss {
-            let vo = mb.old_values[i];
-            let inside = (v - vo).abs() < c.clip_coef;
-            let vc = vo + (v - vo).clamp(-c.clip_coef, c.clip_coef);
-            let clipped = (vc - ret) * (vc - ret);
-            let g_c = if inside { vc - ret } else { 0.0 };
-            if unclipped > clipped {
-                (0.5 * unclipped, v - ret)
-            } else if clipped > unclipped {
-                (0.5 * clipped, g_c)
-            } else {
-                (0.5 * unclipped, 0.5 * ((v - ret) + g_c))
-            }
-        } else {
-            (0.5 * unclipped, v - ret)
-        };
+        let (vl, g_v) = value_loss(c, values[r], mb.returns[i], mb.old_values[i]);
         sums.value += f64::from(vl);
         d_value[r] = g_v * c.vf_coef * inv_b;
     }
@@ -722,6 +625,143 @@ fn shard_grad(
     }
     if let Some(r) = &actor.log_std {
         sh.actor_grad[r.clone()].copy_from_slice(&sh.d_log_std);
+    }
+}
+
+/// The shard's observation rows: a slice of the batch, or (a minibatch) its rows gathered
+/// into `buf`.
+fn gather_rows<'a>(
+    obs: Obs<'a>,
+    range: std::ops::Range<usize>,
+    os: usize,
+    buf: &'a mut Vec<f32>,
+) -> &'a [f32] {
+    match obs {
+        Obs::Rows(o) => &o[range.start * os..range.end * os],
+        Obs::Gather(o, idx) => {
+            buf.clear();
+            let idx = &idx[range];
+            for (j, &i) in idx.iter().enumerate() {
+                // The rows are scattered over a batch larger than the cache: ask for the
+                // one after next while copying this one.
+                if let Some(&n) = idx.get(j + 2) {
+                    prefetch_row(&o[n * os..(n + 1) * os]);
+                }
+                buf.extend_from_slice(&o[i * os..(i + 1) * os]);
+            }
+            buf
+        }
+    }
+}
+
+/// Sizes the shard's gradients and zeroes what the backward pass does not write: the fused
+/// path writes every gradient entry of the layers, so only a normaliser's (which stays 0) is
+/// cleared (a log-std's is written after it); the unfused path adds, so all is cleared.
+fn clear_grads(actor: &NetLayout, critic: &NetLayout, fused: bool, sh: &mut Shard) {
+    sh.actor_grad.resize(actor.total, 0.0);
+    sh.critic_grad.resize(critic.total, 0.0);
+    if !fused {
+        sh.actor_grad.iter_mut().for_each(|g| *g = 0.0);
+        sh.critic_grad.iter_mut().for_each(|g| *g = 0.0);
+    } else {
+        for (net, g) in [(actor, &mut sh.actor_grad), (critic, &mut sh.critic_grad)] {
+            if let Some((m, s)) = &net.norm {
+                g[m.start..s.end].iter_mut().for_each(|g| *g = 0.0);
+            }
+        }
+    }
+    sh.sums = LossSums::default();
+}
+
+/// A diagonal Gaussian's log-probability of action `a` at mean `o`, and its entropy.
+#[inline(always)]
+fn gaussian_logp_entropy(a: &[f32], o: &[f32], std_dev: &[f32], log_std: &[f32]) -> (f32, f32) {
+    let mut lp = 0.0f32;
+    let mut h = 0.0f32;
+    for j in 0..o.len() {
+        let z = (a[j] - o[j]) / std_dev[j];
+        lp += -0.5 * z * z - log_std[j] - 0.5 * LN_2PI;
+        h += log_std[j] + 0.5 + 0.5 * LN_2PI;
+    }
+    (lp, h)
+}
+
+/// A categorical's log-probability of action `a` from logits `o`, and its entropy. Each
+/// row's log-softmax and softmax are computed once (one `exp` per logit) into `logp` and
+/// `probs`, kept for the gradient.
+#[inline(always)]
+fn categorical_logp_entropy(
+    o: &[f32],
+    a: usize,
+    probs: &mut [f32],
+    logp: &mut [f32],
+) -> (f32, f32) {
+    let max = o.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let mut sum = 0.0f32;
+    for (p, &z) in probs.iter_mut().zip(o) {
+        *p = (z - max).exp();
+        sum += *p;
+    }
+    let lse = max + sum.ln();
+    let inv_sum = 1.0 / sum;
+    let mut h = 0.0f32;
+    for ((lp, p), &z) in logp.iter_mut().zip(probs.iter_mut()).zip(o) {
+        *lp = z - lse;
+        *p *= inv_sum;
+        h -= *p * *lp;
+    }
+    (o[a] - lse, h)
+}
+
+/// One row's policy loss and its gradient with respect to the log-probability (scaled by
+/// `inv_b`), with the KL and clip-fraction diagnostics added to `sums`.
+#[inline(always)]
+fn policy_loss(
+    c: &LossCoefs,
+    adv: f32,
+    logp: f32,
+    logratio: f32,
+    inv_b: f32,
+    sums: &mut LossSums,
+) -> (f32, f32) {
+    let ratio = logratio.exp();
+    sums.old_approx_kl += f64::from(-logratio);
+    sums.approx_kl += f64::from((ratio - 1.0) - logratio);
+    match c.objective {
+        Objective::ClippedSurrogate => {
+            let pg1 = -adv * ratio;
+            let pg2 = -adv * ratio.clamp(1.0 - c.clip_coef, 1.0 + c.clip_coef);
+            if (ratio - 1.0).abs() > c.clip_coef {
+                sums.clipped += 1.0;
+            }
+            if pg2 > pg1 {
+                (pg2, 0.0)
+            } else {
+                (pg1, -adv * ratio * inv_b)
+            }
+        }
+        Objective::PolicyGradient => (-adv * logp, -adv * inv_b),
+    }
+}
+
+/// One row's value loss (CleanRL's, clipped around the old value if `clip_vloss`) and its
+/// gradient with respect to the value.
+#[inline(always)]
+fn value_loss(c: &LossCoefs, v: f32, ret: f32, old: f32) -> (f32, f32) {
+    let unclipped = (v - ret) * (v - ret);
+    if !c.clip_vloss {
+        return (0.5 * unclipped, v - ret);
+    }
+    let inside = (v - old).abs() < c.clip_coef;
+    let vc = old + (v - old).clamp(-c.clip_coef, c.clip_coef);
+    let clipped = (vc - ret) * (vc - ret);
+    let g_c = if inside { vc - ret } else { 0.0 };
+    if unclipped > clipped {
+        (0.5 * unclipped, v - ret)
+    } else if clipped > unclipped {
+        (0.5 * clipped, g_c)
+    } else {
+        (0.5 * unclipped, 0.5 * ((v - ret) + g_c))
     }
 }
 
