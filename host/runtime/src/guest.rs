@@ -190,22 +190,36 @@ impl Runtime {
                 limits.memory_bytes, self.config.pool_max_memory_bytes
             ))));
         }
-        let shape = precheck::shape(&component_bytes, &limits).map_err(err)?;
-        if !shape.imports.is_empty() {
-            return Err(err(ErrorKind::ForbiddenImport {
-                imports: clip_names(&shape.imports, &limits),
-            }));
-        }
-        if !shape.exports.iter().any(|e| e == AGENT_INTERFACE) {
-            return Err(err(ErrorKind::WrongWorld(if shape.exports.is_empty() {
-                "it exports nothing".into()
-            } else {
-                format!(
-                    "it exports {}",
-                    clip_names(&shape.exports, &limits).join(", ")
-                )
-            })));
-        }
+        check_shape(&component_bytes, &limits).map_err(err)?;
+        let (shared, from_cache) = self.prepare(label, component_bytes, limits)?;
+        let (spec, layout) = read_spec(&shared, bot.as_ref())?;
+        let content_hash = crate::certificate::content_hash(
+            &shared.component,
+            bot.as_ref().map(|b| (&b.meta, b.params.as_slice())),
+        );
+        Ok(Guest {
+            info: Arc::new(Info {
+                spec,
+                layout,
+                bot,
+                sha256: hex::encode(Sha256::digest(bytes)),
+                content_hash,
+                from_cache,
+            }),
+            shared,
+        })
+    }
+
+    /// Compiles a component that passed [`check_shape`] (or takes it from the compile
+    /// cache), finds its exports and pre-links it: what every instance of the guest shares.
+    /// Says whether it came from the cache.
+    fn prepare(
+        &self,
+        label: &str,
+        component_bytes: Vec<u8>,
+        limits: Limits,
+    ) -> Result<(Arc<Shared>, bool)> {
+        let err = |kind| GuestError::new(label, kind);
         let (component, from_cache) = self
             .compile(&component_bytes)
             .map_err(|e| err(ErrorKind::Invalid(e)))?;
@@ -229,46 +243,7 @@ impl Runtime {
             component: component_bytes.into(),
             set_params_checked: AtomicBool::new(false),
         });
-
-        // Read the spec (and layout) once, through a real instance.
-        let mut inst = Instance::new(&shared)?;
-        if let Some(bot) = &bot {
-            inst.apply_bot(bot)?;
-        }
-        let spec = inst.describe()?;
-        inst.spec = spec.clone();
-        let layout = if inst.is_trainable() {
-            Some(inst.layout()?)
-        } else {
-            None
-        };
-        if let Some(bot) = &bot
-            && spec != bot.meta.spec
-        {
-            return Err(err(ErrorKind::SpecMismatch(format!(
-                "the bot file says {}, the guest says {}",
-                clip(
-                    &serde_json::to_string(&bot.meta.spec).unwrap_or_default(),
-                    512
-                ),
-                clip(&serde_json::to_string(&spec).unwrap_or_default(), 512)
-            ))));
-        }
-        let content_hash = crate::certificate::content_hash(
-            &shared.component,
-            bot.as_ref().map(|b| (&b.meta, b.params.as_slice())),
-        );
-        Ok(Guest {
-            info: Arc::new(Info {
-                spec,
-                layout,
-                bot,
-                sha256: hex::encode(Sha256::digest(bytes)),
-                content_hash,
-                from_cache,
-            }),
-            shared,
-        })
+        Ok((shared, from_cache))
     }
 
     /// Compiles a component, through the compile cache when there is one. Says whether it
@@ -286,6 +261,62 @@ impl Runtime {
         }
         Ok((component, false))
     }
+}
+
+/// Refuses, before compiling, a component that imports anything or does not export the
+/// agent interface (from its parsed shape, within the limits' bounds).
+fn check_shape(component_bytes: &[u8], limits: &Limits) -> std::result::Result<(), ErrorKind> {
+    let shape = precheck::shape(component_bytes, limits)?;
+    if !shape.imports.is_empty() {
+        return Err(ErrorKind::ForbiddenImport {
+            imports: clip_names(&shape.imports, limits),
+        });
+    }
+    if !shape.exports.iter().any(|e| e == AGENT_INTERFACE) {
+        return Err(ErrorKind::WrongWorld(if shape.exports.is_empty() {
+            "it exports nothing".into()
+        } else {
+            format!(
+                "it exports {}",
+                clip_names(&shape.exports, limits).join(", ")
+            )
+        }));
+    }
+    Ok(())
+}
+
+/// Reads a guest's spec (and a trainable guest's layout) once, through a probe instance
+/// given the bot's parameters if there is a bot; a bot whose recorded spec is not the one
+/// its guest plays is refused.
+fn read_spec(shared: &Arc<Shared>, bot: Option<&Bot>) -> Result<(Spec, Option<Layout>)> {
+    let mut inst = Instance::new(shared, None)?;
+    if let Some(bot) = bot {
+        inst.apply_bot(bot)?;
+    }
+    let spec = inst.describe()?;
+    inst.spec = spec.clone();
+    inst.probe = false;
+    let layout = if inst.is_trainable() {
+        Some(inst.layout()?)
+    } else {
+        None
+    };
+    if let Some(bot) = bot
+        && spec != bot.meta.spec
+    {
+        return Err(GuestError::new(
+            &shared.label,
+            ErrorKind::SpecMismatch(format!(
+                "the bot file says {}, the guest says {}",
+                clip(
+                    &serde_json::to_string(&bot.meta.spec).unwrap_or_default(),
+                    512
+                ),
+                clip(&serde_json::to_string(&spec).unwrap_or_default(), 512)
+            )),
+        ));
+    }
+    Ok((spec, layout))
 }
 
 /// The WebAssembly header checks, then the component without its bot section and the bot.
@@ -458,8 +489,7 @@ impl Guest {
 
     /// A fresh instance with its own store and memory. A bot's parameters are already set.
     pub fn instantiate(&self) -> Result<Instance> {
-        let mut inst = Instance::new(&self.shared)?;
-        inst.spec = self.info.spec.clone();
+        let mut inst = Instance::new(&self.shared, Some(self.info.spec.clone()))?;
         if let Some(bot) = &self.info.bot {
             inst.apply_bot(bot)?;
         }
@@ -477,8 +507,7 @@ impl Guest {
         params: &[f32],
         info: BotInfo,
     ) -> Result<Vec<u8>> {
-        let mut inst = Instance::new(&self.shared)?;
-        inst.spec = self.info.spec.clone();
+        let mut inst = Instance::new(&self.shared, Some(self.info.spec.clone()))?;
         if inst.layout()? != *layout {
             inst.configure(name, layout)?;
         }
@@ -505,6 +534,9 @@ pub struct Instance {
     shared: Arc<Shared>,
     /// The spec this instance plays now (a generic guest changes it when it fits a game).
     spec: Spec,
+    /// The load-time probe before it has read the guest's spec: `spec` is a stand-in, and
+    /// a layout is not checked against it.
+    probe: bool,
     store: Store<StoreState>,
     exports: Exports,
     /// The layout's parameter count, once read.
@@ -513,7 +545,9 @@ pub struct Instance {
 }
 
 impl Instance {
-    fn new(shared: &Arc<Shared>) -> Result<Instance> {
+    /// A fresh instance that plays `spec`; `None` for the load-time probe, which has yet to
+    /// read it (see [`read_spec`]).
+    fn new(shared: &Arc<Shared>, spec: Option<Spec>) -> Result<Instance> {
         let limits = &shared.limits;
         let mut store = Store::new(
             &shared.runtime.engine,
@@ -543,11 +577,12 @@ impl Instance {
             .map_err(|e| GuestError::new(label(), ErrorKind::WrongWorld(e)))?;
         Ok(Instance {
             shared: shared.clone(),
-            spec: Spec {
+            probe: spec.is_none(),
+            spec: spec.unwrap_or(Spec {
                 name: String::new(),
                 obs_size: 0,
                 action_space: ActionSpace::Discrete { n: 1 },
-            },
+            }),
             store,
             exports,
             param_count: None,
@@ -878,7 +913,7 @@ impl Instance {
         }
         let spec = &self.spec;
         // The load-time probe has no spec yet; every other instance checks against it.
-        if spec.obs_size != 0
+        if !self.probe
             && (layout.obs_size != spec.obs_size || layout.action_space() != spec.action_space)
         {
             let reason = format!(
