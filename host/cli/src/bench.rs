@@ -13,7 +13,7 @@ use patrol_learn::native::NativeMlp;
 use patrol_runtime::{
     ActionSpace, Activation, Head, Instance, Layout, Limits, Mode, Runtime, RuntimeConfig,
 };
-use serde_json::json;
+use serde_json::{Value, json};
 
 #[derive(Clone, Copy, ValueEnum)]
 pub enum Suite {
@@ -569,19 +569,56 @@ fn interleaved(rounds: u32, iters: u32, variants: &mut [Variant<'_>]) -> Result<
 }
 
 fn runtime_suite(iters: u32, rounds: u32, json_only: bool) -> Result<()> {
-    let reps = 7;
-    let layout = Layout::mlp(
+    let acts = act_timings(iters, rounds)?;
+    let loads = load_timings(iters)?;
+    let report = runtime_report(&acts, &loads, iters, rounds);
+    if json_only {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    print_runtime(&acts, &loads, iters, rounds);
+    println!("{}", serde_json::to_string(&report)?);
+    Ok(())
+}
+
+/// The network every runtime figure uses: 380-64-64-17, tanh, categorical.
+fn bench_layout() -> Layout {
+    Layout::mlp(
         380,
         &[64, 64],
         Activation::Tanh,
         Head::Categorical { n: 17 },
-    );
+    )
+}
+
+/// Per-call `act` times (best round, ns) of the same MLP natively and in each sandbox mode,
+/// with the boundary alone, and the paired medians of each mode's time over native's.
+struct ActTimings {
+    native: f64,
+    /// Trusted, fuel, deterministic, timed: the best round and the paired median ratio.
+    modes: [(f64, f64); 4],
+    boundary: f64,
+}
+
+/// The sandbox modes in [`ActTimings::modes`]' order, with their report names and lines.
+const MODES: [(Mode, &str, &str); 4] = [
+    (Mode::Trusted, "trusted", "act, sandbox, no limits"),
+    (Mode::Fuel, "fuel", "act, sandbox, fuel"),
+    (
+        Mode::Deterministic,
+        "deterministic",
+        "act, fuel + NaN canonicalised",
+    ),
+    (Mode::Timed, "epoch", "act, sandbox, epoch deadline"),
+];
+
+/// Interleaved rounds of native, the four modes and the boundary, `iters` calls each.
+fn act_timings(iters: u32, rounds: u32) -> Result<ActTimings> {
+    let layout = bench_layout();
     let params = init_params(&layout, 1, 1.0);
     let obs: Vec<f32> = (0..380).map(|i| ((i as f32) * 0.37).sin()).collect();
-
     // Native: the guest's own forward code compiled for the host.
     let mut native = NativeMlp::new(&layout, &params).map_err(|e| anyhow!(e))?;
-
     let mlp_in = |mode: Mode| -> Result<Instance> {
         let runtime = Runtime::new(RuntimeConfig {
             mode,
@@ -594,11 +631,10 @@ fn runtime_suite(iters: u32, rounds: u32, json_only: bool) -> Result<()> {
         inst.set_params(&params)?;
         Ok(inst)
     };
-    let mut trusted = mlp_in(Mode::Trusted)?;
-    let mut fuel = mlp_in(Mode::Fuel)?;
-    let mut deterministic = mlp_in(Mode::Deterministic)?;
-    let mut epoch = mlp_in(Mode::Timed)?;
-
+    let mut sandboxed = MODES
+        .iter()
+        .map(|(mode, _, _)| mlp_in(*mode))
+        .collect::<Result<Vec<_>>>()?;
     // The boundary alone: 380 floats in, a point mass out, nothing computed.
     let runtime = Runtime::new(RuntimeConfig::default()).map_err(|e| anyhow!(e))?;
     let constant = runtime.load_bytes(
@@ -608,7 +644,6 @@ fn runtime_suite(iters: u32, rounds: u32, json_only: bool) -> Result<()> {
     )?;
     let mut c = constant.instantiate()?;
     c.fit(380, &ActionSpace::Discrete { n: 17 })?;
-
     let obs = &obs;
     let act = |inst: &mut Instance, n: u32| -> Result<f64> {
         let mut failed = None;
@@ -622,6 +657,9 @@ fn runtime_suite(iters: u32, rounds: u32, json_only: bool) -> Result<()> {
             None => Ok(ns),
         }
     };
+    let [trusted, fuel, deterministic, epoch] = &mut sandboxed[..] else {
+        unreachable!("four modes")
+    };
     let timed = interleaved(
         rounds,
         iters,
@@ -631,10 +669,10 @@ fn runtime_suite(iters: u32, rounds: u32, json_only: bool) -> Result<()> {
                     std::hint::black_box(native.forward(std::hint::black_box(obs)));
                 }))
             }),
-            Box::new(|n| act(&mut trusted, n)),
-            Box::new(|n| act(&mut fuel, n)),
-            Box::new(|n| act(&mut deterministic, n)),
-            Box::new(|n| act(&mut epoch, n)),
+            Box::new(|n| act(trusted, n)),
+            Box::new(|n| act(fuel, n)),
+            Box::new(|n| act(deterministic, n)),
+            Box::new(|n| act(epoch, n)),
             Box::new(|n| {
                 Ok(per_call_ns(n, || {
                     let _ = std::hint::black_box(c.act(std::hint::black_box(obs)));
@@ -642,28 +680,25 @@ fn runtime_suite(iters: u32, rounds: u32, json_only: bool) -> Result<()> {
             }),
         ],
     )?;
-    let [
-        native_ns,
-        trusted_ns,
-        fuel_ns,
-        det_ns,
-        epoch_ns,
-        boundary_ns,
-    ] = timed.best[..]
-    else {
-        unreachable!("six variants")
-    };
-    let [_, paired_trusted, paired_fuel, paired_det, paired_epoch, _] = timed.median_ratio[..]
-    else {
-        unreachable!("six variants")
-    };
-    drop((trusted, fuel, deterministic, epoch));
+    Ok(ActTimings {
+        native: timed.best[0],
+        modes: [1, 2, 3, 4].map(|k| (timed.best[k], timed.median_ratio[k])),
+        boundary: timed.best[5],
+    })
+}
 
-    // Instantiation of a compiled guest (InstancePre + pooling); compiling the guest, and
-    // loading it from the compile cache (digest check, deserialisation, the load's checks).
-    let inst_iters = iters;
+/// Instantiating a compiled guest (InstancePre + pooling), compiling the guest, and loading
+/// it from the compile cache (digest check, deserialisation, the load's checks), in ns.
+struct LoadTimings {
+    instantiate: f64,
+    from_cache: f64,
+    compile: Duration,
+}
+
+fn load_timings(iters: u32) -> Result<LoadTimings> {
+    let runtime = Runtime::new(RuntimeConfig::default()).map_err(|e| anyhow!(e))?;
     let mlp = runtime.load_bytes("builtin:mlp", patrol_guests::MLP, Limits::default())?;
-    let instantiate_ns = best_ns(reps, inst_iters, || {
+    let instantiate = best_ns(7, iters, || {
         std::hint::black_box(mlp.instantiate().expect("instantiate"));
     });
     let cache_dir = std::env::temp_dir().join(format!("patrol-bench-cache-{}", std::process::id()));
@@ -677,7 +712,7 @@ fn runtime_suite(iters: u32, rounds: u32, json_only: bool) -> Result<()> {
         cached.load_bytes("builtin:mlp", patrol_guests::MLP, Limits::default())?;
         t.elapsed()
     };
-    let from_cache_ns = best_ns(3, 50, || {
+    let from_cache = best_ns(3, 50, || {
         let g = cached
             .load_bytes("builtin:mlp", patrol_guests::MLP, Limits::default())
             .expect("load from the cache");
@@ -685,86 +720,73 @@ fn runtime_suite(iters: u32, rounds: u32, json_only: bool) -> Result<()> {
         std::hint::black_box(g);
     });
     let _ = std::fs::remove_dir_all(&cache_dir);
+    Ok(LoadTimings {
+        instantiate,
+        from_cache,
+        compile,
+    })
+}
 
+/// The runtime figures as JSON (µs, ratios to native, and the goals).
+fn runtime_report(acts: &ActTimings, loads: &LoadTimings, iters: u32, rounds: u32) -> Value {
     let us = |ns: f64| ns / 1000.0;
-    let report = json!({
+    let mut report = json!({
         "mlp": "380-64-64-17 tanh, categorical",
         "iters": iters,
         "rounds": rounds,
-        "native_forward_us": us(native_ns),
-        "act_trusted_us": us(trusted_ns),
-        "act_fuel_us": us(fuel_ns),
-        "act_deterministic_us": us(det_ns),
-        "act_epoch_us": us(epoch_ns),
-        "ratio_trusted_vs_native": trusted_ns / native_ns,
-        "ratio_fuel_vs_native": fuel_ns / native_ns,
-        "ratio_deterministic_vs_native": det_ns / native_ns,
-        "ratio_epoch_vs_native": epoch_ns / native_ns,
-        "paired_median_ratio_trusted_vs_native": paired_trusted,
-        "paired_median_ratio_fuel_vs_native": paired_fuel,
-        "paired_median_ratio_deterministic_vs_native": paired_det,
-        "paired_median_ratio_epoch_vs_native": paired_epoch,
-        "boundary_call_380_floats_us": us(boundary_ns),
-        "instantiate_us": us(instantiate_ns),
-        "load_from_compile_cache_us": us(from_cache_ns),
-        "compile_ms": compile.as_secs_f64() * 1000.0,
+        "native_forward_us": us(acts.native),
+        "boundary_call_380_floats_us": us(acts.boundary),
+        "instantiate_us": us(loads.instantiate),
+        "load_from_compile_cache_us": us(loads.from_cache),
+        "compile_ms": loads.compile.as_secs_f64() * 1000.0,
         "goals": {
             "act_with_limits_vs_native": "<= 1.3",
             "boundary_us": "<= 1.0",
             "instantiate_us": "<= 20",
         },
     });
-    if json_only {
-        println!("{}", serde_json::to_string_pretty(&report)?);
-        return Ok(());
+    for ((_, name, _), (ns, paired)) in MODES.iter().zip(acts.modes) {
+        report[format!("act_{name}_us")] = json!(us(ns));
+        report[format!("ratio_{name}_vs_native")] = json!(ns / acts.native);
+        report[format!("paired_median_ratio_{name}_vs_native")] = json!(paired);
     }
-    let d = |ns: f64| format!("{:>9.2} µs", us(ns));
+    report
+}
+
+fn print_runtime(acts: &ActTimings, loads: &LoadTimings, iters: u32, rounds: u32) {
+    let d = |ns: f64| format!("{:>9.2} µs", ns / 1000.0);
     println!(
         "runtime benchmark (best of {rounds} interleaved rounds × {iters} calls; MLP 380-64-64-17;"
     );
     println!(
         "  paired: the median over rounds of the variant's time / native's in the same round)"
     );
-    println!("  native forward (same code)     {}", d(native_ns));
-    println!(
-        "  act, sandbox, no limits        {}   {:.2}× native, paired {:.2}×",
-        d(trusted_ns),
-        trusted_ns / native_ns,
-        paired_trusted
-    );
-    println!(
-        "  act, sandbox, fuel             {}   {:.2}× native, paired {:.2}×",
-        d(fuel_ns),
-        fuel_ns / native_ns,
-        paired_fuel
-    );
-    println!(
-        "  act, fuel + NaN canonicalised  {}   {:.2}× native, paired {:.2}×",
-        d(det_ns),
-        det_ns / native_ns,
-        paired_det
-    );
-    println!(
-        "  act, sandbox, epoch deadline   {}   {:.2}× native, paired {:.2}×  (goal ≤ 1.3×)",
-        d(epoch_ns),
-        epoch_ns / native_ns,
-        paired_epoch
-    );
+    println!("  native forward (same code)     {}", d(acts.native));
+    for ((mode, _, line), (ns, paired)) in MODES.iter().zip(acts.modes) {
+        let goal = if *mode == Mode::Timed {
+            "  (goal ≤ 1.3×)"
+        } else {
+            ""
+        };
+        println!(
+            "  {line:<31}{}   {:.2}× native, paired {paired:.2}×{goal}",
+            d(ns),
+            ns / acts.native
+        );
+    }
     println!(
         "  boundary, 380 floats in        {}   (goal ≤ 1 µs)",
-        d(boundary_ns)
+        d(acts.boundary)
     );
     println!(
         "  instantiate compiled guest     {}   (goal ≤ 20 µs)",
-        d(instantiate_ns)
+        d(loads.instantiate)
     );
-    println!("  load from the compile cache    {}", d(from_cache_ns));
+    println!("  load from the compile cache    {}", d(loads.from_cache));
     println!(
         "  compile the MLP guest          {:>9.2} ms",
-        Duration::as_secs_f64(&compile) * 1000.0
+        loads.compile.as_secs_f64() * 1000.0
     );
-    println!("{}", serde_json::to_string(&report)?);
-    Ok(())
 }
 
 #[cfg(test)]
