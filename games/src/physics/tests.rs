@@ -812,3 +812,109 @@ fn physics_speed_report() {
         );
     }
 }
+
+/// FNV-1a over `bytes`, continuing from `h`: a stable digest for [`episodes_digest`].
+fn fnv(mut h: u64, bytes: &[u8]) -> u64 {
+    for &b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
+
+/// A digest of seeded random-action episodes of `desc`: every observation, reward, `done`,
+/// outcome and end reason, the opponent features, the render at the start, the middle and the
+/// end, and a clone taken mid-episode played on to the end. Seed 3 plays zero actions (to the
+/// limit, in the agent games).
+fn episodes_digest(desc: &str, seeds: std::ops::Range<u64>) -> u64 {
+    let mut h = 0xcbf2_9ce4_8422_2325;
+    let mut g = load_physics(desc).unwrap();
+    let dims = [0, 1].map(|p| g.spec().players[p].action_space.size());
+    for p in 0..2 {
+        h = fnv(h, format!("{:?}", g.opponent_features(p)).as_bytes());
+    }
+    for seed in seeds {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xabcd);
+        let obs = g.reset(seed);
+        h = fnv(h, format!("{:?}", bits(&obs)).as_bytes());
+        h = fnv(h, format!("{:?}", g.render_state()).as_bytes());
+        let mut clone: Option<Box<dyn Game>> = None;
+        let mut actions = Vec::new();
+        loop {
+            // Mostly in the box, sometimes far outside it (clipped).
+            let scale = match (seed, rng.random_bool(0.05)) {
+                (3, _) => 0.0,
+                (_, true) => 1e3,
+                _ => 1.0,
+            };
+            let a = dims.map(|d| {
+                Action::Box(
+                    (0..d)
+                        .map(|_| scale * rng.random_range(-1.0f32..1.0))
+                        .collect(),
+                )
+            });
+            let s = g.step(&a).unwrap();
+            h = fnv(h, format!("{:?}", bits(&s.obs)).as_bytes());
+            h = fnv(h, format!("{:?}", s.rewards.map(f32::to_bits)).as_bytes());
+            h = fnv(h, format!("{:?} {:?}", s.done, s.outcome).as_bytes());
+            if clone.is_some() {
+                actions.push(a);
+            }
+            if g.steps() == 20 {
+                clone = Some(g.boxed_clone());
+                h = fnv(h, format!("{:?}", g.render_state()).as_bytes());
+            }
+            if s.done {
+                h = fnv(
+                    h,
+                    format!("{:?} {:?}", g.end_reason(), g.render_state()).as_bytes(),
+                );
+                break;
+            }
+        }
+        if let Some(mut c) = clone {
+            for a in &actions {
+                let s = c.step(a).unwrap();
+                h = fnv(h, format!("{:?}", bits(&s.obs)).as_bytes());
+                h = fnv(h, format!("{:?}", s.rewards.map(f32::to_bits)).as_bytes());
+            }
+            h = fnv(h, format!("{:?}", c.render_state()).as_bytes());
+        }
+    }
+    h
+}
+
+/// Guards the split of the physics games into one rules type each: every game plays the same
+/// episodes, bit for bit, as before it (the digests were recorded before the split).
+#[test]
+fn physics_refactor_keeps_episodes() {
+    let want: [(&str, u64); 10] = [
+        ("sumo-ants", 0x742b7f486fa7e21c),
+        (
+            "sumo-ants(arena=2.0, shaping=0.5, max_steps=300)",
+            0x971ffab99a5f4b31,
+        ),
+        ("sumo-humans", 0x7d21d4261ec1febc),
+        ("sumo-humans(arena=1.6, shaping=0.5)", 0xb6e91e089f6eac41),
+        ("you-shall-not-pass", 0xf521acfc03fc988d),
+        (
+            "you-shall-not-pass(finish=2.0, shaping=0.5, max_steps=300)",
+            0xf37de53f8908baf4,
+        ),
+        ("kick-and-defend", 0x0d8c646508eff3a8),
+        (
+            "kick-and-defend(goal=6.0, goal_width=4.0, shaping=0.5)",
+            0x3fd819a61c544353,
+        ),
+        ("pong", 0x0baa55db45bc2b2d),
+        (
+            "pong(ball_speed=3.0, shaping=0.5, max_steps=400)",
+            0xd5b10c6649a43e53,
+        ),
+    ];
+    for (desc, digest) in want {
+        let got = episodes_digest(desc, 0..4);
+        assert_eq!(got, digest, "{desc}: {got:#x}");
+    }
+}
