@@ -186,6 +186,11 @@ impl Builder<'_> {
     }
 }
 
+/// The ant's actuators: hip and knee of each of its four legs.
+pub(crate) const ANT_ACTUATORS: usize = 8;
+/// The humanoid's actuators.
+pub(crate) const HUMAN_ACTUATORS: usize = 16;
+
 /// Ant dimensions (metres).
 pub(crate) const ANT_TORSO_RADIUS: f32 = 0.25;
 const ANT_THIGH: f32 = 0.28;
@@ -322,9 +327,9 @@ impl Agent {
         }
     }
 
-    /// Each actuated axis's angle (twist of the child relative to the parent about the axis)
-    /// and angular velocity about it.
-    pub fn joint_state(&self, world: &World, angles: &mut Vec<f32>, vels: &mut Vec<f32>) {
+    /// Appends each actuated axis's angle: the twist of the child relative to the parent
+    /// about the axis (0 in the stance).
+    pub fn joint_angles(&self, world: &World, out: &mut Vec<f32>) {
         for dof in &self.dofs {
             let p = &world.bodies[dof.parent];
             let c = &world.bodies[dof.child];
@@ -334,9 +339,29 @@ impl Agent {
             }
             let twist =
                 rel.x * dof.local_axis.x + rel.y * dof.local_axis.y + rel.z * dof.local_axis.z;
-            angles.push(2.0 * twist.atan2(rel.w));
-            let axis = *p.rotation() * dof.local_axis;
-            vels.push((c.angvel() - p.angvel()).dot(axis));
+            out.push(2.0 * twist.atan2(rel.w));
         }
+    }
+
+    /// Appends each actuated axis's angular velocity: the child's relative to the parent's,
+    /// about the axis.
+    pub fn joint_velocities(&self, world: &World, out: &mut Vec<f32>) {
+        for dof in &self.dofs {
+            let p = &world.bodies[dof.parent];
+            let c = &world.bodies[dof.child];
+            let axis = *p.rotation() * dof.local_axis;
+            out.push((c.angvel() - p.angvel()).dot(axis));
+        }
+    }
+
+    /// The whole body's centre of mass, in world coordinates.
+    pub fn center_of_mass(&self, world: &World) -> Vector {
+        let (mut m, mut c) = (0.0, Vector::ZERO);
+        for &h in &self.bodies {
+            let b = &world.bodies[h];
+            m += b.mass();
+            c += b.center_of_mass() * b.mass();
+        }
+        c / m
     }
 }

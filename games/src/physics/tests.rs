@@ -1,5 +1,16 @@
 //! Scripted tests of every rule, random play, determinism and stance stability.
 
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde_json::Value;
+
+use super::bench::bench_random;
+use super::kick_and_defend::{
+    BALL_RADIUS, BALL_START_CLEARANCE, BALL_START_Z, KEEPER_DOWN, KICKER_DOWN,
+};
+use super::pong::{PONG_BALL_RADIUS, PONG_HALF_L, PONG_HALF_W, PONG_PADDLE_SPEED, PONG_TIMEOUT};
+use super::sumo::{ANT_FALL_HEIGHT, HUMAN_FALL_HEIGHT};
+use super::you_shall_not_pass::RUNNER_FALL_HEIGHT;
 use super::*;
 use crate::load_game;
 

@@ -74,14 +74,14 @@ pub fn run(steps: u64, mujoco: Option<&Path>, json_only: bool) -> Result<()> {
     let mut rows = Vec::new();
     for game in PHYSICS {
         // Best of three: the least disturbed by other load.
-        let mut best: Option<patrol_games::physics::BenchResult> = None;
+        let mut best: Option<patrol_games::physics::bench::BenchResult> = None;
         for rep in 0..3 {
             if let (Some(py), "sumo-ants") = (mujoco, game) {
                 let (s, v) = run_mujoco(py, steps, rep)?;
                 mujoco_runs.push(s);
                 version = Some(v);
             }
-            let r = patrol_games::physics::bench_random(game, steps, rep)
+            let r = patrol_games::physics::bench::bench_random(game, steps, rep)
                 .map_err(|e| anyhow!("{e}"))?;
             if best
                 .as_ref()
