@@ -20,7 +20,7 @@
 //! Write a file with a type implementing `Rules` (its registry facts and spec, its
 //! parameters, the scene it builds, its shaping potential, how it judges a step and the
 //! limit, its observation, its opponent features and its drawn arena), declare the module,
-//! and add one line naming the type to `GAMES`.
+//! and add one line naming the type to `GAMES`. `push_ball_tests.rs` is a complete example.
 //!
 //! # The world
 //!
@@ -112,6 +112,8 @@ pub mod sumo;
 mod world;
 pub mod you_shall_not_pass;
 
+#[cfg(test)]
+mod push_ball_tests;
 #[cfg(test)]
 mod tests;
 
