@@ -33,126 +33,27 @@ pub use registry::{Entry, GameInfo, Params, load_game, registered_games};
 
 use serde::{Deserialize, Serialize};
 
-/// The actions a player may take.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum ActionSpace {
-    /// `n` actions, numbered `0..n`.
-    Discrete { n: u32 },
-    /// A vector `a` with `low[i] <= a[i] <= high[i]`.
-    Box { low: Vec<f32>, high: Vec<f32> },
+pub use patrol_spaces::{Action, ActionSpace};
+
+/// A game's check of a player's action against its space ([`ActionSpace::checked`], the one
+/// definition), as the [`GameError`] a game reports.
+pub trait CheckAction {
+    /// The action ready to apply (a box action clipped into the box), or why `player`'s
+    /// action is not one of this space's.
+    fn check(&self, player: usize, action: &Action) -> Result<Action, GameError>;
 }
 
-impl ActionSpace {
-    /// A box with the same bounds in every dimension, for a dimension fixed in code (the
-    /// built-in games). A dimension that comes from input goes through
-    /// [`try_uniform_box`](Self::try_uniform_box), which refuses one too large to allocate.
-    pub fn uniform_box(dim: usize, low: f32, high: f32) -> Self {
-        ActionSpace::Box {
-            low: vec![low; dim],
-            high: vec![high; dim],
-        }
-    }
-
-    /// A box with the same bounds in every dimension, checked first: `dim` at most
-    /// [`Limits::max_box_dimension`], `low` and `high` finite with `low <= high`.
-    pub fn try_uniform_box(dim: usize, low: f32, high: f32) -> Result<Self, String> {
-        let max = Limits::DEFAULT.max_box_dimension;
-        if dim > max {
-            return Err(format!(
-                "a box action space of dimension {dim} is larger than the limit of {max}"
-            ));
-        }
-        if !(low.is_finite() && high.is_finite() && low <= high) {
-            return Err(format!(
-                "a box action space needs finite bounds with low <= high, not [{low}, {high}]"
-            ));
-        }
-        Ok(Self::uniform_box(dim, low, high))
-    }
-
-    /// The number of discrete actions, or the box's dimension.
-    pub fn size(&self) -> usize {
-        match self {
-            ActionSpace::Discrete { n } => *n as usize,
-            ActionSpace::Box { low, .. } => low.len(),
-        }
-    }
-
-    /// Checks an action against this space and returns it ready to apply: a box action is
-    /// clipped into the box, a discrete one is checked for range.
-    pub fn check(&self, player: usize, action: &Action) -> Result<Action, GameError> {
-        match (self, action) {
-            (ActionSpace::Discrete { n }, Action::Discrete(a)) => {
-                if *a < *n {
-                    Ok(Action::Discrete(*a))
-                } else {
-                    Err(GameError::InvalidAction {
-                        player,
-                        reason: format!("discrete action {a} is out of range 0..{n}"),
-                    })
-                }
-            }
-            (ActionSpace::Box { low, high }, Action::Box(v)) => {
-                // The space's fields are public (and deserialisable): a box that is not one
-                // would make `clamp` panic, so it is refused here instead.
-                if let Some(i) = (0..low.len().max(high.len())).find(
-                    |&i| !matches!((low.get(i), high.get(i)), (Some(lo), Some(hi)) if lo <= hi),
-                ) {
-                    return Err(GameError::InvalidAction {
-                        player,
-                        reason: format!(
-                            "the game's action space is not a box: dimension {i} has bounds \
-                             {:?} and {:?} (low and high need the same length and low <= high)",
-                            low.get(i),
-                            high.get(i)
-                        ),
-                    });
-                }
-                if v.len() != low.len() {
-                    return Err(GameError::InvalidAction {
-                        player,
-                        reason: format!(
-                            "box action has {} values, the game expects {}",
-                            v.len(),
-                            low.len()
-                        ),
-                    });
-                }
-                if let Some(i) = v.iter().position(|x| x.is_nan()) {
-                    return Err(GameError::InvalidAction {
-                        player,
-                        reason: format!("box action value {i} is NaN"),
-                    });
-                }
-                Ok(Action::Box(
-                    v.iter()
-                        .zip(low.iter().zip(high))
-                        .map(|(x, (lo, hi))| x.clamp(*lo, *hi))
-                        .collect(),
-                ))
-            }
-            (ActionSpace::Discrete { n }, Action::Box(_)) => Err(GameError::InvalidAction {
-                player,
-                reason: format!("got a box action, the game expects a discrete action in 0..{n}"),
-            }),
-            (ActionSpace::Box { low, .. }, Action::Discrete(_)) => Err(GameError::InvalidAction {
-                player,
-                reason: format!(
-                    "got a discrete action, the game expects a box action of {} values",
-                    low.len()
-                ),
-            }),
-        }
+impl CheckAction for ActionSpace {
+    fn check(&self, player: usize, action: &Action) -> Result<Action, GameError> {
+        self.checked(action)
+            .map_err(|reason| GameError::InvalidAction { player, reason })
     }
 }
 
-/// One player's action.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Action {
-    Discrete(u32),
-    Box(Vec<f32>),
+/// A box action space with the same bounds in every dimension, checked against
+/// [`Limits::max_box_dimension`]: what a game builds from a description's dimension.
+pub fn try_uniform_box(dim: usize, low: f32, high: f32) -> Result<ActionSpace, String> {
+    ActionSpace::try_uniform_box(dim, low, high, Limits::DEFAULT.max_box_dimension)
 }
 
 /// What one player sees and does.

@@ -53,7 +53,7 @@ pub struct Limits {
     /// Default 4 KiB: names are for reports and tables.
     pub max_name_bytes: usize,
     /// Dimension of a box action space built by
-    /// [`ActionSpace::try_uniform_box`](crate::ActionSpace::try_uniform_box). Default 65,536:
+    /// [`try_uniform_box`](crate::try_uniform_box). Default 65,536:
     /// the largest built-in game has 16 actuators; a box is two `f32` vectors, so this keeps
     /// one at 512 KiB, while a dimension of 4 billion would ask for 32 GB and abort.
     pub max_box_dimension: usize,

@@ -4,7 +4,7 @@
 //! instead of passing by luck on the main thread's 8 MiB.
 
 use crate::toy::{EuclidGame, load_toy};
-use crate::{Action, ActionSpace, Game, GameError, Limits, load_game};
+use crate::{Action, ActionSpace, CheckAction, Game, GameError, Limits, load_game};
 
 /// A stack smaller than any thread an embedding program is likely to run games on.
 const SMALL_STACK: usize = 256 * 1024;
@@ -193,12 +193,12 @@ fn non_finite_and_out_of_range_parameters_are_refused_by_name() {
 #[test]
 fn huge_or_inverted_boxes_are_refused() {
     // A dimension from input: refused before the 32 GB allocation that aborted.
-    let e = ActionSpace::try_uniform_box(4_000_000_000, -1.0, 1.0).unwrap_err();
+    let e = crate::try_uniform_box(4_000_000_000, -1.0, 1.0).unwrap_err();
     assert!(e.contains("4000000000") && e.contains("65536"), "{e}");
-    assert!(ActionSpace::try_uniform_box(3, 1.0, -1.0).is_err());
-    assert!(ActionSpace::try_uniform_box(3, f32::NAN, 1.0).is_err());
+    assert!(crate::try_uniform_box(3, 1.0, -1.0).is_err());
+    assert!(crate::try_uniform_box(3, f32::NAN, 1.0).is_err());
     assert_eq!(
-        ActionSpace::try_uniform_box(2, -1.0, 1.0),
+        crate::try_uniform_box(2, -1.0, 1.0),
         Ok(ActionSpace::uniform_box(2, -1.0, 1.0))
     );
     // A space deserialised from anywhere: `clamp` panicked on low > high or NaN bounds.

@@ -125,7 +125,9 @@ use rapier3d::prelude::*;
 use serde_json::{Value, json};
 
 use crate::registry::{Entry, Params};
-use crate::{Action, ActionSpace, Game, GameError, GameSpec, Outcome, PlayerSpec, Step};
+use crate::{
+    Action, ActionSpace, CheckAction, Game, GameError, GameSpec, Outcome, PlayerSpec, Step,
+};
 
 use bodies::Agent;
 use kick_and_defend::KickAndDefend;

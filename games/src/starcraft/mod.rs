@@ -197,7 +197,7 @@ use rand_chacha::ChaCha8Rng;
 use serde_json::{Map, Value, json};
 
 use crate::registry::{Entry, Params};
-use crate::{Action, ActionSpace, Game, GameError, GameSpec, PlayerSpec, Step};
+use crate::{Action, ActionSpace, CheckAction, Game, GameError, GameSpec, PlayerSpec, Step};
 
 /// Default game loops per step (about 1.43 game seconds).
 pub const DEFAULT_STEP_MUL: u32 = 32;

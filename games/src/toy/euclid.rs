@@ -69,8 +69,8 @@ use super::{
     ToyAction, ToyKind,
 };
 use crate::{
-    Action, ActionSpace, Game, GameError, GameSpec, Limits, Outcome, PlayerSpec, Step, ValueKind,
-    ValueScale,
+    Action, ActionSpace, CheckAction, Game, GameError, GameSpec, Limits, Outcome, PlayerSpec, Step,
+    ValueKind, ValueScale,
 };
 
 /// A built-in game of the paper's Table 1.

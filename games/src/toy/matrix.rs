@@ -27,8 +27,8 @@ use super::{
     BestResponse, CONVENTION, ExploitabilityReport, NashReport, Phase, Strategy, ToyAction, ToyKind,
 };
 use crate::{
-    Action, ActionSpace, Game, GameError, GameSpec, Limits, Outcome, PlayerSpec, Step, ValueKind,
-    ValueScale,
+    Action, ActionSpace, CheckAction, Game, GameError, GameSpec, Limits, Outcome, PlayerSpec, Step,
+    ValueKind, ValueScale,
 };
 
 /// How far a probability vector's sum may be from 1.

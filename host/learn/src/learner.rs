@@ -597,7 +597,9 @@ mod tests {
     use super::*;
     use crate::player::Player;
     use crate::rollout::FixedPlayer;
-    use patrol_games::{Action, ActionSpace, GameError, GameSpec, Outcome, PlayerSpec, Step};
+    use patrol_games::{
+        Action, ActionSpace, CheckAction, GameError, GameSpec, Outcome, PlayerSpec, Step,
+    };
     use patrol_runtime::Distribution;
 
     /// A one-step bandit for player 1 (player 2 has one action and gets the negation):

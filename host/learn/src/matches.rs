@@ -15,7 +15,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::player::{Player, sample, to_game_action, to_runtime_space};
+use crate::player::{Player, sample};
 use crate::seed::derive_seed;
 use crate::stats::{Estimate, Moments, wilson};
 
@@ -86,7 +86,7 @@ pub fn instantiate_for_spec(
 ) -> Result<Instance> {
     let side = &spec.players[player];
     let mut inst = guest.instantiate()?;
-    inst.fit(side.obs_size as u32, &to_runtime_space(&side.action_space))
+    inst.fit(side.obs_size as u32, &side.action_space)
         .with_context(|| {
             format!(
                 "player {} of `{}` observes {} values and plays {}",
@@ -168,7 +168,7 @@ pub fn play_observed(
         let (a1, l1) = sample(&d1, &mut rng);
         let (a2, l2) = sample(&d2, &mut rng);
         let step = game
-            .step(&[to_game_action(&a1), to_game_action(&a2)])
+            .step(&[a1.clone(), a2.clone()])
             .map_err(|e| anyhow!("the game refused a move: {e}"))?;
         returns[0] += f64::from(step.rewards[0]);
         returns[1] += f64::from(step.rewards[1]);
@@ -459,14 +459,6 @@ impl MatchReport {
             ));
         }
         s
-    }
-}
-
-/// The opponent's action as the runtime sees it (for observers that log).
-pub fn runtime_action(a: &patrol_games::Action) -> Action {
-    match a {
-        patrol_games::Action::Discrete(i) => Action::Discrete(*i),
-        patrol_games::Action::Box(v) => Action::Box(v.clone()),
     }
 }
 

@@ -1,7 +1,6 @@
 //! The seam between "a policy" and how it runs: a WASM guest instance today, a native candle
 //! mirror for training. Matches and rollouts only see [`Player`].
 
-use patrol_games::Action as GameAction;
 use patrol_runtime::{Action, Distribution, GuestError, Instance};
 use rand::Rng;
 use rand_distr::{Distribution as _, StandardNormal};
@@ -78,31 +77,10 @@ pub fn sample(d: &Distribution, rng: &mut impl Rng) -> (Action, f32) {
     }
 }
 
-/// The game's view of a runtime action.
-pub fn to_game_action(a: &Action) -> GameAction {
-    match a {
-        Action::Discrete(i) => GameAction::Discrete(*i),
-        Action::Box(v) => GameAction::Box(v.clone()),
-    }
-}
-
-/// The runtime's view of a game's action space.
-pub fn to_runtime_space(s: &patrol_games::ActionSpace) -> patrol_runtime::ActionSpace {
-    match s {
-        patrol_games::ActionSpace::Discrete { n } => {
-            patrol_runtime::ActionSpace::Discrete { n: *n }
-        }
-        patrol_games::ActionSpace::Box { low, high } => patrol_runtime::ActionSpace::Box {
-            low: low.clone(),
-            high: high.clone(),
-        },
-    }
-}
-
-/// The network head that plays a game's action space (the one conversion; the runtime's
-/// `Head::for_space` of [`to_runtime_space`]).
+/// The network head that plays a game's action space (the runtime's `Head::for_space`: game
+/// and runtime share one `ActionSpace`).
 pub fn head_for(s: &patrol_games::ActionSpace) -> patrol_runtime::Head {
-    patrol_runtime::Head::for_space(&to_runtime_space(s))
+    patrol_runtime::Head::for_space(s)
 }
 
 #[cfg(test)]

@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::matches::{Moment, Observer, play_observed};
 use crate::native::NativeMlp;
-use crate::player::{Player, to_runtime_space};
+use crate::player::Player;
 use crate::seed::derive_seed;
 
 /// Makes a fresh opponent, once per environment per batch. Called from worker threads.
@@ -89,7 +89,7 @@ pub fn guest_factory<'a>(
     spec: &PlayerSpec,
 ) -> impl Fn() -> Result<Box<dyn Player>> + Sync + 'a {
     let obs = spec.obs_size as u32;
-    let space = to_runtime_space(&spec.action_space);
+    let space = spec.action_space.clone();
     move || {
         let mut inst = guest.instantiate()?;
         inst.fit(obs, &space)?;
@@ -208,7 +208,7 @@ pub fn collect(
         patrol_games::ActionSpace::Discrete { .. } => 1,
         patrol_games::ActionSpace::Box { low, .. } => low.len(),
     };
-    if to_runtime_space(&spec.action_space) != layout.action_space() {
+    if spec.action_space != layout.action_space() {
         return Err(anyhow!(
             "player {} of `{}` plays {:?} but the policy plays {:?}",
             side + 1,

@@ -5,60 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::bindings::exports::patrol::policy::{agent as wit, trainable as wtr};
 
-/// The actions a guest plays.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum ActionSpace {
-    /// `n` actions, numbered `0..n`.
-    Discrete { n: u32 },
-    /// A vector in the box `low[i] <= a[i] <= high[i]`.
-    Box { low: Vec<f32>, high: Vec<f32> },
-}
-
-impl ActionSpace {
-    /// The number of discrete actions, or the box's dimension.
-    pub fn size(&self) -> usize {
-        match self {
-            ActionSpace::Discrete { n } => *n as usize,
-            ActionSpace::Box { low, .. } => low.len(),
-        }
-    }
-
-    /// Why this space is unusable, if it is.
-    pub fn problem(&self, max_len: usize) -> Option<String> {
-        match self {
-            ActionSpace::Discrete { n } if *n == 0 => Some("a discrete space of 0 actions".into()),
-            ActionSpace::Discrete { n } if *n as usize > max_len => Some(format!(
-                "{n} discrete actions, more than the limit of {max_len}"
-            )),
-            ActionSpace::Discrete { .. } => None,
-            ActionSpace::Box { low, high } => {
-                if low.is_empty() {
-                    Some("a box of dimension 0".into())
-                } else if low.len() != high.len() {
-                    Some(format!(
-                        "a box whose low has {} values and high {}",
-                        low.len(),
-                        high.len()
-                    ))
-                } else if low.len() > max_len {
-                    Some(format!(
-                        "a box of dimension {}, more than the limit of {max_len}",
-                        low.len()
-                    ))
-                } else if low
-                    .iter()
-                    .zip(high)
-                    .any(|(l, h)| !l.is_finite() || !h.is_finite() || l > h)
-                {
-                    Some("a box with a bound that is not finite or with low > high".into())
-                } else {
-                    None
-                }
-            }
-        }
-    }
-}
+pub use patrol_spaces::{Action, ActionSpace};
 
 /// A guest's description of itself.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -66,14 +13,6 @@ pub struct Spec {
     pub name: String,
     pub obs_size: u32,
     pub action_space: ActionSpace,
-}
-
-/// One action as played.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Action {
-    Discrete(u32),
-    Box(Vec<f32>),
 }
 
 /// The distribution a guest plays, as returned by `act`.
