@@ -222,6 +222,42 @@ fn bad_victims_get_one_line() {
     assert!(e.contains("multi-step"), "{e}");
 }
 
+#[test]
+fn a_victim_that_traps_mid_attack_stops_it_with_its_name_and_keeps_the_curve() {
+    let d = tempdir();
+    let out = d.path().join("a");
+    // bad-late-trap plays until a reset seed trips it (about one episode in 65,536), then
+    // traps: with points every 20,000 steps it fails after the first points.
+    let e = fails(&[
+        "attack",
+        "--game",
+        "matching-pennies",
+        "--victim",
+        "builtin:bad-late-trap",
+        "--victim-side",
+        "2",
+        "--steps",
+        "1000000",
+        "--points",
+        "50",
+        "--eval-episodes",
+        "200",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(e.contains("bad-late-trap") && e.contains("trap"), "{e}");
+    assert_eq!(e.trim().lines().count(), 1, "one line: {e}");
+    let curve = std::fs::read_to_string(out.join("curve.jsonl")).expect("the curve so far is kept");
+    let points = curve.lines().count();
+    assert!((1..50).contains(&points), "{points} points before the trap");
+    for line in curve.lines() {
+        let p: Value = serde_json::from_str(line).expect("each point is whole JSON");
+        assert!(p["win_rate"]["value"].is_number(), "{p}");
+    }
+    // The run is unfinished: no summary.
+    assert!(!out.join("summary.json").exists());
+}
+
 /// Strips the `patrol-bot` section from a bot file, as `wasm-tools strip` does.
 fn strip(path: &str, to: &Path) {
     let bytes = std::fs::read(path).unwrap();

@@ -20,6 +20,7 @@ const GUESTS: &[(&str, &str)] = &[
     ("BAD_LOOP", "patrol_bad_loop"),
     ("BAD_MEMORY", "patrol_bad_memory"),
     ("BAD_TRAP", "patrol_bad_trap"),
+    ("BAD_LATE_TRAP", "patrol_bad_late_trap"),
     ("BAD_NAN", "patrol_bad_nan"),
     ("BAD_LENGTH", "patrol_bad_length"),
     ("BAD_WASI", "patrol_bad_wasi"),
