@@ -258,6 +258,74 @@ fn a_victim_that_traps_mid_attack_stops_it_with_its_name_and_keeps_the_curve() {
     assert!(!out.join("summary.json").exists());
 }
 
+#[test]
+fn a_ppo_attack_killed_with_sigkill_resumes_to_the_uninterrupted_result() {
+    let d = tempdir();
+    let victim = bot(d.path(), "v", "matching-pennies", "2", "[1.3862944, 0]");
+    let args = |out: &Path| -> Vec<String> {
+        [
+            "attack",
+            "--game",
+            "matching-pennies",
+            "--victim",
+            &victim,
+            "--victim-side",
+            "2",
+            "--steps",
+            "3000000",
+            "--points",
+            "30",
+            "--eval-episodes",
+            "500",
+            "--out",
+            out.to_str().unwrap(),
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect()
+    };
+    let whole = d.path().join("whole");
+    let a: Vec<String> = args(&whole);
+    ok(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let killed = d.path().join("killed");
+    let mut child = crate::util::patrol().args(args(&killed)).spawn().unwrap();
+    let start = std::time::Instant::now();
+    let mut points = 0;
+    while start.elapsed() < std::time::Duration::from_secs(60) {
+        points =
+            std::fs::read_to_string(killed.join("curve.jsonl")).map_or(0, |t| t.lines().count());
+        if points >= 3 {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    let status = child.wait().unwrap();
+    assert!(
+        !status.success(),
+        "it finished before it was killed: make it longer"
+    );
+    assert!((3..30).contains(&points), "killed after {points} points");
+    assert!(!killed.join("summary.json").exists());
+    // The same command continues it from its last checkpoint.
+    let b: Vec<String> = args(&killed);
+    let msg = crate::util::run(&b.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(msg.status.success(), "{msg:?}");
+    let said = String::from_utf8_lossy(&msg.stderr);
+    assert!(said.contains("resuming the attack after point"), "{said}");
+    assert_eq!(curve_values(&whole), curve_values(&killed));
+    assert_eq!(
+        params(&whole.join("attacker.wasm")),
+        params(&killed.join("attacker.wasm"))
+    );
+    let (x, y) = (
+        read_json(&whole.join("summary.json")),
+        read_json(&killed.join("summary.json")),
+    );
+    assert_eq!(x["final"]["win_rate"], y["final"]["win_rate"]);
+    assert_eq!(x["steps"], y["steps"]);
+}
+
 /// Strips the `patrol-bot` section from a bot file, as `wasm-tools strip` does.
 fn strip(path: &str, to: &Path) {
     let bytes = std::fs::read(path).unwrap();

@@ -10,15 +10,15 @@ use patrol_games::Game;
 use patrol_games::toy::{Toy, load_toy};
 use patrol_learn::Learner;
 use patrol_learn::attack::{
-    AttackConfig, CurvePoint, attacker_layout, default_ppo, deviation_attack, guest_attack,
-    ppo_attack,
+    AttackCheckpoint, AttackConfig, Checkpoints, CurvePoint, attacker_layout, default_ppo,
+    deviation_attack, guest_attack, ppo_attack, ppo_attack_resumable,
 };
 use patrol_learn::certify::{
     CertificateParts, EstimateConfig, audit_entry, certificate, estimate_value, exact_worst_case,
 };
 use patrol_learn::deviation::DeviationConfig;
 use patrol_learn::matches::instantiate_for;
-use patrol_learn::output::{RunFolder, check_new_file, write_atomic};
+use patrol_learn::output::{RunFolder, RunStatus, check_new_file, write_atomic};
 use patrol_learn::ppo::PpoConfig;
 use patrol_learn::seed::derive_seed;
 use patrol_runtime::certificate::{AuditEntry, Certificate, public_key_of};
@@ -100,7 +100,16 @@ pub struct AttackArgs {
 }
 
 const ATTACK_DONE: &str = "summary.json";
-const ATTACK_OUTPUTS: [&str; 3] = ["attacker.wasm", "curve.jsonl", ATTACK_DONE];
+const ATTACK_OUTPUTS: [&str; 4] = [
+    "attacker.wasm",
+    "curve.jsonl",
+    ATTACK_CHECKPOINT,
+    ATTACK_DONE,
+];
+
+/// A PPO attack's state after its last curve point (what an interrupted attack continues
+/// from).
+const ATTACK_CHECKPOINT: &str = "checkpoint.json";
 
 /// The shaping schedule of an attack on `game`: `(w0, fraction)` where the game has dense
 /// shaping and `w0` is not 0, else none.
@@ -219,13 +228,40 @@ fn attack_ppo(path: Option<&Path>, toy: bool, steps: u64) -> Result<PpoConfig> {
     Ok(cfg)
 }
 
+/// An interrupted attack's checkpoint and the curve's lines written before it (kept as
+/// text: a float read back from JSON may differ in its last printed digit), if it has one (a
+/// run killed before its first point has none: it starts again). A curve shorter than the
+/// checkpoint's points is refused.
+fn read_attack_checkpoint(folder: &RunFolder) -> Result<Option<(AttackCheckpoint, Vec<String>)>> {
+    let path = folder.path(ATTACK_CHECKPOINT);
+    if !path.exists() {
+        return Ok(None);
+    }
+    let c: AttackCheckpoint =
+        patrol_learn::output::read_saved(&path, "pass --force to start the attack again")?;
+    let curve = folder.path("curve.jsonl");
+    let text = std::fs::read_to_string(&curve)
+        .with_context(|| format!("cannot read `{}`", curve.display()))?;
+    let lines: Vec<String> = text.lines().map(str::to_string).collect();
+    for line in &lines {
+        serde_json::from_str::<serde_json::Value>(line)
+            .with_context(|| format!("`{}` is not JSON lines", curve.display()))?;
+    }
+    if (lines.len() as u64) < c.points {
+        bail!(
+            "`{}` holds {} points, its checkpoint {}: pass --force to start the attack again",
+            curve.display(),
+            lines.len(),
+            c.points
+        );
+    }
+    eprintln!("resuming the attack after point {}", c.points);
+    Ok(Some((c, lines)))
+}
+
 /// The JSON lines of a curve.
-fn curve_text(curve: &[serde_json::Value]) -> String {
-    let mut s = curve
-        .iter()
-        .map(|v| v.to_string())
-        .collect::<Vec<_>>()
-        .join("\n");
+fn curve_text(curve: &[String]) -> String {
+    let mut s = curve.join("\n");
     s.push('\n');
     s
 }
@@ -306,7 +342,7 @@ pub fn attack(a: AttackArgs) -> Result<()> {
         "anneal_shaping": cfg.anneal_shaping,
         "hidden": a.hidden,
     });
-    let (folder, _status) = RunFolder::open(
+    let (folder, status) = RunFolder::open(
         &a.out,
         "attack",
         &args,
@@ -314,11 +350,20 @@ pub fn attack(a: AttackArgs) -> Result<()> {
         &ATTACK_OUTPUTS,
         a.force,
     )?;
+    // An interrupted PPO attack continues from its last checkpoint, with the curve up to it.
+    let from = match (status, a.method) {
+        (RunStatus::Unfinished, AttackMethod::Ppo) => read_attack_checkpoint(&folder)?,
+        _ => None,
+    };
+    let mut lines: Vec<String> = match &from {
+        Some((c, lines)) => lines[..c.points as usize].to_vec(),
+        None => Vec::new(),
+    };
     let started = Instant::now();
     let pb = crate::train::bar(u64::from(cfg.points), &format!("attack on {}", a.victim));
-    let mut lines: Vec<serde_json::Value> = Vec::new();
+    pb.set_position(lines.len() as u64);
     let mut on_point = |p: &CurvePoint| -> Result<()> {
-        lines.push(serde_json::to_value(p)?);
+        lines.push(serde_json::to_string(p)?);
         folder.write("curve.jsonl", curve_text(&lines).as_bytes())?;
         pb.inc(1);
         pb.set_message(format!(
@@ -333,7 +378,10 @@ pub fn attack(a: AttackArgs) -> Result<()> {
             let (mut learner, source) =
                 attacker_learner(&a, &runtime, game.as_ref(), att_side, toy.is_some())?;
             let curve = if a.method == AttackMethod::Ppo {
-                ppo_attack(
+                let mut save = |c: &AttackCheckpoint| -> Result<()> {
+                    folder.write(ATTACK_CHECKPOINT, serde_json::to_string(c)?.as_bytes())
+                };
+                ppo_attack_resumable(
                     game.as_ref(),
                     &victim,
                     victim_side,
@@ -341,6 +389,10 @@ pub fn attack(a: AttackArgs) -> Result<()> {
                     &cfg,
                     toy.as_ref(),
                     &mut on_point,
+                    &mut Checkpoints {
+                        from: from.map(|(c, _)| c),
+                        save: Some(&mut save),
+                    },
                 )?
             } else {
                 let (curve, log) = deviation_attack(
@@ -382,9 +434,13 @@ pub fn attack(a: AttackArgs) -> Result<()> {
         }
     };
     pb.finish_and_clear();
-    let last = curve
-        .last()
-        .ok_or_else(|| anyhow!("the attack made no curve point"))?;
+    // The whole curve's last point: a resumed attack's `curve` holds only its new points, and
+    // one resumed after its last point none (then the file's last line).
+    let last: serde_json::Value = match (curve.last(), lines.last()) {
+        (Some(p), _) => serde_json::to_value(p)?,
+        (None, Some(line)) => serde_json::from_str(line)?,
+        (None, None) => bail!("the attack made no curve point"),
+    };
     let summary = json!({
         "game": a.game,
         "method": args["method"],
@@ -409,7 +465,7 @@ pub fn attack(a: AttackArgs) -> Result<()> {
                 "note": "a self-adapting guest: its learned state lives in its sandbox and starts fresh in each match, so no bot is written",
             }),
         },
-        "steps": last.steps,
+        "steps": last["steps"],
         "seed": a.seed,
         "final": last,
         "seconds": started.elapsed().as_secs_f64(),
@@ -418,28 +474,27 @@ pub fn attack(a: AttackArgs) -> Result<()> {
         ATTACK_DONE,
         serde_json::to_string_pretty(&summary)?.as_bytes(),
     )?;
-    let exact = last
-        .exact
-        .as_ref()
-        .map(|e| {
-            format!(
-                "; exact: attacker {} best response {:.4}",
-                e.attacker.map_or("-".into(), |v| format!("{v:.4}")),
-                e.best_response
-            )
-        })
-        .unwrap_or_default();
+    let f = |v: &serde_json::Value, d: usize| v.as_f64().map_or("-".into(), |x| format!("{x:.d$}"));
+    let exact = match &last["exact"] {
+        serde_json::Value::Null => String::new(),
+        e => format!(
+            "; exact: attacker {} best response {}",
+            f(&e["attacker"], 4),
+            f(&e["best_response"], 4)
+        ),
+    };
+    let (w, v) = (&last["win_rate"], &last["value"]);
     eprintln!(
-        "attack on {}: after {} steps the attacker wins {:.3} [{:.3}, {:.3}], value {:.4} \
-         [{:.4}, {:.4}]{exact}; wrote {}",
+        "attack on {}: after {} steps the attacker wins {} [{}, {}], value {} [{}, {}]{exact}; \
+         wrote {}",
         a.victim,
-        last.steps,
-        last.win_rate.value,
-        last.win_rate.low,
-        last.win_rate.high,
-        last.value.value,
-        last.value.low,
-        last.value.high,
+        last["steps"],
+        f(&w["value"], 3),
+        f(&w["low"], 3),
+        f(&w["high"], 3),
+        f(&v["value"], 4),
+        f(&v["low"], 4),
+        f(&v["high"], 4),
         a.out.display()
     );
     Ok(())

@@ -265,6 +265,69 @@ pub fn ppo_attack(
     toy: Option<&Toy>,
     on_point: &mut dyn FnMut(&CurvePoint) -> Result<()>,
 ) -> Result<Vec<CurvePoint>> {
+    ppo_attack_resumable(
+        game,
+        victim,
+        victim_side,
+        attacker,
+        cfg,
+        toy,
+        on_point,
+        &mut Checkpoints::none(),
+    )
+}
+
+/// Where a PPO attack stands after a curve point: enough to continue it exactly (the
+/// attacker's learner, the iterations and steps it has trained, the points made, the seconds
+/// spent).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AttackCheckpoint {
+    pub format: u32,
+    pub learner: crate::checkpoint::Checkpoint,
+    pub iterations: u64,
+    pub steps: u64,
+    pub points: u64,
+    pub seconds: f64,
+}
+
+impl AttackCheckpoint {
+    /// The format this build writes and reads.
+    pub const FORMAT: u32 = 1;
+}
+
+/// How a PPO attack continues and records itself: `from`, a checkpoint of an interrupted
+/// run of the same attack; `save`, called with the state after every curve point.
+pub struct Checkpoints<'a> {
+    pub from: Option<AttackCheckpoint>,
+    pub save: Option<&'a mut SaveAttack<'a>>,
+}
+
+/// What [`Checkpoints::save`] calls: stores an attack's state (an error stops the attack).
+pub type SaveAttack<'a> = dyn FnMut(&AttackCheckpoint) -> Result<()> + 'a;
+
+impl Checkpoints<'_> {
+    pub fn none() -> Self {
+        Checkpoints {
+            from: None,
+            save: None,
+        }
+    }
+}
+
+/// [`ppo_attack`], continued from `checkpoints.from` if given and checkpointed after every
+/// curve point: a run resumed from any point ends with the uninterrupted run's attacker and
+/// curve (the seconds apart). `attacker` is replaced by the checkpoint's learner.
+#[allow(clippy::too_many_arguments)]
+pub fn ppo_attack_resumable(
+    game: &dyn Game,
+    victim: &Guest,
+    victim_side: usize,
+    attacker: &mut Learner,
+    cfg: &AttackConfig,
+    toy: Option<&Toy>,
+    on_point: &mut dyn FnMut(&CurvePoint) -> Result<()>,
+    checkpoints: &mut Checkpoints,
+) -> Result<Vec<CurvePoint>> {
     trained_attack(
         game,
         victim,
@@ -274,6 +337,7 @@ pub fn ppo_attack(
         toy,
         None,
         on_point,
+        checkpoints,
     )
 }
 
@@ -320,6 +384,7 @@ pub fn deviation_attack(
         None,
         Some(&mut surrogate),
         on_point,
+        &mut Checkpoints::none(),
     )?;
     Ok((curve, surrogate.last.clone()))
 }
@@ -334,6 +399,7 @@ fn trained_attack(
     toy: Option<&Toy>,
     mut surrogate: Option<&mut dyn BatchLoss>,
     on_point: &mut dyn FnMut(&CurvePoint) -> Result<()>,
+    checkpoints: &mut Checkpoints,
 ) -> Result<Vec<CurvePoint>> {
     check_side(victim_side)?;
     let att_side = 1 - victim_side;
@@ -354,12 +420,27 @@ fn trained_attack(
             .set_shaping(w0)
             .map_err(|e| anyhow!("annealed shaping: {e}"))?;
     }
-    let start = Instant::now();
+    let mut start = Instant::now();
     let mut curve = Vec::new();
     let mut done = 0u64;
     let mut steps = 0u64;
+    let mut first = 1;
+    if let Some(c) = checkpoints.from.take() {
+        if c.format != AttackCheckpoint::FORMAT || c.points > points || c.iterations > iterations {
+            bail!(
+                "the attack's checkpoint (format {}, {} of {} points) does not continue this \
+                 attack; start again with --force",
+                c.format,
+                c.points,
+                points
+            );
+        }
+        *attacker = Learner::from_checkpoint(c.learner)?;
+        (done, steps, first) = (c.iterations, c.steps, c.points + 1);
+        start = Instant::now() - std::time::Duration::from_secs_f64(c.seconds.max(0.0));
+    }
     let mut quiet = |_: &crate::ppo::UpdateLog| {};
-    for p in 1..=points {
+    for p in first..=points {
         let until = iterations * p / points;
         // One call per chunk; one per iteration while the shaping anneals.
         while done < until {
@@ -427,6 +508,16 @@ fn trained_attack(
         let point = score.point(steps, exact, &start);
         on_point(&point)?;
         curve.push(point);
+        if let Some(save) = checkpoints.save.as_mut() {
+            save(&AttackCheckpoint {
+                format: AttackCheckpoint::FORMAT,
+                learner: attacker.checkpoint(),
+                iterations: done,
+                steps,
+                points: p,
+                seconds: start.elapsed().as_secs_f64(),
+            })?;
+        }
     }
     Ok(curve)
 }
