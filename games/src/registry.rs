@@ -27,30 +27,6 @@ impl Params {
             .ok_or_else(|| self.error(format!("missing parameter `{key}`")))
     }
 
-    /// A number, or `default` when absent.
-    pub fn f64_or(&self, key: &str, default: f64) -> Result<f64, GameError> {
-        match self.get(key) {
-            None => Ok(default),
-            Some(v) => v
-                .trim()
-                .parse::<f64>()
-                .ok()
-                .filter(|x| x.is_finite())
-                .ok_or_else(|| self.error(format!("parameter `{key}={v}` is not a finite number"))),
-        }
-    }
-
-    /// A non-negative integer, or `default` when absent.
-    pub fn u64_or(&self, key: &str, default: u64) -> Result<u64, GameError> {
-        match self.get(key) {
-            None => Ok(default),
-            Some(v) => v
-                .trim()
-                .parse::<u64>()
-                .map_err(|_| self.error(format!("parameter `{key}={v}` is not a whole number"))),
-        }
-    }
-
     /// A number used as an `f32`, or `default` when absent: finite *after* the conversion
     /// (`1e300` is a finite `f64` but infinite in `f32`) and within `[lo, hi]`.
     pub fn f32_in(&self, key: &str, default: f32, lo: f32, hi: f32) -> Result<f32, GameError> {

@@ -247,12 +247,6 @@ impl StarCraft {
         self.sim.as_ref()
     }
 
-    /// Mutable access to the state, for the allocation-free path
-    /// ([`Sim::step_in_place`], [`write_obs`]) and for tests.
-    pub fn sim_mut(&mut self) -> Option<&mut Sim> {
-        self.sim.as_mut()
-    }
-
     fn obs(sim: &Sim) -> [Vec<f32>; 2] {
         let mut o = [vec![0.0; OBS_SIZE], vec![0.0; OBS_SIZE]];
         write_obs(sim, 0, &mut o[0]);

@@ -161,12 +161,6 @@ impl Store {
         Ok(out)
     }
 
-    /// Commits one chunk and its faults, atomically. A chunk already stored is refused (it
-    /// would count twice).
-    pub fn put_chunk(&mut self, p1: i64, p2: i64, chunk: u64, r: &ChunkResult) -> Result<()> {
-        self.put_chunks(&[((p1, p2, chunk), r)])
-    }
-
     /// Commits chunks and their faults in one transaction (all or none).
     pub fn put_chunks(&mut self, chunks: &[(ChunkKey, &ChunkResult)]) -> Result<()> {
         let tx = self.conn.transaction()?;

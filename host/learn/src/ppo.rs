@@ -25,7 +25,7 @@
 
 use std::io::Write;
 
-use candle_core::{DType, Tensor};
+use candle_core::Tensor;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -1042,20 +1042,11 @@ pub fn normalise_advantages(a: &mut [f32]) {
     a.iter_mut().for_each(|x| *x = (*x - m) / s);
 }
 
-/// Shorthand for the candle reference in f64 or f32.
-pub fn reference_dtype(f64_precision: bool) -> DType {
-    if f64_precision {
-        DType::F64
-    } else {
-        DType::F32
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::init::init_params;
-    use candle_core::Device;
+    use candle_core::{DType, Device};
     use patrol_runtime::{Activation, Head, Layout};
     use rand::{Rng, SeedableRng};
 
