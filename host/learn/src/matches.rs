@@ -26,8 +26,17 @@ pub struct MatchConfig {
     pub seed: u64,
     /// Worker threads; `None` uses rayon's global pool.
     pub threads: Option<usize>,
-    /// Episodes per pair of fresh instances (default 16).
-    pub chunk: u64,
+    /// Episodes per pair of fresh instances; `None`: [`default_chunk`] for the game.
+    pub chunk: Option<u64>,
+}
+
+/// Episodes per pair of fresh instances when a match sets none: 1,000 for a one-step game
+/// (two fresh bot instances cost about 150 µs here, more than 16 such episodes; at 16 a
+/// matching-pennies match ran 4.5-5x slower than the tournament's chunks of 1,000), 16 for
+/// any other, whose episodes dwarf it. A chunk is also the unit of parallel work, and a
+/// stateful guest's results depend on it, so it is part of what a match's report depends on.
+pub fn default_chunk(max_steps: u32) -> u64 {
+    if max_steps <= 1 { 1000 } else { 16 }
 }
 
 impl Default for MatchConfig {
@@ -36,7 +45,7 @@ impl Default for MatchConfig {
             episodes: 100,
             seed: 0,
             threads: None,
-            chunk: 16,
+            chunk: None,
         }
     }
 }
@@ -259,7 +268,9 @@ pub fn play_match(
             [&|| fitted(p1, &spec, 0), &|| fitted(p2, &spec, 1)],
             episodes,
             config.seed,
-            config.chunk,
+            config
+                .chunk
+                .unwrap_or_else(|| default_chunk(spec.max_steps)),
             &mut |r| tally.add(r),
         )
     };
