@@ -12,9 +12,8 @@ export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/patrol-target}"
 cargo build --release -p patrol-cli
 patrol="$CARGO_TARGET_DIR/release/patrol"
 
-if ! command -v chromium >/dev/null; then
-    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium
-fi
+source scripts/chromium.sh
+ensure_chromium
 
 "$patrol" replay --game 'sumo-ants(max_steps=200)' --p1 builtin:uniform --p2 builtin:uniform \
     --seed 1 --out "$out/sumo.html"
@@ -26,10 +25,7 @@ fi
 
 for page in "$out"/*.html; do
     shot="${page%.html}.png"
-    chromium --headless --no-sandbox --disable-gpu --disable-quic --no-first-run \
-        --disable-background-networking --disable-component-update --disable-sync \
-        --user-data-dir="$(mktemp -d)" --window-size=1000,800 --virtual-time-budget=3000 \
-        --screenshot="$shot" "file://$page" 2>/dev/null
+    screenshot 1000,800 3000 "$shot" "file://$page"
     python3 - "$shot" <<'PY'
 import struct, sys, zlib
 path = sys.argv[1]

@@ -13,14 +13,10 @@ cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/patrol-target}"
 cargo build --release --workspace --all-targets
 patrol="$CARGO_TARGET_DIR/release/patrol"
-if ! command -v chromium >/dev/null; then
-    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium
-fi
+source scripts/chromium.sh
+ensure_chromium
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
 "$patrol" replay --game "$game" --p1 "$p1" --p2 "$p2" --seed "$seed" --out "$work/replay.html"
-chromium --headless --no-sandbox --disable-gpu --disable-quic --no-first-run \
-    --disable-background-networking --disable-component-update --disable-sync \
-    --user-data-dir="$work/chromium" --window-size=950,720 --virtual-time-budget=2000 \
-    --screenshot="$PWD/$out" "file://$work/replay.html#frame=end" 2>/dev/null
+screenshot 950,720 2000 "$PWD/$out" "file://$work/replay.html#frame=end"
 echo "wrote $out"

@@ -9,9 +9,8 @@ cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/patrol-target}"
 cargo build --release --workspace --all-targets
 patrol="$CARGO_TARGET_DIR/release/patrol"
-if ! command -v chromium >/dev/null; then
-    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium
-fi
+source scripts/chromium.sh
+ensure_chromium
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
 mkdir "$work/entries"
@@ -30,8 +29,5 @@ done
 echo "not a component" > "$work/entries/junk.wasm"
 "$patrol" tournament --game matching-pennies --entries "$work/entries" --episodes 200 \
     --out "$work/t"
-chromium --headless --no-sandbox --disable-gpu --disable-quic --no-first-run \
-    --disable-background-networking --disable-component-update --disable-sync \
-    --user-data-dir="$(mktemp -d)" --window-size=1100,1300 --virtual-time-budget=3000 \
-    --screenshot="$PWD/docs/tournament-report.png" "file://$work/t/report.html" 2>/dev/null
+screenshot 1100,1300 3000 "$PWD/docs/tournament-report.png" "file://$work/t/report.html"
 echo "wrote docs/tournament-report.png"
