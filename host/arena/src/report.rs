@@ -243,7 +243,8 @@ pub fn build(
     // Elo, one game at a time: chunk 0 of every pair, then chunk 1, ...; within a round of
     // chunks the pairs take turns game by game, and each chunk's outcomes are spread evenly,
     // so no pair's results come in one block (Elo depends on the order).
-    for period in periods(chunks).values() {
+    let rounds = periods(chunks);
+    for period in rounds.values() {
         // At most 100,000 games per chunk, so a huge chunk costs bounded time.
         let mut games: Vec<_> = period
             .iter()
@@ -268,7 +269,7 @@ pub fn build(
             }
         }
     }
-    let glicko = glicko2_periods(n, chunks, &ix);
+    let glicko = glicko2_periods(n, &rounds, &ix);
     let bt_fit = bradley_terry(playing.len(), &bt_games);
     let bt: Vec<(f64, f64)> = (0..n)
         .map(|k| bt_ix(k).map_or((f64::NAN, f64::NAN), |x| bt_fit[x]))
@@ -377,11 +378,10 @@ pub fn build(
 
 /// `w` wins, `d` draws and `l` losses in an evenly interleaved order.
 /// The chunks by chunk number (a round of the schedule), each round's in pair order.
-fn periods(
-    chunks: &[(ChunkKey, ChunkResult)],
-) -> std::collections::BTreeMap<u64, Vec<&(ChunkKey, ChunkResult)>> {
-    let mut by: std::collections::BTreeMap<u64, Vec<&(ChunkKey, ChunkResult)>> =
-        std::collections::BTreeMap::new();
+type Rounds<'a> = std::collections::BTreeMap<u64, Vec<&'a (ChunkKey, ChunkResult)>>;
+
+fn periods(chunks: &[(ChunkKey, ChunkResult)]) -> Rounds<'_> {
+    let mut by = Rounds::new();
     for c in chunks {
         by.entry(c.0.2).or_default().push(c);
     }
@@ -397,12 +397,12 @@ fn periods(
 /// deviation grow, as Glicko-2 prescribes.
 fn glicko2_periods(
     n: usize,
-    chunks: &[(ChunkKey, ChunkResult)],
+    rounds: &Rounds,
     ix: &dyn Fn(i64) -> Option<usize>,
 ) -> Vec<Glicko2Rating> {
     let cfg = Glicko2Config::new();
     let mut rating = vec![Glicko2Rating::new(); n];
-    for period in periods(chunks).values() {
+    for period in rounds.values() {
         let mut results: Vec<Vec<(Glicko2Rating, Outcomes)>> = vec![Vec::new(); n];
         for ((p1, p2, _), r) in period {
             let (Some(a), Some(b)) = (ix(*p1), ix(*p2)) else {
@@ -695,15 +695,15 @@ mod tests {
             chunks.push(((10, 12, c), chunk(9, 1)));
         }
         let ix = |id: i64| (10..13).contains(&id).then(|| (id - 10) as usize);
-        let one = glicko2_periods(3, &chunks[..3], &ix);
-        let two = glicko2_periods(3, &chunks, &ix);
+        let one = glicko2_periods(3, &periods(&chunks[..3]), &ix);
+        let two = glicko2_periods(3, &periods(&chunks), &ix);
         assert!(two[0].rating > two[1].rating && two[1].rating > two[2].rating);
         for k in 0..3 {
             assert!(two[k].deviation < one[k].deviation, "{one:?} {two:?}");
             assert!(one[k].deviation < Glicko2Rating::new().deviation);
         }
         // An entry that never played keeps the starting rating.
-        let none = glicko2_periods(4, &chunks, &ix);
+        let none = glicko2_periods(4, &periods(&chunks), &ix);
         assert_eq!(none[3].rating, Glicko2Rating::new().rating);
     }
 }

@@ -176,9 +176,11 @@ pub fn play_observed(
         let d2 = p2.act(&obs[1])?;
         let (a1, l1) = sample(&d1, &mut rng);
         let (a2, l2) = sample(&d2, &mut rng);
+        let actions = [a1, a2];
         let step = game
-            .step(&[a1.clone(), a2.clone()])
+            .step(&actions)
             .map_err(|e| anyhow!("the game refused a move: {e}"))?;
+        let [a1, a2] = &actions;
         returns[0] += f64::from(step.rewards[0]);
         returns[1] += f64::from(step.rewards[1]);
         observer.step(
@@ -186,13 +188,13 @@ pub fn play_observed(
             &Moment {
                 obs: &obs,
                 dists: [&d1, &d2],
-                actions: [&a1, &a2],
+                actions: [a1, a2],
                 log_probs: [l1, l2],
                 step: &step,
             },
         );
-        p1.observe(step.rewards[0], Some(&a2), step.done)?;
-        p2.observe(step.rewards[1], Some(&a1), step.done)?;
+        p1.observe(step.rewards[0], Some(a2), step.done)?;
+        p2.observe(step.rewards[1], Some(a1), step.done)?;
         obs = step.obs;
         if step.done {
             return Ok(EpisodeResult {
