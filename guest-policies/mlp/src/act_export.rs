@@ -70,6 +70,14 @@ unsafe extern "C" fn export_act(obs: *mut f32, len: usize) -> *mut u8 {
         }
     });
     // The lists point into `STATE`'s network (its output buffer, its parameters), which
-    // outlives this call; only the observation is freed (dropped here).
+    // outlives this call. The observation's block is kept for the next observation.
+    // (An empty list is no block: there is nothing to keep or free.)
+    let mut observation = core::mem::ManuallyDrop::new(observation);
+    if len > 0 {
+        let block = std::alloc::Layout::array::<f32>(len).expect("the host allocated it");
+        // SAFETY: the block came from `cabi_realloc` (this allocator) with this layout (the
+        // size `4 * len` and alignment 4 of `list<f32>`), and is not used again.
+        unsafe { crate::alloc::keep(observation.as_mut_ptr().cast(), block) };
+    }
     ret
 }

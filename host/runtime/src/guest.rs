@@ -824,55 +824,54 @@ impl Instance {
 
     /// Checks a distribution against this instance's action space and copies it.
     fn lift_distribution(&mut self, raw: RawDistribution) -> Result<Distribution> {
-        let space = self.spec.action_space.clone();
-        let kind_mismatch = |got: &str| ErrorKind::InvalidOutput {
-            call: "act",
-            reason: format!(
-                "a {got} for the action space {}",
-                clip(&serde_json::to_string(&space).unwrap_or_default(), 256)
-            ),
+        // The space's size, not a copy of it: a box's bounds are two lists.
+        let (discrete, size) = match &self.spec.action_space {
+            ActionSpace::Discrete { n } => (true, *n as usize),
+            ActionSpace::Box { low, .. } => (false, low.len()),
         };
-        match (raw, &space) {
-            (RawDistribution::Categorical(logits), ActionSpace::Discrete { n }) => {
-                Ok(Distribution::Categorical {
-                    logits: self.floats("act", "logits", logits, *n as usize)?,
-                })
+        let got = match (raw, discrete) {
+            (RawDistribution::Categorical(logits), true) => {
+                return Ok(Distribution::Categorical {
+                    logits: self.floats("act", "logits", logits, size)?,
+                });
             }
-            (RawDistribution::Gaussian(g), ActionSpace::Box { low, .. }) => {
-                let mean = self.floats("act", "the Gaussian mean", g.mean, low.len())?;
-                let log_std = self.floats("act", "the Gaussian log-std", g.log_std, low.len())?;
-                Ok(Distribution::Gaussian { mean, log_std })
+            (RawDistribution::Gaussian(g), false) => {
+                let mean = self.floats("act", "the Gaussian mean", g.mean, size)?;
+                let log_std = self.floats("act", "the Gaussian log-std", g.log_std, size)?;
+                return Ok(Distribution::Gaussian { mean, log_std });
             }
-            (RawDistribution::Exact(RawAction::Discrete(a)), ActionSpace::Discrete { n }) => {
-                if a < *n {
-                    Ok(Distribution::Exact {
+            (RawDistribution::Exact(RawAction::Discrete(a)), true) => {
+                if (a as usize) < size {
+                    return Ok(Distribution::Exact {
                         action: Action::Discrete(a),
-                    })
-                } else {
-                    Err(self.bad(ErrorKind::InvalidOutput {
-                        call: "act",
-                        reason: format!("action {a} out of range 0..{n}"),
-                    }))
+                    });
                 }
+                return Err(self.bad(ErrorKind::InvalidOutput {
+                    call: "act",
+                    reason: format!("action {a} out of range 0..{size}"),
+                }));
             }
-            (RawDistribution::Exact(RawAction::Box(v)), ActionSpace::Box { low, .. }) => {
-                Ok(Distribution::Exact {
-                    action: Action::Box(self.floats("act", "the action", v, low.len())?),
-                })
+            (RawDistribution::Exact(RawAction::Box(v)), false) => {
+                return Ok(Distribution::Exact {
+                    action: Action::Box(self.floats("act", "the action", v, size)?),
+                });
             }
-            (RawDistribution::Exact(RawAction::Discrete(_)), _) => {
-                Err(self.bad(kind_mismatch("discrete action")))
-            }
-            (RawDistribution::Exact(RawAction::Box(_)), _) => {
-                Err(self.bad(kind_mismatch("box action")))
-            }
-            (RawDistribution::Categorical(_), _) => {
-                Err(self.bad(kind_mismatch("categorical distribution")))
-            }
-            (RawDistribution::Gaussian(_), _) => {
-                Err(self.bad(kind_mismatch("Gaussian distribution")))
-            }
-        }
+            (RawDistribution::Exact(RawAction::Discrete(_)), _) => "discrete action",
+            (RawDistribution::Exact(RawAction::Box(_)), _) => "box action",
+            (RawDistribution::Categorical(_), _) => "categorical distribution",
+            (RawDistribution::Gaussian(_), _) => "Gaussian distribution",
+        };
+        let reason = format!(
+            "a {got} for the action space {}",
+            clip(
+                &serde_json::to_string(&self.spec.action_space).unwrap_or_default(),
+                256
+            )
+        );
+        Err(self.bad(ErrorKind::InvalidOutput {
+            call: "act",
+            reason,
+        }))
     }
 
     /// Tells the guest its reward, the opponent's action and whether the episode ended.
