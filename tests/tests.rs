@@ -9,6 +9,7 @@ mod cli_errors;
 mod competent;
 mod crossplay;
 mod matches;
+mod nats;
 mod parity;
 mod physics;
 mod solvers;

@@ -9,7 +9,7 @@ use serde_json::Value;
 use crate::util::{fails, ok, patrol, tempdir, write};
 
 /// A bias-only matching-pennies bot playing heads with logit `h`.
-fn honest(dir: &Path, name: &str, h: f32) {
+pub(crate) fn honest(dir: &Path, name: &str, h: f32) {
     let p = write(dir, &format!("{name}.json"), format!("[{h}, 0]").as_bytes());
     let out = dir.join(format!("{name}.wasm"));
     ok(&[

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
-use patrol_runtime::Limits;
+use patrol_runtime::{Limits, Mode};
 use serde::{Deserialize, Serialize};
 
 /// Everything a tournament's results depend on, but the entries' bytes.
@@ -36,6 +36,16 @@ pub struct TournamentConfig {
 pub enum Metering {
     Fuel,
     Timed,
+}
+
+impl Metering {
+    /// The runtime mode that meters this way.
+    pub fn mode(self) -> Mode {
+        match self {
+            Metering::Fuel => Mode::Fuel,
+            Metering::Timed => Mode::Timed,
+        }
+    }
 }
 
 impl Default for TournamentConfig {

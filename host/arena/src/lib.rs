@@ -20,7 +20,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use patrol_games::Game;
 use patrol_learn::output::write_atomic;
-use patrol_runtime::Runtime;
+use patrol_learn::work::{Backend, Remote, Resources};
+use patrol_runtime::{Guest, Limits, Mode, Runtime};
 use serde_json::json;
 
 pub use config::{Metering, TournamentConfig};
@@ -40,7 +41,36 @@ pub struct TournamentOptions<'a> {
     pub force: bool,
     /// Worker threads (results do not depend on it).
     pub threads: usize,
+    /// Play the chunks on these workers instead of here (results do not depend on it).
+    pub remote: Option<&'a dyn Remote>,
 }
+
+/// The entries' guests and the game, for chunks played in this process.
+struct Here {
+    game: std::sync::Mutex<Box<dyn Game>>,
+    guests: std::collections::HashMap<String, Guest>,
+}
+
+impl Resources for Here {
+    fn guest(&self, sha256: &str, _: &str, _: Mode, _: &Limits) -> Result<Guest> {
+        // Loaded with its name, the tournament's mode and limits: all its chunks name.
+        self.guests
+            .get(sha256)
+            .cloned()
+            .ok_or_else(|| anyhow::anyhow!("no entry has the sha256 {sha256}"))
+    }
+
+    fn game(&self, _: &str) -> Result<Box<dyn Game>> {
+        Ok(self
+            .game
+            .lock()
+            .expect("no panics while cloning")
+            .boxed_clone())
+    }
+}
+
+/// Chunks a remote backend gets at once: enough to keep many workers busy.
+const REMOTE_WINDOW: usize = 512;
 
 /// Runs (or resumes) a tournament and writes its report. See the crate docs.
 pub fn run(
@@ -121,19 +151,44 @@ pub fn run_with_stats(
         st.set_meta("args", &args)?;
     }
     let total = tournament::schedule(&entries, &config).len() as u64;
-    // The pool's closure must be Send: the game goes in behind a mutex.
-    let proto = std::sync::Mutex::new(o.game.boxed_clone());
+    let here = Here {
+        game: std::sync::Mutex::new(o.game.boxed_clone()),
+        guests: entries
+            .iter()
+            .filter_map(|e| e.guest.clone().map(|g| (e.sha256.clone(), g)))
+            .collect(),
+    };
     let cfg = &config;
-    let stats = rayon::ThreadPoolBuilder::new()
-        .num_threads(o.threads.max(1))
-        .build()
-        .context("cannot start the worker threads")?
-        .install(|| {
-            let game = proto.lock().expect("no panics while holding the game");
-            tournament::run(game.as_ref(), &entries, cfg, &mut st, &mut |d| {
-                progress(d, total)
-            })
-        })?;
+    let game_name = o.game_name.as_str();
+    let stats = match o.remote {
+        Some(remote) => {
+            offer_entries(remote, &o.entries, &entries)?;
+            tournament::run(
+                game_name,
+                &entries,
+                cfg,
+                &mut st,
+                &Backend::Remote(remote),
+                REMOTE_WINDOW,
+                &mut |d| progress(d, total),
+            )?
+        }
+        None => rayon::ThreadPoolBuilder::new()
+            .num_threads(o.threads.max(1))
+            .build()
+            .context("cannot start the worker threads")?
+            .install(|| {
+                tournament::run(
+                    game_name,
+                    &entries,
+                    cfg,
+                    &mut st,
+                    &Backend::Local(&here),
+                    rayon::current_num_threads() * 16,
+                    &mut |d| progress(d, total),
+                )
+            })?,
+    };
     let exploitability = toy_exploitability(o, &entries);
     let mut report = report::build(
         &o.game_name,
@@ -146,6 +201,25 @@ pub fn run_with_stats(
     write_reports(&o.out, &report)?;
     st.set_meta("finished", "1")?;
     Ok((report, stats))
+}
+
+/// Gives the workers every playing entry's bytes, read again and checked against the hash
+/// the tournament loaded.
+fn offer_entries(remote: &dyn Remote, dir: &Path, entries: &[tournament::Entry]) -> Result<()> {
+    use sha2::{Digest, Sha256};
+    for e in entries.iter().filter(|e| e.guest.is_some()) {
+        let path = dir.join(&e.name);
+        let bytes =
+            std::fs::read(&path).with_context(|| format!("cannot read `{}`", path.display()))?;
+        if hex::encode(Sha256::digest(&bytes)) != e.sha256 {
+            bail!(
+                "`{}` changed while the tournament started: run it again",
+                path.display()
+            );
+        }
+        remote.offer_guest(&e.sha256, &bytes)?;
+    }
+    Ok(())
 }
 
 /// Replays are written for tournaments of at most this many playing entries (one page per

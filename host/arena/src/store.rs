@@ -30,6 +30,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 use rusqlite::{Connection, OptionalExtension, params};
+use serde::{Deserialize, Serialize};
 
 /// The database's file name inside the tournament's folder.
 pub const DB_FILE: &str = "tournament.sqlite";
@@ -51,7 +52,7 @@ CREATE TABLE IF NOT EXISTS faults (p1 INTEGER NOT NULL, p2 INTEGER NOT NULL,
 pub type ChunkKey = (i64, i64, u64);
 
 /// One chunk's results.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct ChunkResult {
     pub episodes: u64,
     pub p1_wins: u64,

@@ -5,12 +5,13 @@ use std::collections::HashSet;
 use std::path::Path;
 
 use anyhow::{Context, Result, bail};
-use patrol_games::{Game, GameSpec, Outcome};
+use patrol_games::{Game, Outcome};
 use patrol_learn::matches::{fitted, play_episode};
 use patrol_learn::player::Player;
 use patrol_learn::seed::derive_seed;
+use patrol_learn::work::{Backend, Resources, Work};
 use patrol_runtime::{Action, Distribution, Guest, GuestError, Limits, Runtime};
-use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 use crate::config::TournamentConfig;
@@ -230,34 +231,82 @@ pub fn schedule(entries: &[Entry], cfg: &TournamentConfig) -> Vec<Item> {
     out
 }
 
+/// One side of a chunk: the entry's id, file name (its faults name it) and sha256 (its guest
+/// is found by the hash).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Seat {
+    pub id: i64,
+    pub name: String,
+    pub sha256: String,
+}
+
+/// One chunk of a pair's episodes as a unit of work: everything its result depends on.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ChunkWork {
+    /// The game's registry description.
+    pub game: String,
+    pub p1: Seat,
+    pub p2: Seat,
+    pub chunk: u64,
+    /// The tournament's settings, the chunk length resolved.
+    pub config: TournamentConfig,
+}
+
+impl Work for ChunkWork {
+    const KIND: &'static str = "tournament-chunk";
+    type Output = ChunkResult;
+
+    fn run(&self, resources: &dyn Resources) -> Result<ChunkResult> {
+        let game = resources.game(&self.game)?;
+        let guest = |seat: &Seat| {
+            resources
+                .guest(
+                    &seat.sha256,
+                    &seat.name,
+                    self.config.metering.mode(),
+                    &self.config.limits,
+                )
+                .map_err(|e| one_line(&format!("{e:#}"), 300))
+        };
+        let (ga, gb) = (guest(&self.p1), guest(&self.p2));
+        Ok(play_chunk(
+            game.as_ref(),
+            [(&self.p1, &ga), (&self.p2, &gb)],
+            self.chunk,
+            &self.config,
+        ))
+    }
+}
+
 /// Plays one chunk. An episode in which an entry faults is forfeited by it (the other
-/// wins), and the entry gets a fresh instance for the next episode.
+/// wins), and the entry gets a fresh instance for the next episode. An entry whose guest
+/// could not be had (`Err`) faults in every episode it starts.
 fn play_chunk(
     game: &dyn Game,
-    spec: &GameSpec,
-    entries: &[Entry],
-    item: Item,
+    seats: [(&Seat, &Result<Guest, String>); 2],
+    chunk: u64,
     cfg: &TournamentConfig,
 ) -> ChunkResult {
-    let (a, b) = (&entries[item.p1], &entries[item.p2]);
-    let (ga, gb) = (
-        a.guest.as_ref().expect("scheduled"),
-        b.guest.as_ref().expect("scheduled"),
-    );
+    let [(a, ga), (b, gb)] = seats;
+    let spec = game.spec().clone();
     let seed = pair_seed(cfg.seed, &a.sha256, &b.sha256);
-    let start = item.chunk * cfg.chunk_len();
+    let start = chunk * cfg.chunk_len();
     let end = (start + cfg.chunk_len()).min(cfg.episodes);
     let mut g = game.boxed_clone();
     let mut r = ChunkResult::default();
-    let fresh = |guest: &Guest, side: usize| -> Tracked {
-        match fitted(guest, spec, side) {
+    let fresh = |guest: &Result<Guest, String>, side: usize| -> Tracked {
+        match guest
+            .as_ref()
+            .map_err(|e| e.clone())
+            .and_then(|g| fitted(g, &spec, side).map_err(|e| one_line(&format!("{e:#}"), 300)))
+        {
             Ok(p) => Tracked {
                 inner: p,
                 failed: None,
             },
             Err(e) => Tracked {
                 inner: Box::new(Broken),
-                failed: Some(one_line(&format!("{e:#}"), 300)),
+                failed: Some(e),
             },
         }
     };
@@ -373,10 +422,12 @@ pub struct RunStats {
 }
 
 pub fn run(
-    game: &dyn Game,
+    game_name: &str,
     entries: &[Entry],
     cfg: &TournamentConfig,
     store: &mut Store,
+    backend: &Backend,
+    window: usize,
     progress: &mut dyn FnMut(u64),
 ) -> Result<RunStats> {
     let mut stats = RunStats::default();
@@ -385,27 +436,42 @@ pub fn run(
     let stored: std::collections::HashMap<crate::store::ChunkKey, ChunkResult> =
         store.chunks()?.into_iter().collect();
     let key = |it: &Item| (entries[it.p1].id, entries[it.p2].id, it.chunk);
+    let seat = |e: &Entry| Seat {
+        id: e.id,
+        name: e.name.clone(),
+        sha256: e.sha256.clone(),
+    };
     let mut faults = vec![0u32; entries.len()];
     let mut dq: HashSet<usize> = HashSet::new();
-    let spec = game.spec().clone();
-    let proto = std::sync::Mutex::new(game.boxed_clone());
-    let window = (rayon::current_num_threads() * 16).max(1);
+    let window = window.max(1);
     let mut done = 0u64;
     let mut i = 0;
     while i < items.len() {
         let end = (i + window).min(items.len());
         let batch = &items[i..end];
         // Play what is neither stored nor certain to be forfeited.
-        let played: Vec<Option<ChunkResult>> = batch
-            .par_iter()
-            .map(|it| {
-                if stored.contains_key(&key(it)) || dq.contains(&it.p1) || dq.contains(&it.p2) {
-                    return None;
-                }
-                let g = proto.lock().expect("no panics while cloning").boxed_clone();
-                Some(play_chunk(g.as_ref(), &spec, entries, *it, cfg))
+        let todo: Vec<usize> = (0..batch.len())
+            .filter(|&k| {
+                let it = &batch[k];
+                !(stored.contains_key(&key(it)) || dq.contains(&it.p1) || dq.contains(&it.p2))
             })
             .collect();
+        let work: Vec<ChunkWork> = todo
+            .iter()
+            .map(|&k| ChunkWork {
+                game: game_name.to_string(),
+                p1: seat(&entries[batch[k].p1]),
+                p2: seat(&entries[batch[k].p2]),
+                chunk: batch[k].chunk,
+                config: cfg.clone(),
+            })
+            .collect();
+        let mut played: Vec<Option<ChunkResult>> = vec![None; batch.len()];
+        for (k, answer) in todo.iter().zip(backend.run_all(&work)?) {
+            played[*k] = Some(answer.map_err(|e| {
+                anyhow::anyhow!("a chunk could not be played (not an entry's fault): {e}")
+            })?);
+        }
         let mut commit: Vec<(crate::store::ChunkKey, ChunkResult)> = Vec::new();
         for (it, result) in batch.iter().zip(played) {
             let r = match stored.get(&key(it)) {

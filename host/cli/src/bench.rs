@@ -143,6 +143,7 @@ fn tournament_suite(episodes: u32, json_only: bool) -> Result<()> {
                 config: cfg.clone(),
                 force: false,
                 threads,
+                remote: None,
             };
             let (_, stats) = patrol_arena::run_with_stats(&runtime, &opts, &mut |_, _| {})?;
             // The schedule's time: the entries are loaded (and compiled) before it.

@@ -7,6 +7,7 @@ mod commands;
 mod crossplay;
 mod tournament;
 mod train;
+mod worker;
 
 use clap::error::ErrorKind;
 use clap::{CommandFactory, Parser, Subcommand};
@@ -98,6 +99,9 @@ enum Command {
     /// A round robin of untrusted entries (a folder of .wasm files) with a resumable SQLite
     /// result store, fault policy, ratings and a report (JSON, Markdown, HTML).
     Tournament(tournament::TournamentArgs),
+    /// Serve work items from a NATS JetStream server: the episodes of commands run with
+    /// `--nats` elsewhere. Stops cleanly on SIGTERM.
+    Worker(worker::WorkerArgs),
 }
 
 /// Exit codes, as the README promises: 0 for success (and for `--help` and `--version`), 1 for
@@ -132,6 +136,7 @@ fn main() {
         Command::Verify(a) => attack::verify(a),
         Command::Keygen(a) => attack::keygen(a),
         Command::Tournament(a) => tournament::tournament(a),
+        Command::Worker(a) => worker::worker(a),
     };
     if let Err(e) = result {
         // One line: the chain of causes, outermost first.

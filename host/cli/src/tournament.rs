@@ -4,9 +4,8 @@ use std::path::PathBuf;
 
 use anyhow::{Result, bail};
 use clap::Args;
-use patrol_arena::{Metering, TournamentConfig, TournamentOptions};
+use patrol_arena::{TournamentConfig, TournamentOptions};
 use patrol_learn::bounds;
-use patrol_runtime::Mode;
 
 use crate::commands::{default_cache_dir, parse_threads, runtime_for};
 
@@ -36,6 +35,8 @@ pub struct TournamentArgs {
     /// Discard a finished tournament, or another tournament's store, in --out.
     #[arg(long)]
     pub force: bool,
+    #[command(flatten)]
+    pub nats: crate::worker::NatsArgs,
 }
 
 pub fn tournament(a: TournamentArgs) -> Result<()> {
@@ -58,11 +59,8 @@ pub fn tournament(a: TournamentArgs) -> Result<()> {
     cfg.check()?;
     let threads = bounds::threads(a.threads, "--threads")?;
     let game = patrol_games::load_game(&a.game)?;
-    let mode = match cfg.metering {
-        Metering::Fuel => Mode::Fuel,
-        Metering::Timed => Mode::Timed,
-    };
-    let runtime = runtime_for(mode, threads, default_cache_dir())?;
+    let runtime = runtime_for(cfg.metering.mode(), threads, default_cache_dir())?;
+    let coordinator = a.nats.coordinator()?;
     let opts = TournamentOptions {
         game: game.as_ref(),
         game_name: a.game.clone(),
@@ -71,6 +69,9 @@ pub fn tournament(a: TournamentArgs) -> Result<()> {
         config: cfg,
         force: a.force,
         threads,
+        remote: coordinator
+            .as_ref()
+            .map(|c| c as &dyn patrol_learn::work::Remote),
     };
     let pb = crate::train::bar(0, "tournament");
     let report = patrol_arena::run(&runtime, &opts, &mut |done, total| {

@@ -55,6 +55,7 @@ pub mod seed;
 pub mod solvers;
 pub mod stats;
 pub mod value;
+pub mod work;
 
 // The README's examples (embedding the runtime, training from Rust) must keep compiling.
 #[cfg(doctest)]

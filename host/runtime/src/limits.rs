@@ -20,7 +20,7 @@ use crate::error::ConfigError;
 /// The default is [`Mode::Fuel`]: NaN canonicalisation, which only matters to replays across
 /// architectures, cost ~3x native more on the MLP's `act` (a compare-and-blend after every
 /// float operation), where fuel alone costs ~0.1x (`patrol bench runtime`; see the README).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Mode {
     /// Fuel metering and NaN canonicalisation. Every call costs the same fuel on every run and

@@ -1,0 +1,287 @@
+//! The NATS backend: `patrol worker`s on a real nats-server (JetStream) give the same
+//! tournament report as a local run, also when one is killed with SIGKILL mid-item; bad
+//! items, a missing guest and a server that wants a token.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use patrol_arena::TournamentConfig;
+use patrol_arena::tournament::{ChunkWork, Seat};
+use patrol_dist::{Coordinator, NatsOptions};
+use patrol_learn::work::Backend;
+
+use crate::tournament::honest;
+use crate::util::{patrol, tempdir};
+
+/// A nats-server with JetStream on a free loopback port and a store in `dir`, stopped when
+/// dropped.
+struct Server {
+    child: Child,
+    url: String,
+}
+
+impl Server {
+    fn start(dir: &Path, token: Option<&str>) -> Server {
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        let store = dir.join(format!("js-{port}"));
+        let mut cmd = Command::new("nats-server");
+        cmd.args(["-js", "-a", "127.0.0.1", "-p", &port.to_string(), "-sd"])
+            .arg(&store)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null());
+        if let Some(t) = token {
+            cmd.args(["--auth", t]);
+        }
+        let child = cmd.spawn().expect(
+            "nats-server is needed for these tests: install it (`apt-get install nats-server`, \
+             as .ci/run does)",
+        );
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+            assert!(Instant::now() < deadline, "nats-server did not start");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        Server {
+            child,
+            url: format!("nats://127.0.0.1:{port}"),
+        }
+    }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// A `patrol worker` logging to `log`.
+fn worker(url: &str, log: &Path, extra: &[&str], token: Option<&str>) -> Child {
+    let mut cmd = patrol();
+    cmd.args(["worker", "--nats", url, "--threads", "1", "--ack-wait", "2"])
+        .args(extra)
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(log).unwrap());
+    if let Some(t) = token {
+        cmd.env("PATROL_NATS_TOKEN", t);
+    }
+    cmd.spawn().unwrap()
+}
+
+fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_default()
+}
+
+/// Waits until `log` contains `what`.
+fn wait_for(log: &Path, what: &str, secs: u64) {
+    let deadline = Instant::now() + Duration::from_secs(secs);
+    while !read(log).contains(what) {
+        assert!(
+            Instant::now() < deadline,
+            "`{what}` never appeared in {}:\n{}",
+            log.display(),
+            read(log)
+        );
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+fn entries(dir: &Path) -> PathBuf {
+    let e = dir.join("entries");
+    std::fs::create_dir_all(&e).unwrap();
+    for (i, h) in [0.2f32, -0.5, 0.9].iter().enumerate() {
+        honest(&e, &format!("b{i}"), *h);
+    }
+    write_bad_trap(&e);
+    e
+}
+
+fn write_bad_trap(e: &Path) {
+    std::fs::write(
+        e.join("trap.wasm"),
+        patrol_guests::by_name("bad-trap").unwrap(),
+    )
+    .unwrap();
+}
+
+fn tournament(entries: &Path, cfg: &Path, out: &Path, nats: Option<&str>) -> Child {
+    let mut args = vec![
+        "tournament".to_string(),
+        "--game".into(),
+        "matching-pennies".into(),
+        "--entries".into(),
+        entries.display().to_string(),
+        "--config".into(),
+        cfg.display().to_string(),
+        "--out".into(),
+        out.display().to_string(),
+    ];
+    if let Some(u) = nats {
+        args.extend(["--nats".to_string(), u.to_string()]);
+    }
+    patrol()
+        .args(&args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn finish(mut c: Child) -> String {
+    let mut err = String::new();
+    if let Some(e) = c.stderr.take() {
+        for line in BufReader::new(e).lines() {
+            err.push_str(&line.unwrap());
+            err.push('\n');
+        }
+    }
+    let status = c.wait().unwrap();
+    assert!(status.success(), "failed: {err}");
+    err
+}
+
+#[test]
+fn three_workers_give_the_local_report_even_when_one_is_killed_mid_item() {
+    let d = tempdir();
+    let server = Server::start(d.path(), None);
+    let e = entries(d.path());
+    // 12 ordered pairs in chunks of 40,000 episodes: items long enough to be killed in.
+    let cfg = d.path().join("t.toml");
+    std::fs::write(
+        &cfg,
+        "episodes = 120000\nchunk = 40000\nmax_faults = 2\n[limits]\nfuel_per_call = 5000000\n",
+    )
+    .unwrap();
+    let local = d.path().join("local");
+    finish(tournament(&e, &cfg, &local, None));
+
+    // The first worker makes the consumer (ack wait 2 s) and is killed in its first item.
+    let logs: Vec<PathBuf> = (0..3).map(|i| d.path().join(format!("w{i}.log"))).collect();
+    let mut first = worker(&server.url, &logs[0], &[], None);
+    wait_for(&logs[0], "serving", 20);
+    let remote = d.path().join("remote");
+    let run = tournament(&e, &cfg, &remote, Some(&server.url));
+    wait_for(&logs[0], "running item", 60);
+    first.kill().unwrap();
+    first.wait().unwrap();
+    assert!(
+        !read(&logs[0]).contains("answered"),
+        "the first worker finished an item before it was killed:\n{}",
+        read(&logs[0])
+    );
+    let mut others: Vec<Child> = (1..3)
+        .map(|i| worker(&server.url, &logs[i], &[], None))
+        .collect();
+    finish(run);
+    let (a, b) = (
+        read(&local.join("report.json")),
+        read(&remote.join("report.json")),
+    );
+    let first = a.lines().zip(b.lines()).position(|(x, y)| x != y);
+    assert!(
+        a == b,
+        "the report over NATS differs from the local one at line {first:?}: {:?}",
+        first.map(|i| (a.lines().nth(i), b.lines().nth(i)))
+    );
+    let redelivered = logs[1..].iter().any(|l| read(l).contains("redelivered"));
+    assert!(
+        redelivered,
+        "no worker logged the killed worker's item as redelivered:\n{}\n{}",
+        read(&logs[1]),
+        read(&logs[2])
+    );
+    // SIGTERM: each stops cleanly.
+    for w in &mut others {
+        // SAFETY: a signal to a child of ours.
+        unsafe { libc::kill(w.id() as i32, libc::SIGTERM) };
+    }
+    for w in &mut others {
+        let status = w.wait().unwrap();
+        assert!(status.success(), "a worker did not stop cleanly on SIGTERM");
+    }
+    for l in &logs[1..] {
+        assert!(read(l).contains("stopped after"), "{}", read(l));
+    }
+    drop(server);
+}
+
+#[test]
+fn a_worker_rejects_bad_items_records_a_missing_guest_and_needs_the_servers_token() {
+    let d = tempdir();
+    let server = Server::start(d.path(), Some("s3cret"));
+    // Without the token: refused, one line saying what to set.
+    let out = patrol()
+        .args(["worker", "--nats", &server.url])
+        .env_remove("PATROL_NATS_TOKEN")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).to_string();
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.starts_with("error: ") && err.contains("PATROL_NATS_TOKEN"),
+        "{err}"
+    );
+    assert_eq!(err.lines().count(), 1, "{err}");
+
+    let log = d.path().join("w.log");
+    let mut w = worker(
+        &server.url,
+        &log,
+        &["--max-item-bytes", "4000", "--max-items", "1"],
+        Some("s3cret"),
+    );
+    wait_for(&log, "serving", 20);
+    let opts = NatsOptions {
+        token: Some("s3cret".into()),
+        ..NatsOptions::from_env(&server.url)
+    };
+    // A malformed item and one over the worker's size limit, published by hand; one over the
+    // stream's limit (1 MiB) is refused by the server itself.
+    patrol_dist::publish_raw(&opts, b"{ not json".to_vec()).unwrap();
+    patrol_dist::publish_raw(&opts, vec![b' '; 5000]).unwrap();
+    assert!(patrol_dist::publish_raw(&opts, vec![b' '; 2 << 20]).is_err());
+    wait_for(&log, "malformed", 20);
+    wait_for(&log, "5000 bytes", 20);
+    // It carries on: a chunk naming a guest the store does not have is answered, the
+    // missing guest recorded as its entry's faults, as a local run records a broken entry.
+    let coordinator = Coordinator::connect(opts).unwrap();
+    let config = TournamentConfig {
+        episodes: 10,
+        chunk: Some(10),
+        max_faults: 2,
+        ..TournamentConfig::default()
+    };
+    let seat = |id: i64, c: char| Seat {
+        id,
+        name: format!("{c}.wasm"),
+        sha256: std::iter::repeat_n(c, 64).collect(),
+    };
+    let item = ChunkWork {
+        game: "matching-pennies".into(),
+        p1: seat(1, 'a'),
+        p2: seat(2, 'b'),
+        chunk: 0,
+        config,
+    };
+    let answers = Backend::Remote(&coordinator).run_all(&[item]).unwrap();
+    let r = answers[0].as_ref().expect("answered");
+    assert_eq!(r.episodes, 10);
+    assert!(!r.faults.is_empty(), "{r:?}");
+    assert!(
+        r.faults
+            .iter()
+            .all(|f| f.2.contains("not in the object store")),
+        "{r:?}"
+    );
+    let status = w.wait().unwrap();
+    assert!(status.success(), "{}", read(&log));
+    let text = read(&log);
+    assert!(text.contains("2 rejected"), "{text}");
+    drop(server);
+}
