@@ -71,6 +71,8 @@ impl Coordinator {
             .await
             .map_err(|e| anyhow!("cannot watch the results bucket: {e}"))?;
         let max = self.options.limits.max_item_bytes;
+        // Published back to back; the server's acks are awaited after (pipelined).
+        let mut acks = Vec::with_capacity(n);
         for (i, item) in items.into_iter().enumerate() {
             let env = Envelope {
                 v: ENVELOPE_VERSION,
@@ -88,12 +90,15 @@ impl Coordinator {
             }
             let mut headers = HeaderMap::new();
             headers.insert("Nats-Msg-Id", env.id.as_str());
-            let ack = self
-                .conn
-                .js
-                .publish_with_headers(SUBJECT, headers, payload.into())
-                .await
-                .map_err(|e| anyhow!("cannot queue a work item: {e}"))?;
+            acks.push(
+                self.conn
+                    .js
+                    .publish_with_headers(SUBJECT, headers, payload.into())
+                    .await
+                    .map_err(|e| anyhow!("cannot queue a work item: {e}"))?,
+            );
+        }
+        for ack in acks {
             ack.await
                 .map_err(|e| anyhow!("the server did not take a work item: {e}"))?;
         }

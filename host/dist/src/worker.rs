@@ -250,12 +250,16 @@ async fn serve(nats: &NatsOptions, options: WorkerOptions) -> Result<WorkerStats
     log(&format!("serving {} with {threads} thread(s)", nats.url));
     let mut stats = WorkerStats::default();
     let limits = &nats.limits;
+    // Items pulled at once: `threads`, doubled while batches finish quickly (short items
+    // would otherwise pay a round trip each), halved back when they are slow.
+    let mut per_pull = threads;
+    let most = threads.saturating_mul(64);
     let max_item_bytes = options.max_item_bytes;
     while !stop.load(Ordering::SeqCst) {
         let want = match options.max_items {
             Some(m) if stats.items >= m => break,
-            Some(m) => (m - stats.items).min(threads as u64) as usize,
-            None => threads,
+            Some(m) => (m - stats.items).min(per_pull as u64) as usize,
+            None => per_pull,
         };
         let mut batch = conn
             .consumer
@@ -310,7 +314,9 @@ async fn serve(nats: &NatsOptions, options: WorkerOptions) -> Result<WorkerStats
             }
         };
         let count = run.len();
-        for ((msg, env), answer) in run.into_iter().zip(answers) {
+        // Stored first, acknowledged after: a worker that dies between the two leaves an item
+        // that is redelivered and answered again, the same. The puts go out together.
+        let puts = run.iter().zip(answers).map(|((_, env), answer)| {
             let stored = match answer {
                 Ok(json) => Answer::Ok(json),
                 Err(why) => {
@@ -318,25 +324,38 @@ async fn serve(nats: &NatsOptions, options: WorkerOptions) -> Result<WorkerStats
                     Answer::Err(why)
                 }
             };
-            let mut value = serde_json::to_vec(&stored)?;
+            let mut value = serde_json::to_vec(&stored).unwrap_or_default();
             if value.len() > limits.max_answer_bytes {
                 value = serde_json::to_vec(&Answer::Err(format!(
                     "the answer of {} bytes is more than the {} allowed",
                     value.len(),
                     limits.max_answer_bytes
-                )))?;
+                )))
+                .unwrap_or_default();
             }
-            // Stored first, acknowledged after: a worker that dies between the two leaves an
-            // item that is redelivered and answered again, the same.
-            conn.results
-                .put(&env.id, value.into())
-                .await
-                .map_err(|e| anyhow!("cannot store the answer of {}: {e}", env.id))?;
-            msg.double_ack()
+            let results = conn.results.clone();
+            async move {
+                results
+                    .put(&env.id, value.into())
+                    .await
+                    .map_err(|e| anyhow!("cannot store the answer of {}: {e}", env.id))
+            }
+        });
+        for put in futures_util::future::join_all(puts).await {
+            put?;
+        }
+        for (msg, env) in &run {
+            msg.ack()
                 .await
                 .map_err(|e| anyhow!("cannot acknowledge {}: {e}", env.id))?;
-            stats.items += 1;
         }
+        stats.items += count as u64;
+        let took = started.elapsed();
+        per_pull = if took < Duration::from_millis(100) {
+            (per_pull * 2).min(most)
+        } else {
+            (per_pull / 2).max(threads)
+        };
         log(&format!(
             "answered {} item(s) in {:.3} s ({} in all)",
             count,
