@@ -285,3 +285,95 @@ fn a_worker_rejects_bad_items_records_a_missing_guest_and_needs_the_servers_toke
     assert!(text.contains("2 rejected"), "{text}");
     drop(server);
 }
+
+/// A run's curve without its wall times, and a bot's description without its creation time
+/// and hash (which covers that time).
+fn curve_and_bots(dir: &Path) -> (Vec<serde_json::Value>, Vec<String>) {
+    let curve = read(&dir.join("curve.jsonl"))
+        .lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+            v.as_object_mut()
+                .unwrap()
+                .retain(|k, _| !k.contains("seconds"));
+            v
+        })
+        .collect();
+    let bots = ["p1.wasm", "p2.wasm"]
+        .iter()
+        .map(|b| {
+            let bot = dir.join(b);
+            let run = |args: &[&str]| {
+                let out = patrol().args(args).output().unwrap();
+                String::from_utf8_lossy(&out.stdout).to_string()
+            };
+            let described = run(&["inspect", bot.to_str().unwrap()]);
+            let kept: Vec<&str> = described
+                .lines()
+                .filter(|l| {
+                    !["\"created\"", "\"file\"", "\"sha256\""]
+                        .iter()
+                        .any(|k| l.contains(k))
+                })
+                .collect();
+            let acts = run(&["act", bot.to_str().unwrap(), "--obs", "0"]);
+            format!("{}\n{acts}", kept.join("\n"))
+        })
+        .collect();
+    (curve, bots)
+}
+
+#[test]
+fn patrol_training_with_its_value_tables_on_two_workers_trains_the_local_bots() {
+    let d = tempdir();
+    let server = Server::start(d.path(), None);
+    let logs: Vec<PathBuf> = (0..2).map(|i| d.path().join(format!("w{i}.log"))).collect();
+    let mut workers: Vec<Child> = logs
+        .iter()
+        .map(|l| worker(&server.url, l, &[], None))
+        .collect();
+    let train = |out: &Path, nats: Option<&str>| {
+        let mut args = vec![
+            "train".to_string(),
+            "--game".into(),
+            "matching-pennies".into(),
+            "--iterations".into(),
+            "3".into(),
+            "--seed".into(),
+            "5".into(),
+            "--out".into(),
+            out.display().to_string(),
+        ];
+        if let Some(u) = nats {
+            args.extend(["--nats".to_string(), u.to_string()]);
+        }
+        let o = patrol().args(&args).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    let (local, remote) = (d.path().join("local"), d.path().join("remote"));
+    train(&local, None);
+    train(&remote, Some(&server.url));
+    let (a, b) = (curve_and_bots(&local), curve_and_bots(&remote));
+    assert!(!a.0.is_empty() && a.1[0].contains("logits"), "{:?}", a.1);
+    assert_eq!(a, b, "training with --nats differs from the local run");
+    let evaluated: usize = logs
+        .iter()
+        .map(|l| read(l).matches("(eval-chunk)").count())
+        .sum();
+    assert!(evaluated > 0, "no worker ran an evaluation chunk");
+    // A game description that names a file of this machine is refused up front.
+    let msg = crate::util::fails(&[
+        "train",
+        "--game",
+        "matrix(file=payoff.json)",
+        "--out",
+        d.path().join("x").to_str().unwrap(),
+        "--nats",
+        &server.url,
+    ]);
+    assert!(msg.contains("cannot read"), "{msg}");
+    for w in &mut workers {
+        let _ = w.kill();
+        let _ = w.wait();
+    }
+}

@@ -727,6 +727,7 @@ pub fn demo(a: DemoArgs) -> Result<()> {
         hidden: "64,64".into(),
         start: patrol_learn::solvers::toy::ToyStart::Spread,
         force: a.force,
+        nats: Default::default(),
     })?;
     folder.write("demo.done", b"")
 }

@@ -63,6 +63,10 @@ pub struct CrossplayArgs {
     pub threads: Option<usize>,
     #[command(flatten)]
     pub run: RunOpts,
+    /// Each training run's evaluation episodes on workers (see `patrol train --nats`); the
+    /// bots are the same as without it.
+    #[command(flatten)]
+    pub nats: crate::worker::NatsArgs,
 }
 
 /// A folder name for a game description: letters, digits and `-`.
@@ -222,6 +226,7 @@ pub fn crossplay(a: CrossplayArgs) -> Result<()> {
                     hidden: a.hidden.clone(),
                     start: ToyStart::Spread,
                     force: false,
+                    nats: a.nats.clone(),
                 })
                 .with_context(|| {
                     format!(

@@ -20,7 +20,7 @@ use patrol_learn::solvers::toy::{
     self, ToyRecord, ToyRun, ToyStart, experiment_config, strategy, toy_layout,
 };
 use patrol_learn::solvers::{
-    Checkpoints, IterationLog, Method, Populations, Problem, RunState, SolverConfig,
+    Checkpoints, IterationLog, Method, Populations, Problem, RunState, SolverConfig, Workers,
     solve_resumable,
 };
 use patrol_runtime::certificate::TrainingGap;
@@ -69,6 +69,10 @@ pub struct TrainArgs {
     /// afresh.
     #[arg(long)]
     pub force: bool,
+    /// Evaluation episodes (PATROL's value table, self-play-VA's search) on workers; PPO's
+    /// rollouts and updates stay here.
+    #[command(flatten)]
+    pub nats: crate::worker::NatsArgs,
 }
 
 fn parse_start(text: &str) -> Result<ToyStart> {
@@ -328,10 +332,15 @@ pub fn train(a: TrainArgs) -> Result<()> {
     });
     let (folder, status) =
         RunFolder::open(&a.out, "train", &args, TRAIN_DONE, &TRAIN_OUTPUTS, a.force)?;
+    let coordinator = a.nats.coordinator_for(&a.game)?;
     let problem = Problem {
         game: game.as_ref(),
         layouts: src.layouts.clone(),
         starts: src.starts.clone(),
+        workers: coordinator.as_ref().map(|c| Workers {
+            remote: c,
+            game: &a.game,
+        }),
     };
     let checkpoint_path = folder.path("checkpoint.json");
     let curve_path = folder.path("curve.jsonl");

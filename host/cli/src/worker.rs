@@ -26,6 +26,20 @@ impl NatsArgs {
             Some(url) => Ok(Some(Coordinator::connect(nats_options(url)?)?)),
         }
     }
+
+    /// A coordinator for items that name the game by `description`, which workers load
+    /// themselves: one that names a file of this machine is refused.
+    pub fn coordinator_for(&self, description: &str) -> Result<Option<Coordinator>> {
+        if self.nats.is_some() && description.contains("file=") {
+            bail!(
+                "--nats: the workers load the game from its description and cannot read `{}`'s \
+                 file; give the game inline (e.g. matrix(payoff=[[1,-1],[-1,1]])) or run \
+                 without --nats",
+                description.escape_debug()
+            );
+        }
+        self.coordinator()
+    }
 }
 
 /// The options for a URL, checked.

@@ -20,6 +20,7 @@ use async_nats::jetstream::{AckKind, Message};
 use futures_util::StreamExt;
 use patrol_arena::tournament::ChunkWork;
 use patrol_games::Game;
+use patrol_learn::value::EvalWork;
 use patrol_learn::work::{Resources, Work, run_json};
 use patrol_runtime::{Guest, Limits, Mode, Runtime};
 use sha2::{Digest, Sha256};
@@ -52,6 +53,7 @@ pub struct WorkerStats {
 pub fn dispatch(kind: &str, doc: &str, resources: &dyn Resources) -> Result<String, String> {
     match kind {
         ChunkWork::KIND => run_json::<ChunkWork>(doc, resources),
+        EvalWork::KIND => run_json::<EvalWork>(doc, resources),
         other => Err(format!(
             "this worker does not know work of kind `{}`: run a `patrol worker` of the \
              coordinator's version",

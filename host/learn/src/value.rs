@@ -21,6 +21,7 @@ use serde::{Deserialize, Serialize};
 use crate::init::init_params;
 use crate::net::{Adam, NetLayout, Workspace};
 use crate::rollout::PlayerFactory;
+use crate::work::{Resources, Work};
 
 /// Hoeffding's ε: `range · sqrt(ln(2/p) / (2m))`.
 pub fn hoeffding_epsilon(m: u64, range: f64, p: f64) -> f64 {
@@ -30,6 +31,64 @@ pub fn hoeffding_epsilon(m: u64, range: f64, p: f64) -> f64 {
 /// The fewest episodes whose Hoeffding ε is at most `epsilon`.
 pub fn episodes_for(epsilon: f64, range: f64, p: f64) -> u64 {
     (range * range * (2.0 / p).ln() / (2.0 * epsilon * epsilon)).ceil() as u64
+}
+
+/// Evaluation episodes `start..end` (episode `e` seeded `derive_seed(seed, e)`) between two
+/// native MLP policies, as a unit of work: one chunk of [`PairEvaluator::mean_return`].
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct EvalWork {
+    /// The game's registry description.
+    pub game: String,
+    /// Each player's layout and parameters.
+    pub players: [(Layout, Vec<f32>); 2],
+    pub seed: u64,
+    pub start: u64,
+    pub end: u64,
+}
+
+/// A chunk's player-1 returns summed in episode order from 0, and its steps.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ChunkSum {
+    pub sum: f64,
+    pub steps: u64,
+}
+
+/// The most episodes one evaluation item may ask for.
+pub const MAX_EVAL_ITEM_EPISODES: u64 = 1 << 20;
+
+impl Work for EvalWork {
+    const KIND: &'static str = "eval-chunk";
+    type Output = ChunkSum;
+
+    fn run(&self, resources: &dyn Resources) -> Result<ChunkSum> {
+        let n = self
+            .end
+            .checked_sub(self.start)
+            .filter(|&n| n <= MAX_EVAL_ITEM_EPISODES);
+        let Some(_) = n else {
+            anyhow::bail!(
+                "episodes {}..{} are not a range of at most {MAX_EVAL_ITEM_EPISODES}",
+                self.start,
+                self.end
+            );
+        };
+        let mut game = resources.game(&self.game)?;
+        let [(la, pa), (lb, pb)] = &self.players;
+        let mut x = crate::rollout::NativePolicy::new("player 1", la, pa)?;
+        let mut y = crate::rollout::NativePolicy::new("player 2", lb, pb)?;
+        let (mut sum, mut steps) = (0.0f64, 0u64);
+        for ep in self.start..self.end {
+            let r = crate::matches::play_episode(
+                game.as_mut(),
+                [&mut x, &mut y],
+                crate::seed::derive_seed(self.seed, ep),
+                &mut |_| {},
+            )?;
+            sum += r.returns[0];
+            steps += u64::from(r.steps);
+        }
+        Ok(ChunkSum { sum, steps })
+    }
 }
 
 /// `V1(π1, π2)` estimated from episodes, with its guarantee.

@@ -470,7 +470,14 @@ impl<'a> Run<'a> {
             let them = (&problem.layouts[other], cand);
             let (p1, p2) = if side == 0 { (me, them) } else { (them, me) };
             let started = std::time::Instant::now();
-            let (v, steps) = estimate_pair(problem.game, p1, p2, cfg.eval_episodes, eval_seed)?;
+            let (v, steps) = estimate_pair(
+                problem.game,
+                problem.workers.as_ref(),
+                p1,
+                p2,
+                cfg.eval_episodes,
+                eval_seed,
+            )?;
             self.meter.eval += steps;
             self.meter.eval_seconds += started.elapsed().as_secs_f64();
             values.push(v);

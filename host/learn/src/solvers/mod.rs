@@ -325,6 +325,17 @@ pub struct Problem<'a> {
     pub game: &'a dyn Game,
     pub layouts: [Layout; 2],
     pub starts: [Vec<Vec<f32>>; 2],
+    /// Evaluate values (PATROL's table, self-play-VA's search) on these workers instead of
+    /// here; the results are the same.
+    pub workers: Option<Workers<'a>>,
+}
+
+/// Workers that play evaluation episodes, and the game's registry description for them (a
+/// description that names a file works only where the workers can read that file).
+#[derive(Clone, Copy)]
+pub struct Workers<'a> {
+    pub remote: &'a dyn crate::work::Remote,
+    pub game: &'a str,
 }
 
 impl Problem<'_> {
@@ -476,13 +487,14 @@ pub fn solve_resumable(
     }
     // The game crosses into the pool behind a lock (a game is `Send`, not `Sync`).
     let game = std::sync::Mutex::new(problem.game.boxed_clone());
-    let (layouts, starts) = (&problem.layouts, &problem.starts);
+    let (layouts, starts, workers) = (&problem.layouts, &problem.starts, problem.workers);
     let mut run = || {
         let game = game.lock().expect("no panics while holding the game");
         let problem = &Problem {
             game: game.as_ref(),
             layouts: layouts.clone(),
             starts: starts.clone(),
+            workers,
         };
         match method {
             Method::Patrol => patrol::patrol(problem, cfg, seed, progress, checkpoints),

@@ -63,6 +63,7 @@ pub fn patrol(
         let started = std::time::Instant::now();
         let (table, steps) = estimate_table(
             game,
+            problem.workers.as_ref(),
             &problem.layouts,
             &pops[0],
             &pops[1],

@@ -8,14 +8,16 @@
 //! within `ε = range · sqrt(ln(2/p) / 2M)` of the true value with probability `1 - p`
 //! (Hoeffding, [`crate::value::hoeffding_epsilon`]).
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, anyhow};
 use patrol_games::Game;
 use patrol_runtime::Layout;
 use serde::{Deserialize, Serialize};
 
+use super::Workers;
 use crate::player::Player;
 use crate::rollout::NativePolicy;
-use crate::value::{PairEvaluator, hoeffding_epsilon};
+use crate::value::{EvalWork, PairEvaluator, hoeffding_epsilon};
+use crate::work::Backend;
 
 /// Which policy of each side PATROL outputs at the end.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -147,28 +149,84 @@ pub fn strongest_past_opponent(values_against_past: &[f64], side: usize) -> usiz
     strongest_opponent(values_against_past, side)
 }
 
+/// Episodes of evaluation chunks: the same [`PairEvaluator`] chunk locally and on workers.
+const EVAL_CHUNK: u64 = 256;
+
 /// Player 1's mean return of `p1` against `p2` over `episodes` episodes (episode `e` seeded
 /// `derive_seed(seed, e)`), and the steps played. Runs on the current rayon pool in fixed
-/// chunks, so the result does not depend on the number of threads.
+/// chunks, or on `workers` chunk by chunk, so the result does not depend on the
+/// number of threads or workers.
 pub fn estimate_pair(
     game: &dyn Game,
+    workers: Option<&Workers>,
     p1: (&Layout, &[f32]),
     p2: (&Layout, &[f32]),
     episodes: u64,
     seed: u64,
 ) -> Result<(f64, u64)> {
-    let x =
-        || -> Result<Box<dyn Player>> { Ok(Box::new(NativePolicy::new("player 1", p1.0, p1.1)?)) };
-    let y =
-        || -> Result<Box<dyn Player>> { Ok(Box::new(NativePolicy::new("player 2", p2.0, p2.1)?)) };
-    let evaluator = PairEvaluator {
-        episodes,
-        chunk: 256,
-        ..PairEvaluator::default()
+    Ok(estimate_pairs(game, workers, &[(p1, p2)], episodes, seed)?[0])
+}
+
+/// One side of a pair to evaluate: its layout and parameters.
+type Side<'a> = (&'a Layout, &'a [f32]);
+
+/// [`estimate_pair`] of every pair in `cells`; on workers, all cells' chunks at once.
+pub fn estimate_pairs(
+    game: &dyn Game,
+    workers: Option<&Workers>,
+    cells: &[(Side, Side)],
+    episodes: u64,
+    seed: u64,
+) -> Result<Vec<(f64, u64)>> {
+    let Some(workers) = workers else {
+        return cells
+            .iter()
+            .map(|(p1, p2)| {
+                let x = || -> Result<Box<dyn Player>> {
+                    Ok(Box::new(NativePolicy::new("player 1", p1.0, p1.1)?))
+                };
+                let y = || -> Result<Box<dyn Player>> {
+                    Ok(Box::new(NativePolicy::new("player 2", p2.0, p2.1)?))
+                };
+                let evaluator = PairEvaluator {
+                    episodes,
+                    chunk: EVAL_CHUNK,
+                    ..PairEvaluator::default()
+                };
+                evaluator
+                    .mean_return(game, &x, &y, seed)
+                    .context("evaluation episodes")
+            })
+            .collect();
     };
-    evaluator
-        .mean_return(game, &x, &y, seed)
-        .context("evaluation episodes")
+    let chunks = episodes.div_ceil(EVAL_CHUNK).max(1);
+    let mut items = Vec::new();
+    for (p1, p2) in cells {
+        for c in 0..chunks {
+            items.push(EvalWork {
+                game: workers.game.to_string(),
+                players: [(p1.0.clone(), p1.1.to_vec()), (p2.0.clone(), p2.1.to_vec())],
+                seed,
+                start: c * EVAL_CHUNK,
+                end: ((c + 1) * EVAL_CHUNK).min(episodes),
+            });
+        }
+    }
+    let answers = Backend::Remote(workers.remote).run_all(&items)?;
+    let mut out = Vec::with_capacity(cells.len());
+    for cell in answers.chunks(chunks as usize) {
+        // The chunk sums in order, as `PairEvaluator::mean_return` adds them.
+        let (mut sum, mut steps) = (0.0f64, 0u64);
+        for a in cell {
+            let part = a
+                .as_ref()
+                .map_err(|e| anyhow!("an evaluation chunk failed on a worker: {e}"))?;
+            sum += part.sum;
+            steps += part.steps;
+        }
+        out.push((sum / episodes.max(1) as f64, steps));
+    }
+    Ok(out)
 }
 
 /// Plays every `π1_i` against every `π2_j` for `episodes` episodes each and returns the
@@ -185,6 +243,7 @@ pub fn estimate_pair(
 #[allow(clippy::too_many_arguments)]
 pub fn estimate_table(
     game: &dyn Game,
+    workers: Option<&Workers>,
     layouts: &[Layout; 2],
     p1s: &[Vec<f32>],
     p2s: &[Vec<f32>],
@@ -193,14 +252,19 @@ pub fn estimate_table(
     p: f64,
     seed: u64,
 ) -> Result<(ValueTable, u64)> {
+    let cells: Vec<(Side, Side)> = p1s
+        .iter()
+        .flat_map(|a| {
+            p2s.iter()
+                .map(move |b| ((&layouts[0], &a[..]), (&layouts[1], &b[..])))
+        })
+        .collect();
+    let estimates = estimate_pairs(game, workers, &cells, episodes, seed)?;
     let mut values = vec![vec![0.0; p2s.len()]; p1s.len()];
     let mut steps = 0;
-    for (i, a) in p1s.iter().enumerate() {
-        for (j, b) in p2s.iter().enumerate() {
-            let (v, n) = estimate_pair(game, (&layouts[0], a), (&layouts[1], b), episodes, seed)?;
-            values[i][j] = v;
-            steps += n;
-        }
+    for (k, (v, n)) in estimates.into_iter().enumerate() {
+        values[k / p2s.len()][k % p2s.len()] = v;
+        steps += n;
     }
     Ok((
         ValueTable::of_estimates(values, episodes, reward_range, p),
@@ -270,6 +334,7 @@ mod tests {
         let uniform = vec![0.0, 0.0];
         let (t, steps) = estimate_table(
             game.as_ref(),
+            None,
             &layouts,
             &[heads.clone(), uniform.clone()],
             &[heads, uniform],
@@ -299,6 +364,7 @@ mod tests {
         let p = |heads: f32| vec![heads.ln(), (1.0 - heads).ln()];
         let (t, _) = estimate_table(
             game.as_ref(),
+            None,
             &layouts,
             &[p(0.8), p(0.3)],
             &[p(0.5), p(0.5), p(0.505)],

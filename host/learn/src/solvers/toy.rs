@@ -359,6 +359,7 @@ pub fn run_toy(
         game: g.as_ref(),
         layouts: [toy_layout(&spec, 0), toy_layout(&spec, 1)],
         starts: toy_starts(&toy, cfg.pairs, seed, start)?,
+        workers: None,
     };
     let sol = solve(method, &problem, cfg, seed, progress)?;
     let policies = [
@@ -1043,6 +1044,7 @@ mod tests {
             game: g.as_ref(),
             layouts: [toy_layout(&spec, 0), toy_layout(&spec, 1)],
             starts: toy_starts(&toy, cfg.pairs, 5, ToyStart::Official).unwrap(),
+            workers: None,
         };
         for m in Method::ALL {
             let mut states: Vec<RunState> = Vec::new();
@@ -1277,6 +1279,7 @@ mod tests {
             game: g.as_ref(),
             layouts: [toy_layout(&spec, 0), toy_layout(&spec, 1)],
             starts: toy_starts(&toy, cfg.pairs, 5, ToyStart::Official).unwrap(),
+            workers: None,
         };
         let states = saved_states(Method::SelfPlay, &problem, &cfg, 5);
         // A checkpoint from before formats were recorded (then `self-play` was the latest).
