@@ -59,8 +59,7 @@ try:
     runs = [0]
 
     def tournament(out, chunk, nats=None):
-        # A seed of its own per run: the same items again would be answered from the
-        # results bucket at once (what lets a restarted coordinator resume).
+        # A seed of its own per run: every run plays episodes it has not played before.
         runs[0] += 1
         cfg = os.path.join(tmp, f"c{runs[0]}.toml")
         with open(cfg, "w") as f:

@@ -324,7 +324,7 @@ fn curve_and_bots(dir: &Path) -> (Vec<serde_json::Value>, Vec<String>) {
 }
 
 #[test]
-fn patrol_training_with_its_value_tables_on_two_workers_trains_the_local_bots() {
+fn training_and_certifying_on_two_workers_give_the_local_bots_and_certificate() {
     let d = tempdir();
     let server = Server::start(d.path(), None);
     let logs: Vec<PathBuf> = (0..2).map(|i| d.path().join(format!("w{i}.log"))).collect();
@@ -361,6 +361,41 @@ fn patrol_training_with_its_value_tables_on_two_workers_trains_the_local_bots() 
         .map(|l| read(l).matches("(eval-chunk)").count())
         .sum();
     assert!(evaluated > 0, "no worker ran an evaluation chunk");
+    // A certificate's value estimated on the workers: the same certificate.
+    let bot = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/patrol-pennies/p1.wasm");
+    let certify = |out: &Path, nats: Option<&str>| {
+        let mut args = vec![
+            "certify",
+            bot.to_str().unwrap(),
+            "--game",
+            "matching-pennies",
+            "--episodes",
+            "10000",
+            "--audit-steps",
+            "0",
+            "--seed",
+            "3",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        if let Some(u) = nats {
+            args.extend(["--nats", u]);
+        }
+        crate::util::ok(&args);
+        read(out)
+            .lines()
+            .filter(|l| !l.contains("\"created\""))
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    let here = certify(&d.path().join("c-local.json"), None);
+    let there = certify(&d.path().join("c-remote.json"), Some(&server.url));
+    assert_eq!(here, there, "the certificate made on workers differs");
+    let valued: usize = logs
+        .iter()
+        .map(|l| read(l).matches("(value-chunk)").count())
+        .sum();
+    assert!(valued > 0, "no worker ran a value chunk");
     // A game description that names a file of this machine is refused up front.
     let msg = crate::util::fails(&[
         "train",

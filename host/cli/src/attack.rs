@@ -14,16 +14,19 @@ use patrol_learn::attack::{
     deviation_attack, guest_attack, ppo_attack, ppo_attack_resumable,
 };
 use patrol_learn::certify::{
-    CertificateParts, EstimateConfig, audit_entry, certificate, estimate_value, exact_worst_case,
+    CertificateParts, EstimateConfig, GuestRef, RemoteValue, audit_entry, certificate,
+    estimate_value, exact_worst_case,
 };
 use patrol_learn::deviation::DeviationConfig;
 use patrol_learn::matches::instantiate_for;
 use patrol_learn::output::{RunFolder, RunStatus, check_new_file, write_atomic};
 use patrol_learn::ppo::PpoConfig;
 use patrol_learn::seed::derive_seed;
+use patrol_learn::solvers::Workers;
 use patrol_runtime::certificate::{AuditEntry, Certificate, public_key_of};
 use patrol_runtime::{BotInfo, Guest, Limits, Runtime};
 use serde_json::json;
+use sha2::Digest;
 
 use crate::commands::{RunOpts, load_guest, make_bot, read_fields_file};
 
@@ -599,6 +602,10 @@ pub struct CertifyArgs {
     pub force: bool,
     #[command(flatten)]
     pub run: RunOpts,
+    /// The value's episodes on workers (the attacks of the audit stay here); the
+    /// certificate is the same.
+    #[command(flatten)]
+    pub nats: crate::worker::NatsArgs,
 }
 
 /// The partner: the one given, else the other side's `pN.wasm` beside the bot.
@@ -691,6 +698,42 @@ fn audit_attack(
     Ok(audit_entry(&name, last, bound))
 }
 
+/// The bot and its partner offered to the workers, for a value estimate there: each guest's
+/// bytes (its file, or a built-in's) checked against the hash it was loaded with.
+fn remote_value<'a>(
+    coordinator: &'a patrol_dist::Coordinator,
+    game: &'a str,
+    guests: [(&String, &Guest); 2],
+    run: &RunOpts,
+) -> Result<RemoteValue<'a>> {
+    use patrol_learn::work::Remote;
+    let [bot, partner] = guests.map(|(source, guest)| -> Result<GuestRef> {
+        let bytes = match source.strip_prefix("builtin:") {
+            Some(name) => crate::commands::builtin_bytes(name)?.to_vec(),
+            None => std::fs::read(source).with_context(|| format!("cannot read `{source}`"))?,
+        };
+        let sha = hex::encode(sha2::Sha256::digest(&bytes));
+        if sha != guest.sha256() {
+            bail!("`{source}` changed while it was being certified: run it again");
+        }
+        coordinator.offer_guest(&sha, &bytes)?;
+        Ok(GuestRef {
+            sha256: sha,
+            name: source.clone(),
+        })
+    });
+    Ok(RemoteValue {
+        workers: Workers {
+            remote: coordinator,
+            game,
+        },
+        bot: bot?,
+        partner: partner?,
+        mode: run.mode(),
+        limits: run.limits()?,
+    })
+}
+
 pub fn certify(a: CertifyArgs) -> Result<()> {
     check_new_file(&a.out, "--out", a.force)?;
     if let Some(e) = &a.embed {
@@ -722,6 +765,18 @@ pub fn certify(a: CertifyArgs) -> Result<()> {
         .seed
         .unwrap_or_else(|| u64::from_str_radix(&bot.content_hash()[..16], 16).unwrap_or(0));
     let scale = game.value_scale();
+    let coordinator = a.nats.coordinator_for(&a.game)?;
+    let remote = coordinator
+        .as_ref()
+        .map(|c| {
+            remote_value(
+                c,
+                &a.game,
+                [(&a.bot, &bot), (&partner_src, &partner)],
+                &a.run,
+            )
+        })
+        .transpose()?;
     let estimate = estimate_value(
         game.as_ref(),
         &bot,
@@ -732,6 +787,7 @@ pub fn certify(a: CertifyArgs) -> Result<()> {
             confidence: a.confidence,
             seed,
         },
+        remote.as_ref(),
     )?;
     let exact = match &toy {
         Some(t) => Some(exact_worst_case(t, game.as_ref(), &bot, side)?),
@@ -854,6 +910,9 @@ pub struct VerifyArgs {
     pub episodes: Option<u64>,
     #[command(flatten)]
     pub run: RunOpts,
+    /// The re-estimate's episodes on workers; the verdict is the same.
+    #[command(flatten)]
+    pub nats: crate::worker::NatsArgs,
 }
 
 pub fn verify(a: VerifyArgs) -> Result<()> {
@@ -922,6 +981,18 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
     let episodes = a.episodes.unwrap_or(cert.estimate.episodes);
     patrol_learn::bounds::episodes(episodes, "--episodes")?;
     eprintln!("re-estimating with --seed {seed} over {episodes} episodes");
+    let coordinator = a.nats.coordinator_for(&cert.bot.game)?;
+    let remote = coordinator
+        .as_ref()
+        .map(|c| {
+            remote_value(
+                c,
+                &cert.bot.game,
+                [(&bot_src, &bot), (&partner_src, &partner)],
+                &a.run,
+            )
+        })
+        .transpose()?;
     let again = estimate_value(
         game.as_ref(),
         &bot,
@@ -932,6 +1003,7 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
             confidence: cert.estimate.confidence,
             seed,
         },
+        remote.as_ref(),
     )?;
     let diff = (again.value - cert.estimate.value).abs();
     let allowed = again.epsilon + cert.estimate.epsilon;

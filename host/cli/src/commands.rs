@@ -58,15 +58,19 @@ pub fn default_cache_dir() -> Option<PathBuf> {
 }
 
 impl RunOpts {
-    /// A runtime whose instance pool holds what `threads` match workers use at once.
-    pub fn runtime(&self, threads: usize) -> Result<Runtime> {
-        let mode = match self.mode {
+    /// The metering mode asked for.
+    pub fn mode(&self) -> Mode {
+        match self.mode {
             ModeArg::Deterministic => Mode::Deterministic,
             ModeArg::Fuel => Mode::Fuel,
             ModeArg::Timed => Mode::Timed,
             ModeArg::Trusted => Mode::Trusted,
-        };
-        runtime_for(mode, threads, self.cache_location())
+        }
+    }
+
+    /// A runtime whose instance pool holds what `threads` match workers use at once.
+    pub fn runtime(&self, threads: usize) -> Result<Runtime> {
+        runtime_for(self.mode(), threads, self.cache_location())
     }
 
     /// The compile cache's folder, or none with `--no-cache`.

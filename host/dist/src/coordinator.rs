@@ -52,10 +52,16 @@ impl Coordinator {
 
     async fn run(&self, kind: &str, items: Vec<String>) -> Result<Vec<Result<String, String>>> {
         let n = items.len();
-        // The job's id is a function of its items: the same items (a coordinator started
-        // again) find the answers already stored and are not queued twice while the stream
-        // remembers their ids.
+        // A fresh id per call: answers stored by an earlier call (a failure of a worker of
+        // another version, say) are never taken for this one's. A restarted command resumes
+        // from its own checkpoints and result store, not from the bucket.
+        let nonce = {
+            use std::hash::BuildHasher;
+            std::collections::hash_map::RandomState::new()
+                .hash_one((std::process::id(), std::time::SystemTime::now()))
+        };
         let mut h = Sha256::new();
+        h.update(nonce.to_le_bytes());
         h.update(kind.as_bytes());
         for it in &items {
             h.update(b"\n");
@@ -63,7 +69,7 @@ impl Coordinator {
         }
         let job = hex::encode(&h.finalize()[..12]);
         let key = |i: usize| format!("{job}.{i}");
-        // Watch first, so no answer is missed, with the history: answers already there.
+        // Watch first, so no answer is missed.
         let mut watch = self
             .conn
             .results

@@ -20,6 +20,7 @@ use async_nats::jetstream::{AckKind, Message};
 use futures_util::StreamExt;
 use patrol_arena::tournament::ChunkWork;
 use patrol_games::Game;
+use patrol_learn::certify::ValueWork;
 use patrol_learn::value::EvalWork;
 use patrol_learn::work::{Resources, Work, run_json};
 use patrol_runtime::{Guest, Limits, Mode, Runtime};
@@ -54,6 +55,7 @@ pub fn dispatch(kind: &str, doc: &str, resources: &dyn Resources) -> Result<Stri
     match kind {
         ChunkWork::KIND => run_json::<ChunkWork>(doc, resources),
         EvalWork::KIND => run_json::<EvalWork>(doc, resources),
+        ValueWork::KIND => run_json::<ValueWork>(doc, resources),
         other => Err(format!(
             "this worker does not know work of kind `{}`: run a `patrol worker` of the \
              coordinator's version",
