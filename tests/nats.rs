@@ -412,3 +412,60 @@ fn training_and_certifying_on_two_workers_give_the_local_bots_and_certificate() 
         let _ = w.wait();
     }
 }
+
+#[test]
+fn a_coordinator_killed_mid_tournament_resumes_from_its_store_on_the_workers() {
+    let d = tempdir();
+    let server = Server::start(d.path(), None);
+    let e = entries(d.path());
+    // 12 pairs in chunks of 100 episodes: many windows of items, committed one by one.
+    let cfg = d.path().join("t.toml");
+    std::fs::write(
+        &cfg,
+        "episodes = 40000\nchunk = 100\nmax_faults = 2\n[limits]\nfuel_per_call = 5000000\n",
+    )
+    .unwrap();
+    let local = d.path().join("local");
+    finish(tournament(&e, &cfg, &local, None));
+    let logs: Vec<PathBuf> = (0..2).map(|i| d.path().join(format!("w{i}.log"))).collect();
+    let mut workers: Vec<Child> = logs
+        .iter()
+        .map(|l| worker(&server.url, l, &[], None))
+        .collect();
+    let remote = d.path().join("remote");
+    let mut first = tournament(&e, &cfg, &remote, Some(&server.url));
+    // Killed once some windows are committed, before the end.
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        // Opened only once the tournament made it (opening makes an empty store).
+        let stored = if remote.join(patrol_arena::store::DB_FILE).exists() {
+            patrol_arena::store::Store::open(&remote)
+                .and_then(|s| s.chunks())
+                .map(|c| c.len())
+                .unwrap_or(0)
+        } else {
+            0
+        };
+        if stored > 0 {
+            break;
+        }
+        assert!(Instant::now() < deadline, "no chunk was ever stored");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    first.kill().unwrap();
+    first.wait().unwrap();
+    assert!(
+        !remote.join("report.json").exists(),
+        "the tournament finished before it was killed"
+    );
+    finish(tournament(&e, &cfg, &remote, Some(&server.url)));
+    assert_eq!(
+        read(&local.join("report.json")),
+        read(&remote.join("report.json")),
+        "the resumed tournament's report differs from the local one"
+    );
+    for w in &mut workers {
+        let _ = w.kill();
+        let _ = w.wait();
+    }
+}
