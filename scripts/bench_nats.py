@@ -8,7 +8,10 @@ work item). Prints episodes/s, each remote run's ratio to the local one, the ove
 work item ((remote wall - local wall) / items, 1 worker) and the break-even item size: the
 chunk at which the overhead equals the item's own compute time.
 
-    python3 scripts/bench_nats.py [PATROL_BINARY] [--episodes N]
+    python3 scripts/bench_nats.py [PATROL_BINARY] [--episodes N] [--game G --chunks A,B,...]
+
+With --game (e.g. sumo-ants) the entries are 4 freshly initialised MLP bots (64-64) of that
+game instead.
 
 Prints JSON on the last line.
 """
@@ -24,8 +27,13 @@ import time
 patrol = sys.argv[1] if len(sys.argv) > 1 and not sys.argv[1].startswith("--") else os.path.join(
     os.environ.get("CARGO_TARGET_DIR", os.path.expanduser("~/.cache/patrol-target")), "release", "patrol")
 episodes = 200_000
-if "--episodes" in sys.argv:
-    episodes = int(sys.argv[sys.argv.index("--episodes") + 1])
+def flag(name, default):
+    return sys.argv[sys.argv.index(name) + 1] if name in sys.argv else default
+
+
+episodes = int(flag("--episodes", episodes))
+game = flag("--game", "matching-pennies")
+chunks = [int(c) for c in flag("--chunks", "100,1000,10000,100000").split(",")]
 if shutil.which("nats-server") is None:
     sys.exit("error: nats-server is not installed (apt-get install nats-server)")
 
@@ -49,11 +57,15 @@ try:
     entries = os.path.join(tmp, "entries")
     os.makedirs(entries)
     for i, h in enumerate([0.2, -0.5, 0.9, 0.0]):
-        p = os.path.join(tmp, f"p{i}.json")
-        with open(p, "w") as f:
-            f.write(f"[{h}, 0]")
-        subprocess.run([patrol, "new-bot", "--game", "matching-pennies", "--hidden", "",
-                        "--params", p, "--out", os.path.join(entries, f"b{i}.wasm")],
+        out = os.path.join(entries, f"b{i}.wasm")
+        if game == "matching-pennies":
+            p = os.path.join(tmp, f"p{i}.json")
+            with open(p, "w") as f:
+                f.write(f"[{h}, 0]")
+            args = ["--hidden", "", "--params", p]
+        else:
+            args = ["--hidden", "64,64", "--seed", str(i)]
+        subprocess.run([patrol, "new-bot", "--game", game, *args, "--out", out],
                        check=True, capture_output=True)
 
     runs = [0]
@@ -64,7 +76,7 @@ try:
         cfg = os.path.join(tmp, f"c{runs[0]}.toml")
         with open(cfg, "w") as f:
             f.write(f"episodes = {episodes}\nchunk = {chunk}\nseed = {runs[0]}\n")
-        args = [patrol, "tournament", "--game", "matching-pennies", "--entries", entries,
+        args = [patrol, "tournament", "--game", game, "--entries", entries,
                 "--config", cfg, "--threads", "1", "--out", os.path.join(tmp, out)]
         if nats:
             args += ["--nats", nats]
@@ -85,8 +97,8 @@ try:
     pairs = 12
     total = pairs * episodes
     rows = []
-    tournament("warm", 100_000)  # the compile cache
-    for chunk in [100, 1_000, 10_000, 100_000]:
+    tournament("warm", chunks[-1])  # the compile cache
+    for chunk in chunks:
         items = pairs * ((episodes + chunk - 1) // chunk)
         local = tournament(f"local-{chunk}", chunk)
         start_workers(1)
@@ -109,7 +121,7 @@ try:
     # largest chunk's per-episode time and the smallest chunks' overhead.
     per_episode = min(r["local_seconds_per_item_us"] / r["chunk"] for r in rows)
     overhead = min(r["overhead_per_item_us"] for r in rows[:2])
-    print(f"NATS backend on loopback ({os.cpu_count()} cores; matching-pennies, 4 MLP entries, "
+    print(f"NATS backend on loopback ({os.cpu_count()} cores; {game}, 4 MLP entries, "
           f"12 pairs x {episodes} episodes; tournament wall time, entries loaded included)")
     print(f"{'chunk':>8} {'items':>6} {'local ep/s':>12} {'1 worker':>12} {'2 workers':>12} "
           f"{'1w/local':>9} {'2w/local':>9} {'overhead/item':>14}")
@@ -118,11 +130,15 @@ try:
               f"{r['one_worker_episodes_per_s']:>12,.0f} {r['two_workers_episodes_per_s']:>12,.0f} "
               f"{r['one_worker_vs_local']:>8.2f}x {r['two_workers_vs_local']:>8.2f}x "
               f"{r['overhead_per_item_us']:>11,.0f} us")
-    print(f"per episode locally: {per_episode:.2f} us; break-even item: {overhead / per_episode:,.0f} "
-          f"episodes ({overhead:,.0f} us of overhead per item)")
+    if overhead > 0:
+        print(f"per episode locally: {per_episode:.2f} us; break-even item: "
+              f"{overhead / per_episode:,.0f} episodes ({overhead:,.0f} us of overhead per item)")
+    else:
+        print(f"per episode locally: {per_episode:.2f} us; the overhead per item is below "
+              f"this run's noise")
     print(json.dumps({"episodes_per_pair": episodes, "rows": rows,
                       "per_episode_us": per_episode, "overhead_per_item_us": overhead,
-                      "break_even_episodes": overhead / per_episode}))
+                      "break_even_episodes": overhead / per_episode if overhead > 0 else None}))
 finally:
     for w in workers:
         w.terminate()
