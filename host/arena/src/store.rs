@@ -58,7 +58,9 @@ pub struct ChunkResult {
     pub p1_wins: u64,
     pub p2_wins: u64,
     pub draws: u64,
+    #[serde(with = "patrol_learn::work::f64_bits")]
     pub p1_return_sum: f64,
+    #[serde(with = "patrol_learn::work::f64_bits")]
     pub p1_return_sq: f64,
     pub forfeits: u64,
     /// `(episode, entry id, reason)` of each fault.

@@ -98,11 +98,15 @@ pub struct ValueWork {
     pub end: u64,
 }
 
+/// Each episode's value, in order (as bits on the wire: [`crate::work::f64s_bits`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeValues(#[serde(with = "crate::work::f64s_bits")] pub Vec<f64>);
+
 impl Work for ValueWork {
     const KIND: &'static str = "value-chunk";
-    type Output = Vec<f64>;
+    type Output = EpisodeValues;
 
-    fn run(&self, resources: &dyn Resources) -> Result<Vec<f64>> {
+    fn run(&self, resources: &dyn Resources) -> Result<EpisodeValues> {
         if self.side > 1
             || !self.start.is_multiple_of(VALUE_CHUNK)
             || self.end < self.start
@@ -144,7 +148,7 @@ impl Work for ValueWork {
             }
             start = end;
         }
-        Ok(out)
+        Ok(EpisodeValues(out))
     }
 }
 
@@ -200,7 +204,7 @@ pub fn estimate_value(
                 .collect();
             for answer in Backend::Remote(r.workers.remote).run_all(&items)? {
                 let values = answer.map_err(|e| anyhow!("a worker could not play it: {e}"))?;
-                values.into_iter().for_each(|v| m.add(v));
+                values.0.into_iter().for_each(|v| m.add(v));
             }
         }
     }

@@ -39,16 +39,24 @@ pub fn episodes_for(epsilon: f64, range: f64, p: f64) -> u64 {
 pub struct EvalWork {
     /// The game's registry description.
     pub game: String,
-    /// Each player's layout and parameters.
-    pub players: [(Layout, Vec<f32>); 2],
+    pub players: [NativeSide; 2],
     pub seed: u64,
     pub start: u64,
     pub end: u64,
 }
 
+/// A native MLP policy in a work item: its layout and parameters (as bits on the wire).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct NativeSide {
+    pub layout: Layout,
+    #[serde(with = "crate::work::f32s_bits")]
+    pub params: Vec<f32>,
+}
+
 /// A chunk's player-1 returns summed in episode order from 0, and its steps.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ChunkSum {
+    #[serde(with = "crate::work::f64_bits")]
     pub sum: f64,
     pub steps: u64,
 }
@@ -73,9 +81,9 @@ impl Work for EvalWork {
             );
         };
         let mut game = resources.game(&self.game)?;
-        let [(la, pa), (lb, pb)] = &self.players;
-        let mut x = crate::rollout::NativePolicy::new("player 1", la, pa)?;
-        let mut y = crate::rollout::NativePolicy::new("player 2", lb, pb)?;
+        let [a, b] = &self.players;
+        let mut x = crate::rollout::NativePolicy::new("player 1", &a.layout, &a.params)?;
+        let mut y = crate::rollout::NativePolicy::new("player 2", &b.layout, &b.params)?;
         let (mut sum, mut steps) = (0.0f64, 0u64);
         for ep in self.start..self.end {
             let r = crate::matches::play_episode(

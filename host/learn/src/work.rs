@@ -100,3 +100,50 @@ pub fn run_json<W: Work>(doc: &str, resources: &dyn Resources) -> Result<String,
     let out = item.run(resources).map_err(|e| format!("{e:#}"))?;
     serde_json::to_string(&out).map_err(|e| format!("cannot encode the answer: {e}"))
 }
+
+/// An `f64` on the wire as its bits: JSON's decimal form is re-read exactly only with
+/// serde_json's `float_roundtrip`, which this build does not enable, and a sum one ULP off
+/// would make a remote run differ from a local one. (`#[serde(with = "f64_bits")]`.)
+pub mod f64_bits {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(x: &f64, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_u64(x.to_bits())
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        u64::deserialize(d).map(f64::from_bits)
+    }
+}
+
+/// A `Vec<f64>` on the wire as bits (see [`f64_bits`]).
+pub mod f64s_bits {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer>(xs: &[f64], s: S) -> Result<S::Ok, S::Error> {
+        xs.iter()
+            .map(|x| x.to_bits())
+            .collect::<Vec<_>>()
+            .serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+        Vec::<u64>::deserialize(d).map(|v| v.into_iter().map(f64::from_bits).collect())
+    }
+}
+
+/// A `Vec<f32>` on the wire as bits (see [`f64_bits`]): parameters arrive exactly.
+pub mod f32s_bits {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer>(xs: &[f32], s: S) -> Result<S::Ok, S::Error> {
+        xs.iter()
+            .map(|x| x.to_bits())
+            .collect::<Vec<_>>()
+            .serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f32>, D::Error> {
+        Vec::<u32>::deserialize(d).map(|v| v.into_iter().map(f32::from_bits).collect())
+    }
+}

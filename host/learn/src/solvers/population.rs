@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 use super::Workers;
 use crate::player::Player;
 use crate::rollout::NativePolicy;
-use crate::value::{EvalWork, PairEvaluator, hoeffding_epsilon};
+use crate::value::{EvalWork, NativeSide, PairEvaluator, hoeffding_epsilon};
 use crate::work::Backend;
 
 /// Which policy of each side PATROL outputs at the end.
@@ -205,7 +205,10 @@ pub fn estimate_pairs(
         for c in 0..chunks {
             items.push(EvalWork {
                 game: workers.game.to_string(),
-                players: [(p1.0.clone(), p1.1.to_vec()), (p2.0.clone(), p2.1.to_vec())],
+                players: [p1, p2].map(|(layout, params)| NativeSide {
+                    layout: (*layout).clone(),
+                    params: params.to_vec(),
+                }),
                 seed,
                 start: c * EVAL_CHUNK,
                 end: ((c + 1) * EVAL_CHUNK).min(episodes),
