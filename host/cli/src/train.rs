@@ -34,7 +34,8 @@ pub struct TrainArgs {
     /// The game, as a registry description (see `patrol games`).
     #[arg(long)]
     pub game: String,
-    /// patrol, self-play (the paper's: a random past opponent), self-play-latest,
+    /// patrol (the paper's Algorithm 1), patrol-proximal (Algorithm 1 with a magnet, beyond
+    /// the paper), self-play (the paper's: a random past opponent), self-play-latest,
     /// self-play-va, self-play-vb, fictitious-play or iterated-adversarial.
     #[arg(long, default_value = "patrol")]
     pub method: String,
@@ -517,6 +518,10 @@ pub enum ExperimentKind {
     /// method) with the PPO or the action-deviation attack, several runs per victim and
     /// side; writes results.json, results.md and attacks.svg.
     Attacks(crate::attack::AttackExperimentArgs),
+    /// PATROL on m × n matrix games: a seeded set of random games per size plus constructed
+    /// games whose NE has partial support, Algorithm 1 (`patrol`) and `patrol-proximal`
+    /// with the same budget, --seeds seeds each; writes results.json and results.md.
+    Matrix(crate::matrix::MatrixExperimentArgs),
     /// Experiment II: trains every method --runs times per game (or takes the runs already
     /// in --out), plays every player-1 bot against every player-2 bot of the same run, and
     /// writes the paper's Tables 2-4: results.json, results.md and an SVG heat map per game.
@@ -568,7 +573,7 @@ pub struct ToyExperimentArgs {
 }
 
 /// The file `experiment toy` writes last: a run folder with it is finished.
-const EXPERIMENT_DONE: &str = "results.json";
+pub(crate) const EXPERIMENT_DONE: &str = "results.json";
 /// Every file `experiment toy` writes into its run folder.
 const EXPERIMENT_OUTPUTS: [&str; 4] =
     ["checkpoint.json", "results.md", "fig2.svg", EXPERIMENT_DONE];
@@ -576,6 +581,7 @@ const EXPERIMENT_OUTPUTS: [&str; 4] =
 pub fn experiment(a: ExperimentArgs) -> Result<()> {
     match a.which {
         ExperimentKind::Toy(t) => toy_experiment(t),
+        ExperimentKind::Matrix(t) => crate::matrix::matrix_experiment(t),
         ExperimentKind::Attacks(t) => crate::attack::attack_experiment(t),
         ExperimentKind::Crossplay(t) => crate::crossplay::crossplay(t),
     }
@@ -676,14 +682,64 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
         "both_starts": both,
         "configs": configs,
     });
-    let (folder, status) = RunFolder::open(
+    let (folder, records, wall) = run_experiment(
         &a.out,
         "experiment toy",
         &args,
-        EXPERIMENT_DONE,
         &EXPERIMENT_OUTPUTS,
         a.force,
+        &runs,
+        a.threads,
+        "experiment I",
     )?;
+    let samples: u64 = records.iter().map(|r| r.samples).sum();
+    let results = json!({
+        "experiment": "toy",
+        "games": games,
+        "methods": methods,
+        "seeds": a.seeds,
+        "threads": a.threads,
+        "configs": games.iter().zip(&configs).map(|(g, c)| json!({"game": g, "config": c})).collect::<Vec<_>>(),
+        "wall_seconds": wall,
+        "total_samples": samples,
+        "runs": records,
+    });
+    let write = |name: &str, text: String| folder.write(name, text.as_bytes());
+    let mut md = toy::markdown(&records);
+    md.push_str(&format!(
+        "\n{} runs, {samples} samples, {wall:.1} s wall time on {} threads.\n",
+        records.len(),
+        a.threads
+    ));
+    write("results.md", md)?;
+    write("fig2.svg", toy::svg(&records))?;
+    // Last: a folder with results.json is a finished experiment.
+    write(EXPERIMENT_DONE, serde_json::to_string_pretty(&results)?)?;
+    let ok = records.iter().filter(|r| r.converged).count();
+    eprintln!(
+        "{} runs ({ok} at an ε-NE by NashConv) in {wall:.1} s; wrote {}",
+        records.len(),
+        a.out.display()
+    );
+    Ok(())
+}
+
+/// Runs the toy `runs` of an experiment in the run folder `out` (recorded with `args`):
+/// resumes the runs `checkpoint.json` holds, saves every finished run there, and shows a
+/// progress bar. Returns the folder, every run's record in the order of `runs`, and the wall
+/// time of this sitting.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn run_experiment(
+    out: &Path,
+    command: &str,
+    args: &serde_json::Value,
+    outputs: &[&str],
+    force: bool,
+    runs: &[ToyRun],
+    threads: usize,
+    label: &str,
+) -> Result<(RunFolder, Vec<ToyRecord>, f64)> {
+    let (folder, status) = RunFolder::open(out, command, args, EXPERIMENT_DONE, outputs, force)?;
     // An interrupted experiment: the runs it finished.
     let checkpoint = folder.path("checkpoint.json");
     let done: Vec<ToyRecord> = if status == RunStatus::Unfinished && checkpoint.exists() {
@@ -704,16 +760,16 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
     if !finished.is_empty() {
         eprintln!(
             "resuming {}: {} of {} runs done",
-            a.out.display(),
+            out.display(),
             finished.len(),
             runs.len()
         );
     }
     let t0 = Instant::now();
-    let pb = bar(runs.len() as u64, "experiment I");
+    let pb = bar(runs.len() as u64, label);
     pb.set_position(finished.len() as u64);
     let so_far = Mutex::new((&pb, finished.values().cloned().collect::<Vec<_>>(), None));
-    let new_records = toy::experiment(&todo, a.threads, &|r: &ToyRecord| {
+    let new_records = toy::experiment(&todo, threads, &|r: &ToyRecord| {
         let mut guard = so_far.lock().expect("no panics while holding the records");
         let (pb, records, failed) = &mut *guard;
         pb.inc(1);
@@ -754,35 +810,5 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
         )
         .collect::<Result<_>>()?;
     pb.finish_and_clear();
-    let wall = t0.elapsed().as_secs_f64();
-    let samples: u64 = records.iter().map(|r| r.samples).sum();
-    let results = json!({
-        "experiment": "toy",
-        "games": games,
-        "methods": methods,
-        "seeds": a.seeds,
-        "threads": a.threads,
-        "configs": games.iter().zip(&configs).map(|(g, c)| json!({"game": g, "config": c})).collect::<Vec<_>>(),
-        "wall_seconds": wall,
-        "total_samples": samples,
-        "runs": records,
-    });
-    let write = |name: &str, text: String| folder.write(name, text.as_bytes());
-    let mut md = toy::markdown(&records);
-    md.push_str(&format!(
-        "\n{} runs, {samples} samples, {wall:.1} s wall time on {} threads.\n",
-        records.len(),
-        a.threads
-    ));
-    write("results.md", md)?;
-    write("fig2.svg", toy::svg(&records))?;
-    // Last: a folder with results.json is a finished experiment.
-    write(EXPERIMENT_DONE, serde_json::to_string_pretty(&results)?)?;
-    let ok = records.iter().filter(|r| r.converged).count();
-    eprintln!(
-        "{} runs ({ok} at an ε-NE by NashConv) in {wall:.1} s; wrote {}",
-        records.len(),
-        a.out.display()
-    );
-    Ok(())
+    Ok((folder, records, t0.elapsed().as_secs_f64()))
 }

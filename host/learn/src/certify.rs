@@ -157,8 +157,10 @@ pub fn certificate(parts: CertificateParts) -> Result<Certificate> {
     let method = meta.map_or("none".to_string(), |m| m.method.clone());
     let same_run = partner.as_ref().is_some_and(|p| p.same_run);
     let gap = record.as_ref().and_then(|r| r.gap.clone());
-    let (lower_bound, basis) = match (&gap, method.as_str(), same_run) {
-        (Some(g), "patrol", true) => (
+    // PATROL's bound holds for its variants too: they end with the same table and gap.
+    let patrol = crate::solvers::Method::parse(&method).is_ok_and(|m| m.is_patrol());
+    let (lower_bound, basis) = match (&gap, patrol, same_run) {
+        (Some(g), true, true) => (
             Some(parts.estimate.value - parts.estimate.epsilon - g.gap),
             format!(
                 "lower bound = V̂ − ε − gap = {:.4} − {:.4} − {:.4}, with probability at least \
@@ -169,7 +171,7 @@ pub fn certificate(parts: CertificateParts) -> Result<Certificate> {
         ),
         _ => (
             None,
-            if method != "patrol" {
+            if !patrol {
                 format!(
                     "no bound: the bot was made by `{method}`, not PATROL, so nothing says its \
                      partner is near a Nash equilibrium; V̂ and the audit are measurements only"

@@ -125,8 +125,8 @@ pub fn baseline(
     progress: &mut Progress,
     checkpoints: &mut Checkpoints,
 ) -> Result<Solution> {
-    if method == Method::Patrol {
-        return Err(anyhow!("PATROL is not a baseline; call solvers::patrol"));
+    if method.is_patrol() {
+        return Err(anyhow!("{method} is not a baseline; call solvers::patrol"));
     }
     problem.check(1)?;
     let mut run = Run::start(method, problem, cfg, seed)?;
@@ -445,7 +445,9 @@ impl<'a> Run<'a> {
             }
             Method::SelfPlayVa => self.strongest_past(side, r, snap)?,
             Method::FictitiousPlay => Opponent::Mixture(Arc::new(history.clone())),
-            Method::Patrol | Method::IteratedAdversarial => unreachable!(),
+            Method::Patrol | Method::PatrolProximal | Method::IteratedAdversarial => {
+                unreachable!()
+            }
         })
     }
 

@@ -4,6 +4,7 @@
 //! | [`Method`] | what it trains each round |
 //! |---|---|
 //! | `patrol` | K pairs; each `π1_k` against its strongest opponent among all `π2_j` (by the value table), each `π2_k` likewise; `l` PPO iterations; then the table is refitted |
+//! | `patrol-proximal` | beyond the paper: Algorithm 1 with a magnet, each learner's PPO loss also pulls it towards a slow average of its side's policies ([`magnet`], [`SolverConfig::magnet_weight`], [`SolverConfig::magnet_rate`]) |
 //! | `self-play` | the paper's standard self-play: each side against a uniformly drawn past policy of the other (its start included) |
 //! | `self-play-latest` | each side against the other's latest policy |
 //! | `self-play-va` | against the strongest of the recent past snapshots, by estimated value (the paper: "instead of randomly selecting a previous policy as the opponent, we choose the strongest") |
@@ -22,6 +23,8 @@
 //! rollouts use the current pool).
 
 pub mod baselines;
+pub mod magnet;
+pub mod matrix;
 pub mod patrol;
 pub mod population;
 pub mod toy;
@@ -48,6 +51,8 @@ pub use population::{
 #[serde(rename_all = "kebab-case")]
 pub enum Method {
     Patrol,
+    /// Beyond the paper: Algorithm 1 with a proximal magnet ([`magnet`]).
+    PatrolProximal,
     /// The paper's standard self-play (a uniformly drawn past opponent).
     SelfPlay,
     /// Self-play against the latest opponent.
@@ -60,8 +65,9 @@ pub enum Method {
 
 impl Method {
     /// Every method, PATROL first.
-    pub const ALL: [Method; 7] = [
+    pub const ALL: [Method; 8] = [
         Method::Patrol,
+        Method::PatrolProximal,
         Method::SelfPlay,
         Method::SelfPlayLatest,
         Method::SelfPlayVa,
@@ -70,10 +76,17 @@ impl Method {
         Method::IteratedAdversarial,
     ];
 
+    /// Whether the method is Algorithm 1 (K pairs, the value table, the final pick), as the
+    /// paper's `patrol` or a variant of it.
+    pub fn is_patrol(self) -> bool {
+        matches!(self, Method::Patrol | Method::PatrolProximal)
+    }
+
     /// The method's name on the command line and in results.
     pub fn name(self) -> &'static str {
         match self {
             Method::Patrol => "patrol",
+            Method::PatrolProximal => "patrol-proximal",
             Method::SelfPlay => "self-play",
             Method::SelfPlayLatest => "self-play-latest",
             Method::SelfPlayVa => "self-play-va",
@@ -156,6 +169,44 @@ pub struct SolverConfig {
     /// `None` (the default) trains on the game as given.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub anneal_shaping: Option<(f32, f64)>,
+    /// `patrol-proximal`: α, the weight of the pull towards the side's magnet, on the scale of PPO's normalised
+    /// advantages ([`magnet`]). Not written when it is the default, so the settings of every
+    /// other run read as before.
+    #[serde(
+        default = "default_magnet_weight",
+        skip_serializing_if = "is_default_magnet_weight"
+    )]
+    pub magnet_weight: f64,
+    /// `patrol-proximal`: β, how far each side's magnet moves towards the side's current
+    /// mean policy after every iteration (an exponential moving average of the iterates,
+    /// over about `1/β` iterations). Not written when it is the default.
+    #[serde(
+        default = "default_magnet_rate",
+        skip_serializing_if = "is_default_magnet_rate"
+    )]
+    pub magnet_rate: f64,
+}
+
+/// [`SolverConfig::magnet_rate`]'s default.
+pub const MAGNET_RATE: f64 = 0.2;
+
+fn default_magnet_rate() -> f64 {
+    MAGNET_RATE
+}
+
+fn is_default_magnet_rate(w: &f64) -> bool {
+    *w == MAGNET_RATE
+}
+
+/// [`SolverConfig::magnet_weight`]'s default.
+pub const MAGNET_WEIGHT: f64 = 0.5;
+
+fn default_magnet_weight() -> f64 {
+    MAGNET_WEIGHT
+}
+
+fn is_default_magnet_weight(w: &f64) -> bool {
+    *w == MAGNET_WEIGHT
 }
 
 impl Default for SolverConfig {
@@ -175,6 +226,8 @@ impl Default for SolverConfig {
             adversarial_phase: 40,
             symmetric: false,
             anneal_shaping: None,
+            magnet_weight: MAGNET_WEIGHT,
+            magnet_rate: MAGNET_RATE,
         }
     }
 }
@@ -217,7 +270,7 @@ impl SolverConfig {
     /// K learners per side, `I · K · l` ([`Self::side_budget`]) for a baseline's one.
     pub fn learner_budget(&self, method: Method) -> u64 {
         match method {
-            Method::Patrol => self.iterations as u64 * u64::from(self.inner_iterations),
+            m if m.is_patrol() => self.iterations as u64 * u64::from(self.inner_iterations),
             _ => self.side_budget(),
         }
     }
@@ -307,6 +360,18 @@ impl SolverConfig {
             return Err(anyhow!(
                 "anneal_shaping is [{w0}, {frac}]: the start weight must be finite and at \
                  least 0, the fraction of the run it anneals over in [0, 1] (e.g. [1, 0.5])"
+            ));
+        }
+        if !(self.magnet_weight.is_finite() && self.magnet_weight >= 0.0) {
+            return Err(anyhow!(
+                "magnet_weight is {}, must be finite and at least 0 (e.g. {MAGNET_WEIGHT})",
+                self.magnet_weight
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.magnet_rate) {
+            return Err(anyhow!(
+                "magnet_rate is {}, must be in [0, 1] (e.g. {MAGNET_RATE})",
+                self.magnet_rate
             ));
         }
         if self.va_pool == 0 || self.va_snapshot_every == 0 || self.adversarial_phase == 0 {
@@ -485,7 +550,7 @@ pub fn solve_resumable(
             starts: starts.clone(),
         };
         match method {
-            Method::Patrol => patrol::patrol(problem, cfg, seed, progress, checkpoints),
+            m if m.is_patrol() => patrol::patrol(m, problem, cfg, seed, progress, checkpoints),
             _ => baselines::baseline(method, problem, cfg, seed, progress, checkpoints),
         }
     };

@@ -11,9 +11,16 @@
 //!    gap (Eqn 8);
 //! 4. after `I` iterations the last table has played every `π1_j` against every `π2_j`; the
 //!    output is the strongest policy of each side ([`super::FinalPick`]).
+//!
+//! `patrol-proximal` ([`Method::PatrolProximal`], beyond the paper) is the same loop with
+//! one change in step 2.2: each learner's PPO loss also pulls it towards its side's magnet
+//! ([`super::magnet`]), a slow average of the side's policies: it starts as their mean and
+//! after every iteration moves a step `β` ([`SolverConfig::magnet_rate`]) towards their
+//! current mean.
 
 use anyhow::{Result, anyhow};
 
+use super::magnet::Magnet;
 use super::population::estimate_table;
 use super::{
     Checkpoints, IterationLog, Meter, Method, Populations, Problem, Progress, RunState, SaveState,
@@ -28,14 +35,19 @@ use crate::seed::derive_seed;
 const LEARNER_STREAM: u64 = 0x5041_5452;
 const EVAL_STREAM: u64 = 0x4556_414c;
 
-/// Runs Algorithm 1 (see the module docs), from `checkpoints.from` if given.
+/// Runs Algorithm 1 as `method` (`patrol` or `patrol-proximal`, see the module docs), from
+/// `checkpoints.from` if given.
 pub fn patrol(
+    method: Method,
     problem: &Problem,
     cfg: &SolverConfig,
     seed: u64,
     progress: &mut Progress,
     checkpoints: &mut Checkpoints,
 ) -> Result<Solution> {
+    if !method.is_patrol() {
+        return Err(anyhow!("{method} is not PATROL; call solvers::baselines"));
+    }
     let k_pairs = cfg.pairs;
     problem.check(k_pairs)?;
     let game = problem.game;
@@ -80,17 +92,18 @@ pub fn patrol(
         minimax: Some(table.minimax().1),
         gap: Some(table.gap()),
         values: Some(table.values.clone()),
-        ..meter.log(Method::Patrol, t)
+        ..meter.log(method, t)
     };
 
     let save = |save: &mut Option<&mut SaveState>,
                 learners: &[Vec<Learner>; 2],
                 table: &super::ValueTable,
+                magnets: &Option<[Vec<f32>; 2]>,
                 meter: &Meter,
                 log: &[IterationLog]| {
         match save {
             Some(f) => f(&RunState {
-                method: Method::Patrol,
+                method,
                 seed,
                 config: config_text(cfg),
                 iteration: log.len() - 1,
@@ -101,7 +114,13 @@ pub fn patrol(
                 eval_seconds: meter.eval_seconds,
                 log: log.to_vec(),
                 table: Some(table_bits(table)),
-                history: Default::default(),
+                // patrol-proximal: each side's magnet.
+                history: match magnets {
+                    Some(m) => m
+                        .each_ref()
+                        .map(|p| vec![p.iter().map(|x| x.to_bits()).collect()]),
+                    None => Default::default(),
+                },
                 choice_rng: None,
                 returns: [0; 2],
                 format: RunState::FORMAT,
@@ -110,21 +129,35 @@ pub fn patrol(
         }
     };
 
-    let (mut table, mut log) = match checkpoints.from.take() {
+    let proximal = method == Method::PatrolProximal;
+    let (mut table, mut magnets, mut log) = match checkpoints.from.take() {
         Some(state) => {
             learners = state.restore_learners()?;
             if (0..2).any(|s| learners[s].len() != k_pairs) {
                 return Err(anyhow!("the checkpoint does not hold {k_pairs} pairs"));
             }
             meter = Meter::resumed(&state);
-            (state.restore_table(cfg)?, state.log)
+            let magnets = match proximal {
+                true => Some(restore_magnets(&state, &current(&learners))?),
+                false => None,
+            };
+            (state.restore_table(cfg)?, magnets, state.log)
         }
         None => {
-            let table = refit(&current(&learners), 0, &mut meter)?;
+            let pops = current(&learners);
+            let table = refit(&pops, 0, &mut meter)?;
+            let magnets = proximal.then(|| pops.each_ref().map(|side| mean_params(side)));
             let log = vec![table_log(&meter, 0, &table)];
-            progress(&log[0], &current(&learners));
-            save(&mut checkpoints.save, &learners, &table, &meter, &log)?;
-            (table, log)
+            progress(&log[0], &pops);
+            save(
+                &mut checkpoints.save,
+                &learners,
+                &table,
+                &magnets,
+                &meter,
+                &log,
+            )?;
+            (table, magnets, log)
         }
     };
     let mut pops = current(&learners);
@@ -148,15 +181,32 @@ pub fn patrol(
                 };
                 let learner = &mut learners[side][k];
                 let g = train_game.at(game, t as f64 / cfg.iterations as f64)?;
-                let stats = learner.train_against(
-                    g,
-                    side,
-                    &factory,
-                    cfg.inner_iterations,
-                    &cfg.ppo,
-                    derive_seed(seed ^ LEARNER_STREAM, (side * k_pairs + k) as u64),
-                    &mut |_| {},
-                )?;
+                let learner_seed = derive_seed(seed ^ LEARNER_STREAM, (side * k_pairs + k) as u64);
+                let stats = match &magnets {
+                    None => learner.train_against(
+                        g,
+                        side,
+                        &factory,
+                        cfg.inner_iterations,
+                        &cfg.ppo,
+                        learner_seed,
+                        &mut |_| {},
+                    )?,
+                    Some(m) => learner.train_against_with(
+                        g,
+                        side,
+                        &factory,
+                        cfg.inner_iterations,
+                        &cfg.ppo,
+                        learner_seed,
+                        &mut |_| {},
+                        &mut Magnet::new(
+                            &problem.layouts[side],
+                            std::slice::from_ref(&m[side]),
+                            cfg.magnet_weight,
+                        )?,
+                    )?,
+                };
                 meter.train += stats.samples;
                 returns[side] += stats.last_mean_return / k_pairs as f64;
             }
@@ -171,14 +221,30 @@ pub fn patrol(
             train_return: Some(returns),
             ..table_log(&meter, t + 1, &table)
         };
+        // patrol-proximal: each magnet moves a step `β` towards its side's mean policy.
+        if let Some(m) = &mut magnets {
+            for (magnet, side) in m.iter_mut().zip(&pops) {
+                let rate = cfg.magnet_rate as f32;
+                for (a, b) in magnet.iter_mut().zip(mean_params(side)) {
+                    *a += rate * (b - *a);
+                }
+            }
+        }
         progress(&entry, &pops);
         log.push(entry);
-        save(&mut checkpoints.save, &learners, &table, &meter, &log)?;
+        save(
+            &mut checkpoints.save,
+            &learners,
+            &table,
+            &magnets,
+            &meter,
+            &log,
+        )?;
     }
     // (4) the last table played every π1_j against every π2_j: output the strongest.
     let picked = table.pick(cfg.final_pick);
     Ok(Solution {
-        method: Method::Patrol,
+        method,
         seed,
         policies: [pops[0][picked[0]].clone(), pops[1][picked[1]].clone()],
         picked: Some(picked),
@@ -187,9 +253,37 @@ pub fn patrol(
         train_samples: meter.train,
         eval_samples: meter.eval,
         side_iterations: cfg.side_budget(),
-        optimizer_steps: cfg.optimizer_steps(Method::Patrol),
+        optimizer_steps: cfg.optimizer_steps(method),
         seconds: meter.seconds(),
         eval_seconds: meter.eval_seconds,
         log,
     })
+}
+
+/// The mean of a side's parameter vectors (its K policies).
+fn mean_params(side: &[Vec<f32>]) -> Vec<f32> {
+    let mut mean = vec![0.0f32; side.first().map_or(0, Vec::len)];
+    for p in side {
+        for (m, x) in mean.iter_mut().zip(p) {
+            *m += x / side.len() as f32;
+        }
+    }
+    mean
+}
+
+/// patrol-proximal's magnets, restored from a checkpoint (one vector per side, of the
+/// policies' length).
+fn restore_magnets(state: &RunState, pops: &Populations) -> Result<[Vec<f32>; 2]> {
+    let side = |s: usize| -> Result<Vec<f32>> {
+        match state.history[s].as_slice() {
+            [bits] if bits.len() == pops[s].first().map_or(0, Vec::len) => {
+                Ok(bits.iter().map(|&b| f32::from_bits(b)).collect())
+            }
+            _ => Err(anyhow!(
+                "the checkpoint holds no magnet of player {}'s length",
+                s + 1
+            )),
+        }
+    };
+    Ok([side(0)?, side(1)?])
 }

@@ -1,0 +1,213 @@
+//! The magnet of `patrol-proximal`: a pull of each learner towards its side's magnet, a slow
+//! average of the side's policies, added to PPO's loss.
+//!
+//! Why: on general matrix games Algorithm 1's K pairs settle at an equilibrium of the
+//! K × K value table in which the policies of a side sit apart (their mixture is near the
+//! NE, each one is exploitable) and every policy's strongest opponent is nearly
+//! indifferent, so nothing pulls them together (the README's "PATROL on general matrix
+//! games"). The magnet is that missing pull. Because it averages the iterates (an
+//! exponential moving average of the side's mean parameters, [`super::SolverConfig::magnet_rate`])
+//! and lags behind them, it also damps the cycling of the merged pairs around the NE, as
+//! the magnet of magnetic mirror descent (Sokota et al., ICLR 2023) and the regularisation
+//! policy of R-NaD (Perolat et al., Science 2022) do.
+//!
+//! The term is `α · KL(μ(·|s) ‖ π(·|s))` per batch row, μ the magnet's distribution: for a
+//! categorical head its gradient with respect to the logits is `α (π − μ)`; for a Gaussian
+//! head the term is `α/2 · ‖m − m̄‖²` on the means (unit variance, so that the pull does not
+//! depend on the learner's current spread). A magnet of several policies is their mixture
+//! (categorical) or the mean of their means (Gaussian).
+
+use anyhow::{Result, anyhow};
+use patrol_runtime::{Head, Layout};
+
+use crate::learner::BatchLoss;
+use crate::native::NativeMlp;
+use crate::ppo::OutputLoss;
+use crate::rollout::Rollout;
+
+/// The magnet of one learner: the policies of its side it is pulled towards.
+pub struct Magnet {
+    members: Vec<NativeMlp>,
+    categorical: bool,
+    out_size: usize,
+    weight: f32,
+    /// The magnet's output for each row of the current batch: probabilities (categorical)
+    /// or the mean of the members' means (Gaussian), `rows x out_size`.
+    target: Vec<f32>,
+}
+
+impl Magnet {
+    /// The magnet of a side's `members` (flat parameters of `layout`), with weight `α`.
+    pub fn new(layout: &Layout, members: &[Vec<f32>], weight: f64) -> Result<Magnet> {
+        let (categorical, out_size) = match &layout.head {
+            Head::Categorical { n } => (true, *n as usize),
+            Head::Gaussian { low, .. } => (false, low.len()),
+        };
+        let members = members
+            .iter()
+            .map(|p| NativeMlp::new(layout, p).map_err(|e| anyhow!("the magnet's policy: {e}")))
+            .collect::<Result<Vec<_>>>()?;
+        if members.is_empty() {
+            return Err(anyhow!("a magnet needs at least one policy"));
+        }
+        Ok(Magnet {
+            members,
+            categorical,
+            out_size,
+            weight: weight as f32,
+            target: Vec::new(),
+        })
+    }
+}
+
+/// Softmax of `logits` into `out`.
+fn softmax_into(logits: &[f32], out: &mut [f32]) {
+    let m = logits.iter().cloned().fold(f32::NEG_INFINITY, f32::max);
+    let mut sum = 0.0;
+    for (o, z) in out.iter_mut().zip(logits) {
+        *o = (z - m).exp();
+        sum += *o;
+    }
+    for o in out.iter_mut() {
+        *o /= sum;
+    }
+}
+
+impl BatchLoss for Magnet {
+    fn prepare(&mut self, batch: &Rollout, _iteration: u64) -> Result<()> {
+        let (n, k) = (batch.obs.len() / batch.obs_size.max(1), self.out_size);
+        self.target.clear();
+        self.target.resize(n * k, 0.0);
+        let share = 1.0 / self.members.len() as f32;
+        let mut probs = vec![0.0f32; k];
+        for (r, obs) in batch.obs.chunks(batch.obs_size.max(1)).enumerate() {
+            let t = &mut self.target[r * k..(r + 1) * k];
+            for m in &mut self.members {
+                let out = m.forward(obs);
+                if self.categorical {
+                    softmax_into(out, &mut probs);
+                } else {
+                    probs.copy_from_slice(&out[..k]);
+                }
+                for (t, p) in t.iter_mut().zip(&probs) {
+                    *t += share * p;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+impl OutputLoss for Magnet {
+    fn add_grad(&self, rows: &[usize], out: &[f32], scale: f32, d_out: &mut [f32]) -> f64 {
+        let k = self.out_size;
+        let mut probs = vec![0.0f32; k];
+        let mut loss = 0.0f64;
+        for (r, &row) in rows.iter().enumerate() {
+            let (o, d) = (&out[r * k..(r + 1) * k], &mut d_out[r * k..(r + 1) * k]);
+            let Some(mu) = self.target.get(row * k..(row + 1) * k) else {
+                continue;
+            };
+            if self.categorical {
+                // KL(μ ‖ π) = Σ μ (log μ − log π); ∂/∂z = π − μ.
+                softmax_into(o, &mut probs);
+                for j in 0..k {
+                    if mu[j] > 0.0 {
+                        loss += f64::from(self.weight * mu[j] * (mu[j].ln() - probs[j].ln()));
+                    }
+                    d[j] += scale * self.weight * (probs[j] - mu[j]);
+                }
+            } else {
+                for j in 0..k {
+                    let diff = o[j] - mu[j];
+                    loss += f64::from(0.5 * self.weight * diff * diff);
+                    d[j] += scale * self.weight * diff;
+                }
+            }
+        }
+        loss
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use patrol_runtime::{Head, Layout};
+
+    fn layout(head: Head) -> Layout {
+        Layout {
+            obs_size: 1,
+            layers: Vec::new(),
+            head,
+            obs_normalization: false,
+            obs_clip: 10.0,
+        }
+    }
+
+    fn batch(rows: usize) -> Rollout {
+        Rollout {
+            obs_size: 1,
+            action_size: 1,
+            obs: vec![0.0; rows],
+            ..Rollout::default()
+        }
+    }
+
+    /// The term's value at `out` for one row.
+    fn value(m: &Magnet, out: &[f32]) -> f64 {
+        let mut d = vec![0.0; out.len()];
+        m.add_grad(&[0], out, 1.0, &mut d)
+    }
+
+    #[test]
+    fn gradients_match_finite_differences_and_vanish_at_the_magnet() {
+        for head in [
+            Head::Categorical { n: 3 },
+            Head::Gaussian {
+                low: vec![-1.0; 3],
+                high: vec![1.0; 3],
+            },
+        ] {
+            let gaussian = matches!(head, Head::Gaussian { .. });
+            let l = layout(head);
+            // Zero-layer policies: the parameters are the outputs (then log-stds).
+            let member = |v: [f32; 3]| {
+                let mut p = v.to_vec();
+                if gaussian {
+                    p.extend([0.0; 3]);
+                }
+                p
+            };
+            let members = [member([0.3, -1.0, 0.5]), member([-0.4, 0.8, 0.0])];
+            let mut m = Magnet::new(&l, &members, 0.7).unwrap();
+            m.prepare(&batch(2), 0).unwrap();
+            let out = [0.9f32, 0.1, -0.6];
+            let mut d = vec![0.0; 3];
+            m.add_grad(&[0], &out, 1.0, &mut d);
+            for j in 0..3 {
+                let h = 1e-3;
+                let (mut up, mut down) = (out, out);
+                up[j] += h;
+                down[j] -= h;
+                let fd = (value(&m, &up) - value(&m, &down)) / (2.0 * f64::from(h));
+                assert!((fd - f64::from(d[j])).abs() < 1e-3, "{j}: {fd} vs {}", d[j]);
+            }
+            // At the magnet itself the pull is zero: a single member is its own magnet.
+            let mut one = Magnet::new(&l, &members[..1], 0.7).unwrap();
+            one.prepare(&batch(1), 0).unwrap();
+            let mut d = vec![0.0; 3];
+            one.add_grad(&[0], &[0.3, -1.0, 0.5], 1.0, &mut d);
+            assert!(d.iter().all(|g| g.abs() < 1e-6), "{d:?}");
+        }
+    }
+
+    #[test]
+    fn the_categorical_magnet_is_the_mixture_of_the_sides_policies() {
+        let l = layout(Head::Categorical { n: 2 });
+        // P(first) = 0.1 and 0.8: the mixture plays 0.45.
+        let logit = |p: f32| vec![(p / (1.0 - p)).ln(), 0.0];
+        let mut m = Magnet::new(&l, &[logit(0.1), logit(0.8)], 1.0).unwrap();
+        m.prepare(&batch(1), 0).unwrap();
+        assert!((m.target[0] - 0.45).abs() < 1e-6, "{:?}", m.target);
+    }
+}
