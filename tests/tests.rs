@@ -9,6 +9,7 @@ mod cli_errors;
 mod competent;
 mod crossplay;
 mod matches;
+mod matrix;
 mod parity;
 mod physics;
 mod solvers;

@@ -5,6 +5,7 @@ mod bench;
 mod bench_games;
 mod commands;
 mod crossplay;
+mod matrix;
 mod tournament;
 mod train;
 
@@ -27,7 +28,7 @@ fn after_help() -> String {
     format!(
         "\
 Outputs: every file is written to a temporary name beside it and renamed into place, so an
-interrupted command leaves old files whole. A run folder (train, experiment toy and attacks,
+interrupted command leaves old files whole. A run folder (train, experiment toy, matrix and attacks,
 attack and demo --out DIR) records its arguments in DIR/run.json: the same command on an unfinished run
 resumes it from its checkpoint (a deviation or guest attack starts again); a finished run, a folder made with
 other arguments, or a non-empty folder that is not a run folder is refused unless --force is
@@ -80,7 +81,7 @@ enum Command {
     /// curve (JSON lines) and a summary.
     Train(train::TrainArgs),
     /// Re-run an experiment of the paper (`toy`: Experiment I; `crossplay`: II; `attacks`:
-    /// III-IV).
+    /// III-IV), or the m × n matrix-game benchmark (`matrix`).
     Experiment(train::ExperimentArgs),
     /// Attack a frozen bot: train an adversarial policy with PPO (black box, the victim
     /// sandboxed), or play a submitted self-adapting adversary; writes the curve, a summary

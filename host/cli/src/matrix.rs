@@ -1,0 +1,180 @@
+//! `patrol experiment matrix`: Algorithm 1 and its variants on a seeded set of m × n matrix
+//! games ([`patrol_learn::solvers::matrix`]), in a resumable run folder like
+//! `experiment toy`'s.
+
+use std::path::PathBuf;
+
+use anyhow::{Result, bail};
+use clap::Args;
+use patrol_learn::bounds::MAX_RUNS;
+use patrol_learn::solvers::Method;
+use patrol_learn::solvers::matrix::{
+    BenchGame, MAX_SIZE, benchmark_config, constructed_games, markdown, random_games, summarise,
+};
+use patrol_learn::solvers::toy::{ToyRun, ToyStart};
+use serde_json::json;
+
+use crate::commands::parse_threads;
+use crate::train::{EXPERIMENT_DONE, read_config, run_experiment};
+
+/// The most random games per size.
+const MAX_GAMES_PER_SIZE: usize = 1000;
+
+#[derive(Args)]
+pub struct MatrixExperimentArgs {
+    /// The run folder to write results.json and results.md into (with run.json, the
+    /// arguments, and checkpoint.json, the runs done so far). The same command on an
+    /// interrupted experiment continues it; a finished one, or a folder made with other
+    /// arguments, is refused without --force.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Discard what --out holds and start afresh.
+    #[arg(long)]
+    pub force: bool,
+    /// Comma-separated sizes n of the random n × n games (2 to 8).
+    #[arg(long, default_value = "2,3,4,5")]
+    pub sizes: String,
+    /// Random games per size, payoffs uniform in [-1, 1].
+    #[arg(long, default_value_t = 20)]
+    pub games_per_size: usize,
+    /// The seed the random games are drawn from.
+    #[arg(long, default_value_t = 0)]
+    pub game_seed: u64,
+    /// Leave out the constructed games (partial-support and biased NE).
+    #[arg(long)]
+    pub no_constructed: bool,
+    /// Comma-separated methods.
+    #[arg(long, default_value = "patrol,patrol-proximal")]
+    pub methods: String,
+    /// Seeds 0..N per game and method.
+    #[arg(long, default_value_t = 4)]
+    pub seeds: u64,
+    /// PATROL iterations I per run.
+    #[arg(long)]
+    pub iterations: Option<usize>,
+    /// Every solver setting as JSON (a `SolverConfig`), for every method; without it the
+    /// benchmark's (`patrol_learn::solvers::matrix::benchmark_config`).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Runs in parallel (each run is single-threaded), 1 to 256.
+    #[arg(long, default_value_t = 2, value_parser = parse_threads)]
+    pub threads: usize,
+}
+
+/// Every file `experiment matrix` writes into its run folder.
+const OUTPUTS: [&str; 3] = ["checkpoint.json", "results.md", EXPERIMENT_DONE];
+
+fn sizes(text: &str) -> Result<Vec<usize>> {
+    let mut out = Vec::new();
+    for part in text.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+        match part.parse::<usize>() {
+            Ok(n) if (2..=MAX_SIZE).contains(&n) && !out.contains(&n) => out.push(n),
+            _ => bail!("--sizes `{text}`: give distinct sizes from 2 to {MAX_SIZE}, e.g. 2,3,4,5"),
+        }
+    }
+    Ok(out)
+}
+
+pub fn matrix_experiment(a: MatrixExperimentArgs) -> Result<()> {
+    if a.games_per_size > MAX_GAMES_PER_SIZE {
+        bail!(
+            "--games-per-size is {}, at most {MAX_GAMES_PER_SIZE}",
+            a.games_per_size
+        );
+    }
+    let mut games: Vec<BenchGame> = random_games(&sizes(&a.sizes)?, a.games_per_size, a.game_seed)?;
+    if !a.no_constructed {
+        games.extend(constructed_games());
+    }
+    if games.is_empty() {
+        bail!("no games: give --games-per-size above 0, or drop --no-constructed");
+    }
+    let mut cfg = match a.config.as_deref() {
+        Some(p) => read_config(Some(p), None, a.iterations)?,
+        None => benchmark_config(),
+    };
+    if let Some(i) = a.iterations {
+        cfg.iterations = i;
+    }
+    cfg.check()?;
+    let methods: Vec<Method> = a
+        .methods
+        .split(',')
+        .map(Method::parse)
+        .collect::<Result<_>>()?;
+    let count = (games.len() as u64)
+        .checked_mul(methods.len() as u64)
+        .and_then(|n| n.checked_mul(a.seeds))
+        .filter(|&n| n <= MAX_RUNS);
+    if count.is_none() || a.seeds == 0 {
+        bail!(
+            "{} games × {} methods × --seeds {} is not 1 to {MAX_RUNS} runs; give fewer games \
+             or seeds",
+            games.len(),
+            methods.len(),
+            a.seeds
+        );
+    }
+    let mut runs = Vec::new();
+    for g in &games {
+        for m in &methods {
+            for s in 0..a.seeds {
+                runs.push(ToyRun {
+                    game: g.game.clone(),
+                    method: *m,
+                    seed: s,
+                    start: ToyStart::Spread,
+                    config: cfg.clone(),
+                });
+            }
+        }
+    }
+    let args = json!({
+        "games": games,
+        "methods": methods,
+        "seeds": a.seeds,
+        "config": cfg,
+    });
+    let (folder, records, wall) = run_experiment(
+        &a.out,
+        "experiment matrix",
+        &args,
+        &OUTPUTS,
+        a.force,
+        &runs,
+        a.threads,
+        "matrix games",
+    )?;
+    let samples: u64 = records.iter().map(|r| r.samples).sum();
+    let results = json!({
+        "experiment": "matrix",
+        "games": games,
+        "methods": methods,
+        "seeds": a.seeds,
+        "threads": a.threads,
+        "config": cfg,
+        "wall_seconds": wall,
+        "total_samples": samples,
+        "summary": summarise(&games, &records),
+        "runs": records,
+    });
+    let mut md = markdown(&games, &records);
+    md.push_str(&format!(
+        "\n{} runs, {samples} samples, {wall:.1} s wall time on {} threads.\n",
+        records.len(),
+        a.threads
+    ));
+    folder.write("results.md", md.as_bytes())?;
+    // Last: a folder with results.json is a finished experiment.
+    folder.write(
+        EXPERIMENT_DONE,
+        serde_json::to_string_pretty(&results)?.as_bytes(),
+    )?;
+    let ok = records.iter().filter(|r| r.converged).count();
+    eprintln!(
+        "{} runs ({ok} at an ε-NE by NashConv) in {wall:.1} s; wrote {}",
+        records.len(),
+        a.out.display()
+    );
+    Ok(())
+}
