@@ -20,6 +20,7 @@
 use anyhow::{Result, anyhow};
 use patrol_runtime::{Head, Layout};
 
+use super::{Populations, RunState, SolverConfig};
 use crate::learner::BatchLoss;
 use crate::native::NativeMlp;
 use crate::ppo::OutputLoss;
@@ -58,6 +59,85 @@ impl Magnet {
             target: Vec::new(),
         })
     }
+}
+
+/// What `patrol-proximal` keeps per side beside Algorithm 1's state: the magnet each
+/// learner is pulled towards, and the averaged policy the run outputs. Both are exponential
+/// moving averages of the side's mean parameters, started at the mean of its starting
+/// policies and moved after every iteration: the magnet at rate β
+/// ([`SolverConfig::magnet_rate`]), close behind the iterates, the output at the slower
+/// rate [`SolverConfig::average_rate`] (Polyak averaging: what noise and cycling are left
+/// in the last iterates averages out).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Averages {
+    pub magnets: [Vec<f32>; 2],
+    pub outputs: [Vec<f32>; 2],
+}
+
+impl Averages {
+    /// Both averages at the sides' mean policies.
+    pub fn start(pops: &Populations) -> Averages {
+        let mean = pops.each_ref().map(|side| mean_params(side));
+        Averages {
+            magnets: mean.clone(),
+            outputs: mean,
+        }
+    }
+
+    /// After an iteration: each average moves towards its side's current mean.
+    pub fn update(&mut self, pops: &Populations, cfg: &SolverConfig) {
+        for (side, pop) in pops.iter().enumerate() {
+            let mean = mean_params(pop);
+            for (avg, rate) in [
+                (&mut self.magnets[side], cfg.magnet_rate),
+                (&mut self.outputs[side], cfg.average_rate),
+            ] {
+                for (a, b) in avg.iter_mut().zip(&mean) {
+                    *a += rate as f32 * (b - *a);
+                }
+            }
+        }
+    }
+
+    /// As a checkpoint's `history`: per side, the magnet then the output, as bit patterns.
+    pub fn to_history(&self) -> [Vec<Vec<u32>>; 2] {
+        let bits = |p: &[f32]| p.iter().map(|x| x.to_bits()).collect::<Vec<u32>>();
+        [0, 1].map(|s| vec![bits(&self.magnets[s]), bits(&self.outputs[s])])
+    }
+
+    /// Restored from a checkpoint of a run whose policies are `pops`.
+    pub fn from_history(state: &RunState, pops: &Populations) -> Result<Averages> {
+        let side = |s: usize| -> Result<[Vec<f32>; 2]> {
+            let len = pops[s].first().map_or(0, Vec::len);
+            match state.history[s].as_slice() {
+                [m, o] if m.len() == len && o.len() == len => {
+                    let floats = |b: &[u32]| b.iter().map(|&x| f32::from_bits(x)).collect();
+                    Ok([floats(m), floats(o)])
+                }
+                _ => Err(anyhow!(
+                    "the checkpoint holds no magnet and average of player {}'s length; start \
+                     the run afresh (--force)",
+                    s + 1
+                )),
+            }
+        };
+        let ([m0, o0], [m1, o1]) = (side(0)?, side(1)?);
+        Ok(Averages {
+            magnets: [m0, m1],
+            outputs: [o0, o1],
+        })
+    }
+}
+
+/// The mean of a side's parameter vectors (its K policies).
+fn mean_params(side: &[Vec<f32>]) -> Vec<f32> {
+    let mut mean = vec![0.0f32; side.first().map_or(0, Vec::len)];
+    for p in side {
+        for (m, x) in mean.iter_mut().zip(p) {
+            *m += x / side.len() as f32;
+        }
+    }
+    mean
 }
 
 /// Softmax of `logits` into `out`.

@@ -109,7 +109,7 @@ pub fn constructed_games() -> Vec<BenchGame> {
 
 /// The benchmark's settings, the same for every method: K = 2, I = 200 iterations of l = 5
 /// PPO iterations on batches of 8 × 128 (4 epochs × 4 minibatches, the official epochs and
-/// minibatches), lr 2e-3 annealed to 0 over each learner's run, M = 1,024 episodes per value
+/// minibatches), lr 3e-3 annealed to 0 over each learner's run, M = 1,024 episodes per value
 /// estimate: 5.7M samples per PATROL run, about 6 s on one core here. Experiment I's matrix
 /// settings ([`super::toy::experiment_config`]) take 114.7M samples and ~100-190 s a run,
 /// too long for hundreds of runs on two cores; the larger learning rate lets a policy travel
@@ -122,7 +122,7 @@ pub fn benchmark_config() -> SolverConfig {
         ppo: PpoConfig {
             envs: 8,
             steps_per_env: 128,
-            learning_rate: 2e-3,
+            learning_rate: 3e-3,
             anneal_lr: true,
             threads: None,
             ..PpoConfig::patrol_toy()

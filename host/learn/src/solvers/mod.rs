@@ -185,6 +185,24 @@ pub struct SolverConfig {
         skip_serializing_if = "is_default_magnet_rate"
     )]
     pub magnet_rate: f64,
+    /// `patrol-proximal`: the rate of the slower average of each side's policies that the
+    /// run outputs (about the last `1/rate` iterations). Not written when it is the default.
+    #[serde(
+        default = "default_average_rate",
+        skip_serializing_if = "is_default_average_rate"
+    )]
+    pub average_rate: f64,
+}
+
+/// [`SolverConfig::average_rate`]'s default.
+pub const AVERAGE_RATE: f64 = 0.05;
+
+fn default_average_rate() -> f64 {
+    AVERAGE_RATE
+}
+
+fn is_default_average_rate(w: &f64) -> bool {
+    *w == AVERAGE_RATE
 }
 
 /// [`SolverConfig::magnet_rate`]'s default.
@@ -199,7 +217,7 @@ fn is_default_magnet_rate(w: &f64) -> bool {
 }
 
 /// [`SolverConfig::magnet_weight`]'s default.
-pub const MAGNET_WEIGHT: f64 = 0.5;
+pub const MAGNET_WEIGHT: f64 = 0.7;
 
 fn default_magnet_weight() -> f64 {
     MAGNET_WEIGHT
@@ -228,6 +246,7 @@ impl Default for SolverConfig {
             anneal_shaping: None,
             magnet_weight: MAGNET_WEIGHT,
             magnet_rate: MAGNET_RATE,
+            average_rate: AVERAGE_RATE,
         }
     }
 }
@@ -368,11 +387,15 @@ impl SolverConfig {
                 self.magnet_weight
             ));
         }
-        if !(0.0..=1.0).contains(&self.magnet_rate) {
-            return Err(anyhow!(
-                "magnet_rate is {}, must be in [0, 1] (e.g. {MAGNET_RATE})",
-                self.magnet_rate
-            ));
+        for (name, rate, example) in [
+            ("magnet_rate", self.magnet_rate, MAGNET_RATE),
+            ("average_rate", self.average_rate, AVERAGE_RATE),
+        ] {
+            if !(0.0..=1.0).contains(&rate) {
+                return Err(anyhow!(
+                    "{name} is {rate}, must be in [0, 1] (e.g. {example})"
+                ));
+            }
         }
         if self.va_pool == 0 || self.va_snapshot_every == 0 || self.adversarial_phase == 0 {
             return Err(anyhow!(

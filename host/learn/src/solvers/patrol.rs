@@ -20,7 +20,7 @@
 
 use anyhow::{Result, anyhow};
 
-use super::magnet::Magnet;
+use super::magnet::{Averages, Magnet};
 use super::population::estimate_table;
 use super::{
     Checkpoints, IterationLog, Meter, Method, Populations, Problem, Progress, RunState, SaveState,
@@ -98,7 +98,7 @@ pub fn patrol(
     let save = |save: &mut Option<&mut SaveState>,
                 learners: &[Vec<Learner>; 2],
                 table: &super::ValueTable,
-                magnets: &Option<[Vec<f32>; 2]>,
+                averages: &Option<Averages>,
                 meter: &Meter,
                 log: &[IterationLog]| {
         match save {
@@ -114,13 +114,11 @@ pub fn patrol(
                 eval_seconds: meter.eval_seconds,
                 log: log.to_vec(),
                 table: Some(table_bits(table)),
-                // patrol-proximal: each side's magnet.
-                history: match magnets {
-                    Some(m) => m
-                        .each_ref()
-                        .map(|p| vec![p.iter().map(|x| x.to_bits()).collect()]),
-                    None => Default::default(),
-                },
+                // patrol-proximal: each side's magnet and average.
+                history: averages
+                    .as_ref()
+                    .map(Averages::to_history)
+                    .unwrap_or_default(),
                 choice_rng: None,
                 returns: [0; 2],
                 format: RunState::FORMAT,
@@ -130,34 +128,34 @@ pub fn patrol(
     };
 
     let proximal = method == Method::PatrolProximal;
-    let (mut table, mut magnets, mut log) = match checkpoints.from.take() {
+    let (mut table, mut averages, mut log) = match checkpoints.from.take() {
         Some(state) => {
             learners = state.restore_learners()?;
             if (0..2).any(|s| learners[s].len() != k_pairs) {
                 return Err(anyhow!("the checkpoint does not hold {k_pairs} pairs"));
             }
             meter = Meter::resumed(&state);
-            let magnets = match proximal {
-                true => Some(restore_magnets(&state, &current(&learners))?),
+            let averages = match proximal {
+                true => Some(Averages::from_history(&state, &current(&learners))?),
                 false => None,
             };
-            (state.restore_table(cfg)?, magnets, state.log)
+            (state.restore_table(cfg)?, averages, state.log)
         }
         None => {
             let pops = current(&learners);
             let table = refit(&pops, 0, &mut meter)?;
-            let magnets = proximal.then(|| pops.each_ref().map(|side| mean_params(side)));
+            let averages = proximal.then(|| Averages::start(&pops));
             let log = vec![table_log(&meter, 0, &table)];
             progress(&log[0], &pops);
             save(
                 &mut checkpoints.save,
                 &learners,
                 &table,
-                &magnets,
+                &averages,
                 &meter,
                 &log,
             )?;
-            (table, magnets, log)
+            (table, averages, log)
         }
     };
     let mut pops = current(&learners);
@@ -182,7 +180,7 @@ pub fn patrol(
                 let learner = &mut learners[side][k];
                 let g = train_game.at(game, t as f64 / cfg.iterations as f64)?;
                 let learner_seed = derive_seed(seed ^ LEARNER_STREAM, (side * k_pairs + k) as u64);
-                let stats = match &magnets {
+                let stats = match &averages {
                     None => learner.train_against(
                         g,
                         side,
@@ -202,7 +200,7 @@ pub fn patrol(
                         &mut |_| {},
                         &mut Magnet::new(
                             &problem.layouts[side],
-                            std::slice::from_ref(&m[side]),
+                            std::slice::from_ref(&m.magnets[side]),
                             cfg.magnet_weight,
                         )?,
                     )?,
@@ -221,14 +219,8 @@ pub fn patrol(
             train_return: Some(returns),
             ..table_log(&meter, t + 1, &table)
         };
-        // patrol-proximal: each magnet moves a step `β` towards its side's mean policy.
-        if let Some(m) = &mut magnets {
-            for (magnet, side) in m.iter_mut().zip(&pops) {
-                let rate = cfg.magnet_rate as f32;
-                for (a, b) in magnet.iter_mut().zip(mean_params(side)) {
-                    *a += rate * (b - *a);
-                }
-            }
+        if let Some(a) = &mut averages {
+            a.update(&pops, cfg);
         }
         progress(&entry, &pops);
         log.push(entry);
@@ -236,13 +228,24 @@ pub fn patrol(
             &mut checkpoints.save,
             &learners,
             &table,
-            &magnets,
+            &averages,
             &meter,
             &log,
         )?;
     }
     // (4) the last table played every π1_j against every π2_j: output the strongest.
-    let picked = table.pick(cfg.final_pick);
+    // patrol-proximal outputs each side's averaged policy instead, with a last table that
+    // plays it too (so the final gap covers what is output).
+    let picked = match &averages {
+        None => table.pick(cfg.final_pick),
+        Some(a) => {
+            for (pop, out) in pops.iter_mut().zip(&a.outputs) {
+                pop.push(out.clone());
+            }
+            table = refit(&pops, 1 + cfg.iterations * k_pairs, &mut meter)?;
+            [k_pairs, k_pairs]
+        }
+    };
     Ok(Solution {
         method,
         seed,
@@ -258,32 +261,4 @@ pub fn patrol(
         eval_seconds: meter.eval_seconds,
         log,
     })
-}
-
-/// The mean of a side's parameter vectors (its K policies).
-fn mean_params(side: &[Vec<f32>]) -> Vec<f32> {
-    let mut mean = vec![0.0f32; side.first().map_or(0, Vec::len)];
-    for p in side {
-        for (m, x) in mean.iter_mut().zip(p) {
-            *m += x / side.len() as f32;
-        }
-    }
-    mean
-}
-
-/// patrol-proximal's magnets, restored from a checkpoint (one vector per side, of the
-/// policies' length).
-fn restore_magnets(state: &RunState, pops: &Populations) -> Result<[Vec<f32>; 2]> {
-    let side = |s: usize| -> Result<Vec<f32>> {
-        match state.history[s].as_slice() {
-            [bits] if bits.len() == pops[s].first().map_or(0, Vec::len) => {
-                Ok(bits.iter().map(|&b| f32::from_bits(b)).collect())
-            }
-            _ => Err(anyhow!(
-                "the checkpoint holds no magnet of player {}'s length",
-                s + 1
-            )),
-        }
-    };
-    Ok([side(0)?, side(1)?])
 }
