@@ -14,23 +14,15 @@ use patrol_learn::solvers::matrix::{
 use patrol_learn::solvers::toy::{ToyRun, ToyStart};
 use serde_json::json;
 
-use crate::commands::parse_threads;
-use crate::train::{EXPERIMENT_DONE, read_config, run_experiment};
+use crate::train::{EXPERIMENT_DONE, ExperimentRun, read_config, run_experiment};
 
 /// The most random games per size.
 const MAX_GAMES_PER_SIZE: usize = 1000;
 
 #[derive(Args)]
 pub struct MatrixExperimentArgs {
-    /// The run folder to write results.json and results.md into (with run.json, the
-    /// arguments, and checkpoint.json, the runs done so far). The same command on an
-    /// interrupted experiment continues it; a finished one, or a folder made with other
-    /// arguments, is refused without --force.
-    #[arg(long)]
-    pub out: PathBuf,
-    /// Discard what --out holds and start afresh.
-    #[arg(long)]
-    pub force: bool,
+    #[command(flatten)]
+    pub run: ExperimentRun,
     /// Comma-separated sizes n of the random n × n games (2 to 8).
     #[arg(long, default_value = "2,3,4,5")]
     pub sizes: String,
@@ -46,19 +38,10 @@ pub struct MatrixExperimentArgs {
     /// Comma-separated methods.
     #[arg(long, default_value = "patrol,patrol-proximal")]
     pub methods: String,
-    /// Seeds 0..N per game and method.
-    #[arg(long, default_value_t = 4)]
-    pub seeds: u64,
-    /// PATROL iterations I per run.
-    #[arg(long)]
-    pub iterations: Option<usize>,
     /// Every solver setting as JSON (a `SolverConfig`), for every method; without it the
     /// benchmark's (`patrol_learn::solvers::matrix::benchmark_config`).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
-    /// Runs in parallel (each run is single-threaded), 1 to 256.
-    #[arg(long, default_value_t = 2, value_parser = parse_threads)]
-    pub threads: usize,
 }
 
 /// Every file `experiment matrix` writes into its run folder.
@@ -90,10 +73,10 @@ pub fn matrix_experiment(a: MatrixExperimentArgs) -> Result<()> {
         bail!("no games: give --games-per-size above 0, or drop --no-constructed");
     }
     let mut cfg = match a.config.as_deref() {
-        Some(p) => read_config(Some(p), None, a.iterations)?,
+        Some(p) => read_config(Some(p), None, a.run.iterations)?,
         None => benchmark_config(),
     };
-    if let Some(i) = a.iterations {
+    if let Some(i) = a.run.iterations {
         cfg.iterations = i;
     }
     cfg.check()?;
@@ -104,21 +87,21 @@ pub fn matrix_experiment(a: MatrixExperimentArgs) -> Result<()> {
         .collect::<Result<_>>()?;
     let count = (games.len() as u64)
         .checked_mul(methods.len() as u64)
-        .and_then(|n| n.checked_mul(a.seeds))
+        .and_then(|n| n.checked_mul(a.run.seeds))
         .filter(|&n| n <= MAX_RUNS);
-    if count.is_none() || a.seeds == 0 {
+    if count.is_none() || a.run.seeds == 0 {
         bail!(
             "{} games × {} methods × --seeds {} is not 1 to {MAX_RUNS} runs; give fewer games \
              or seeds",
             games.len(),
             methods.len(),
-            a.seeds
+            a.run.seeds
         );
     }
     let mut runs = Vec::new();
     for g in &games {
         for m in &methods {
-            for s in 0..a.seeds {
+            for s in 0..a.run.seeds {
                 runs.push(ToyRun {
                     game: g.game.clone(),
                     method: *m,
@@ -132,17 +115,17 @@ pub fn matrix_experiment(a: MatrixExperimentArgs) -> Result<()> {
     let args = json!({
         "games": games,
         "methods": methods,
-        "seeds": a.seeds,
+        "seeds": a.run.seeds,
         "config": cfg,
     });
     let (folder, records, wall) = run_experiment(
-        &a.out,
+        &a.run.out,
         "experiment matrix",
         &args,
         &OUTPUTS,
-        a.force,
+        a.run.force,
         &runs,
-        a.threads,
+        a.run.threads,
         "matrix games",
     )?;
     let samples: u64 = records.iter().map(|r| r.samples).sum();
@@ -150,8 +133,8 @@ pub fn matrix_experiment(a: MatrixExperimentArgs) -> Result<()> {
         "experiment": "matrix",
         "games": games,
         "methods": methods,
-        "seeds": a.seeds,
-        "threads": a.threads,
+        "seeds": a.run.seeds,
+        "threads": a.run.threads,
         "config": cfg,
         "wall_seconds": wall,
         "total_samples": samples,
@@ -162,7 +145,7 @@ pub fn matrix_experiment(a: MatrixExperimentArgs) -> Result<()> {
     md.push_str(&format!(
         "\n{} runs, {samples} samples, {wall:.1} s wall time on {} threads.\n",
         records.len(),
-        a.threads
+        a.run.threads
     ));
     folder.write("results.md", md.as_bytes())?;
     // Last: a folder with results.json is a finished experiment.
@@ -174,7 +157,7 @@ pub fn matrix_experiment(a: MatrixExperimentArgs) -> Result<()> {
     eprintln!(
         "{} runs ({ok} at an ε-NE by NashConv) in {wall:.1} s; wrote {}",
         records.len(),
-        a.out.display()
+        a.run.out.display()
     );
     Ok(())
 }

@@ -528,39 +528,48 @@ pub enum ExperimentKind {
     Crossplay(crate::crossplay::CrossplayArgs),
 }
 
+/// What every toy-game experiment (`toy`, `matrix`) takes: its run folder, seeds, budget
+/// and workers.
 #[derive(Args)]
-pub struct ToyExperimentArgs {
-    /// The run folder to write results.json, results.md and fig2.svg into (with run.json,
-    /// the arguments, and checkpoint.json, the runs done so far). The same command on an
-    /// interrupted experiment continues it; a finished one, or a folder made with other
-    /// arguments, is refused without --force.
+pub struct ExperimentRun {
+    /// The run folder to write results.json and results.md (and `toy`'s fig2.svg) into,
+    /// with run.json, the arguments, and checkpoint.json, the runs done so far. The same
+    /// command on an interrupted experiment continues it; a finished one, or a folder made
+    /// with other arguments, is refused without --force.
     #[arg(long)]
     pub out: PathBuf,
     /// Discard what --out holds and start afresh.
     #[arg(long)]
     pub force: bool,
+    /// Seeds 0..N per game and method.
+    #[arg(long, default_value_t = 4)]
+    pub seeds: u64,
+    /// PATROL iterations I per run (the baselines get the same training budget).
+    #[arg(long)]
+    pub iterations: Option<usize>,
+    /// Runs in parallel (each run is single-threaded), 1 to 256.
+    #[arg(long, default_value_t = 2, value_parser = parse_threads)]
+    pub threads: usize,
+}
+
+#[derive(Args)]
+pub struct ToyExperimentArgs {
+    #[command(flatten)]
+    pub run: ExperimentRun,
     /// A user-defined toy game file (JSON or TOML, matrix or Euclidean); repeatable.
     #[arg(long = "game-file", value_name = "FILE")]
     pub game_files: Vec<PathBuf>,
     /// Replace the paper's seven games by these registry descriptions (repeatable).
     #[arg(long = "game", value_name = "GAME")]
     pub games: Vec<String>,
-    /// Comma-separated methods (default: all).
+    /// Comma-separated methods (default: every method but the variants of Algorithm 1
+    /// beyond the paper, e.g. patrol-proximal).
     #[arg(long)]
     pub methods: Option<String>,
-    /// Seeds 0..N.
-    #[arg(long, default_value_t = 4)]
-    pub seeds: u64,
-    /// PATROL iterations I per run (the baselines get the same training budget).
-    #[arg(long)]
-    pub iterations: Option<usize>,
     /// Every solver setting as JSON (a `SolverConfig`) for every game; without it each game
     /// runs with the settings for its kind (matrix or Euclidean), recorded in results.json.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
-    /// Runs in parallel (each run is single-threaded), 1 to 256.
-    #[arg(long, default_value_t = 2, value_parser = parse_threads)]
-    pub threads: usize,
     /// Where the Euclidean games' policies start: `spread` (the middle half of the box, from
     /// the seed) or `official` (3.5 for every seed).
     #[arg(long, default_value = "spread", value_parser = parse_start)]
@@ -603,7 +612,7 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
     }
     // Each game's settings: `--config` (read once) for all, else Experiment I's for its kind.
     let given = match a.config.as_deref() {
-        Some(p) => Some(read_config(Some(p), None, a.iterations)?),
+        Some(p) => Some(read_config(Some(p), None, a.run.iterations)?),
         None => None,
     };
     let mut configs = Vec::with_capacity(games.len());
@@ -613,23 +622,26 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
             .with_context(|| format!("`{g}` lists no equilibrium to compare the runs with"))?;
         configs.push(match &given {
             Some(cfg) => cfg.clone(),
-            None => read_config(None, Some(t.kind()), a.iterations)?,
+            None => read_config(None, Some(t.kind()), a.run.iterations)?,
         });
     }
     let methods: Vec<Method> = match &a.methods {
-        None => Method::ALL.to_vec(),
+        None => Method::ALL
+            .into_iter()
+            .filter(|m| !m.is_variant())
+            .collect(),
         Some(m) => m.split(',').map(Method::parse).collect::<Result<_>>()?,
     };
     let count = (games.len() as u64)
         .checked_mul(methods.len() as u64)
-        .and_then(|n| n.checked_mul(a.seeds))
+        .and_then(|n| n.checked_mul(a.run.seeds))
         .filter(|&n| n <= MAX_RUNS);
-    if count.is_none() || a.seeds == 0 {
+    if count.is_none() || a.run.seeds == 0 {
         bail!(
             "{} games × {} methods × --seeds {} is not 1 to {MAX_RUNS} runs; give fewer seeds",
             games.len(),
             methods.len(),
-            a.seeds
+            a.run.seeds
         );
     }
     let other = match a.start {
@@ -662,7 +674,7 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
         }
         for start in starts {
             for m in &methods {
-                for s in 0..a.seeds {
+                for s in 0..a.run.seeds {
                     runs.push(ToyRun {
                         game: g.clone(),
                         method: *m,
@@ -677,19 +689,19 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
     let args = json!({
         "games": games,
         "methods": methods,
-        "seeds": a.seeds,
+        "seeds": a.run.seeds,
         "start": a.start,
         "both_starts": both,
         "configs": configs,
     });
     let (folder, records, wall) = run_experiment(
-        &a.out,
+        &a.run.out,
         "experiment toy",
         &args,
         &EXPERIMENT_OUTPUTS,
-        a.force,
+        a.run.force,
         &runs,
-        a.threads,
+        a.run.threads,
         "experiment I",
     )?;
     let samples: u64 = records.iter().map(|r| r.samples).sum();
@@ -697,8 +709,8 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
         "experiment": "toy",
         "games": games,
         "methods": methods,
-        "seeds": a.seeds,
-        "threads": a.threads,
+        "seeds": a.run.seeds,
+        "threads": a.run.threads,
         "configs": games.iter().zip(&configs).map(|(g, c)| json!({"game": g, "config": c})).collect::<Vec<_>>(),
         "wall_seconds": wall,
         "total_samples": samples,
@@ -709,7 +721,7 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
     md.push_str(&format!(
         "\n{} runs, {samples} samples, {wall:.1} s wall time on {} threads.\n",
         records.len(),
-        a.threads
+        a.run.threads
     ));
     write("results.md", md)?;
     write("fig2.svg", toy::svg(&records))?;
@@ -719,7 +731,7 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
     eprintln!(
         "{} runs ({ok} at an ε-NE by NashConv) in {wall:.1} s; wrote {}",
         records.len(),
-        a.out.display()
+        a.run.out.display()
     );
     Ok(())
 }

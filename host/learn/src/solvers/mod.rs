@@ -76,6 +76,13 @@ impl Method {
         Method::IteratedAdversarial,
     ];
 
+    /// Whether the method is a variant of Algorithm 1 beyond the paper (`patrol-proximal`):
+    /// `patrol experiment toy` runs those only when `--methods` names them, so that its
+    /// default is the set Experiment I's committed table reports.
+    pub fn is_variant(self) -> bool {
+        matches!(self, Method::PatrolProximal)
+    }
+
     /// Whether the method is Algorithm 1 (K pairs, the value table, the final pick), as the
     /// paper's `patrol` or a variant of it.
     pub fn is_patrol(self) -> bool {
