@@ -14,7 +14,7 @@ use patrol_learn::solvers::matrix::{
 use patrol_learn::solvers::toy::{ToyRun, ToyStart};
 use serde_json::json;
 
-use crate::train::{EXPERIMENT_DONE, ExperimentRun, read_config, run_experiment};
+use crate::train::{EXPERIMENT_DONE, ExperimentRun, read_config, run_experiment, write_results};
 
 /// The most random games per size.
 const MAX_GAMES_PER_SIZE: usize = 1000;
@@ -119,45 +119,20 @@ pub fn matrix_experiment(a: MatrixExperimentArgs) -> Result<()> {
         "config": cfg,
     });
     let (folder, records, wall) = run_experiment(
-        &a.run.out,
+        &a.run,
         "experiment matrix",
         &args,
         &OUTPUTS,
-        a.run.force,
         &runs,
-        a.run.threads,
         "matrix games",
     )?;
-    let samples: u64 = records.iter().map(|r| r.samples).sum();
     let results = json!({
         "experiment": "matrix",
         "games": games,
         "methods": methods,
-        "seeds": a.run.seeds,
-        "threads": a.run.threads,
         "config": cfg,
-        "wall_seconds": wall,
-        "total_samples": samples,
         "summary": summarise(&games, &records),
-        "runs": records,
     });
-    let mut md = markdown(&games, &records);
-    md.push_str(&format!(
-        "\n{} runs, {samples} samples, {wall:.1} s wall time on {} threads.\n",
-        records.len(),
-        a.run.threads
-    ));
-    folder.write("results.md", md.as_bytes())?;
-    // Last: a folder with results.json is a finished experiment.
-    folder.write(
-        EXPERIMENT_DONE,
-        serde_json::to_string_pretty(&results)?.as_bytes(),
-    )?;
-    let ok = records.iter().filter(|r| r.converged).count();
-    eprintln!(
-        "{} runs ({ok} at an ε-NE by NashConv) in {wall:.1} s; wrote {}",
-        records.len(),
-        a.run.out.display()
-    );
-    Ok(())
+    let md = markdown(&games, &records);
+    write_results(&folder, &a.run, &records, wall, results, md, &[])
 }

@@ -695,63 +695,87 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
         "configs": configs,
     });
     let (folder, records, wall) = run_experiment(
-        &a.run.out,
+        &a.run,
         "experiment toy",
         &args,
         &EXPERIMENT_OUTPUTS,
-        a.run.force,
         &runs,
-        a.run.threads,
         "experiment I",
     )?;
-    let samples: u64 = records.iter().map(|r| r.samples).sum();
     let results = json!({
         "experiment": "toy",
         "games": games,
         "methods": methods,
-        "seeds": a.run.seeds,
-        "threads": a.run.threads,
         "configs": games.iter().zip(&configs).map(|(g, c)| json!({"game": g, "config": c})).collect::<Vec<_>>(),
-        "wall_seconds": wall,
-        "total_samples": samples,
-        "runs": records,
     });
-    let write = |name: &str, text: String| folder.write(name, text.as_bytes());
-    let mut md = toy::markdown(&records);
+    let figure = [("fig2.svg", toy::svg(&records))];
+    write_results(
+        &folder,
+        &a.run,
+        &records,
+        wall,
+        results,
+        toy::markdown(&records),
+        &figure,
+    )
+}
+
+/// Runs the toy `runs` of an experiment in the run folder `run.out` (recorded with `args`):
+/// resumes the runs `checkpoint.json` holds, saves every finished run there, and shows a
+/// progress bar. Returns the folder, every run's record in the order of `runs`, and the wall
+/// time of this sitting.
+/// Writes a toy-game experiment's outputs into its run folder: `results.md` (`md` with the
+/// runs, samples and wall time below it), the `extra` files, and last `results.json`
+/// (`results` with the seeds, threads, wall time, samples and every run added), so that a
+/// folder with `results.json` is a finished experiment; then says what it wrote.
+pub(crate) fn write_results(
+    folder: &RunFolder,
+    run: &ExperimentRun,
+    records: &[ToyRecord],
+    wall: f64,
+    mut results: serde_json::Value,
+    mut md: String,
+    extra: &[(&str, String)],
+) -> Result<()> {
+    let samples: u64 = records.iter().map(|r| r.samples).sum();
+    results["seeds"] = json!(run.seeds);
+    results["threads"] = json!(run.threads);
+    results["wall_seconds"] = json!(wall);
+    results["total_samples"] = json!(samples);
+    results["runs"] = serde_json::to_value(records)?;
     md.push_str(&format!(
         "\n{} runs, {samples} samples, {wall:.1} s wall time on {} threads.\n",
         records.len(),
-        a.run.threads
+        run.threads
     ));
-    write("results.md", md)?;
-    write("fig2.svg", toy::svg(&records))?;
-    // Last: a folder with results.json is a finished experiment.
-    write(EXPERIMENT_DONE, serde_json::to_string_pretty(&results)?)?;
+    folder.write("results.md", md.as_bytes())?;
+    for (name, text) in extra {
+        folder.write(name, text.as_bytes())?;
+    }
+    folder.write(
+        EXPERIMENT_DONE,
+        serde_json::to_string_pretty(&results)?.as_bytes(),
+    )?;
     let ok = records.iter().filter(|r| r.converged).count();
     eprintln!(
         "{} runs ({ok} at an ε-NE by NashConv) in {wall:.1} s; wrote {}",
         records.len(),
-        a.run.out.display()
+        run.out.display()
     );
     Ok(())
 }
 
-/// Runs the toy `runs` of an experiment in the run folder `out` (recorded with `args`):
-/// resumes the runs `checkpoint.json` holds, saves every finished run there, and shows a
-/// progress bar. Returns the folder, every run's record in the order of `runs`, and the wall
-/// time of this sitting.
-#[allow(clippy::too_many_arguments)]
 pub(crate) fn run_experiment(
-    out: &Path,
+    run: &ExperimentRun,
     command: &str,
     args: &serde_json::Value,
     outputs: &[&str],
-    force: bool,
     runs: &[ToyRun],
-    threads: usize,
     label: &str,
 ) -> Result<(RunFolder, Vec<ToyRecord>, f64)> {
-    let (folder, status) = RunFolder::open(out, command, args, EXPERIMENT_DONE, outputs, force)?;
+    let (out, threads) = (&run.out, run.threads);
+    let (folder, status) =
+        RunFolder::open(out, command, args, EXPERIMENT_DONE, outputs, run.force)?;
     // An interrupted experiment: the runs it finished.
     let checkpoint = folder.path("checkpoint.json");
     let done: Vec<ToyRecord> = if status == RunStatus::Unfinished && checkpoint.exists() {
