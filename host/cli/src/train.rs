@@ -34,7 +34,8 @@ pub struct TrainArgs {
     /// The game, as a registry description (see `patrol games`).
     #[arg(long)]
     pub game: String,
-    /// patrol, self-play (the paper's: a random past opponent), self-play-latest,
+    /// patrol (the paper's Algorithm 1), patrol-proximal (Algorithm 1 with a magnet, beyond
+    /// the paper), self-play (the paper's: a random past opponent), self-play-latest,
     /// self-play-va, self-play-vb, fictitious-play or iterated-adversarial.
     #[arg(long, default_value = "patrol")]
     pub method: String,
@@ -526,45 +527,58 @@ pub enum ExperimentKind {
     /// method) with the PPO or the action-deviation attack, several runs per victim and
     /// side; writes results.json, results.md and attacks.svg.
     Attacks(crate::attack::AttackExperimentArgs),
+    /// PATROL on m × n matrix games: a seeded set of random games per size plus constructed
+    /// games whose NE has partial support, Algorithm 1 (`patrol`) and `patrol-proximal`
+    /// with the same budget, --seeds seeds each; writes results.json and results.md.
+    Matrix(crate::matrix::MatrixExperimentArgs),
     /// Experiment II: trains every method --runs times per game (or takes the runs already
     /// in --out), plays every player-1 bot against every player-2 bot of the same run, and
     /// writes the paper's Tables 2-4: results.json, results.md and an SVG heat map per game.
     Crossplay(crate::crossplay::CrossplayArgs),
 }
 
+/// What every toy-game experiment (`toy`, `matrix`) takes: its run folder, seeds, budget
+/// and workers.
 #[derive(Args)]
-pub struct ToyExperimentArgs {
-    /// The run folder to write results.json, results.md and fig2.svg into (with run.json,
-    /// the arguments, and checkpoint.json, the runs done so far). The same command on an
-    /// interrupted experiment continues it; a finished one, or a folder made with other
-    /// arguments, is refused without --force.
+pub struct ExperimentRun {
+    /// The run folder to write results.json and results.md (and `toy`'s fig2.svg) into,
+    /// with run.json, the arguments, and checkpoint.json, the runs done so far. The same
+    /// command on an interrupted experiment continues it; a finished one, or a folder made
+    /// with other arguments, is refused without --force.
     #[arg(long)]
     pub out: PathBuf,
     /// Discard what --out holds and start afresh.
     #[arg(long)]
     pub force: bool,
+    /// Seeds 0..N per game and method.
+    #[arg(long, default_value_t = 4)]
+    pub seeds: u64,
+    /// PATROL iterations I per run (the baselines get the same training budget).
+    #[arg(long)]
+    pub iterations: Option<usize>,
+    /// Runs in parallel (each run is single-threaded), 1 to 256.
+    #[arg(long, default_value_t = 2, value_parser = parse_threads)]
+    pub threads: usize,
+}
+
+#[derive(Args)]
+pub struct ToyExperimentArgs {
+    #[command(flatten)]
+    pub run: ExperimentRun,
     /// A user-defined toy game file (JSON or TOML, matrix or Euclidean); repeatable.
     #[arg(long = "game-file", value_name = "FILE")]
     pub game_files: Vec<PathBuf>,
     /// Replace the paper's seven games by these registry descriptions (repeatable).
     #[arg(long = "game", value_name = "GAME")]
     pub games: Vec<String>,
-    /// Comma-separated methods (default: all).
+    /// Comma-separated methods (default: every method but the variants of Algorithm 1
+    /// beyond the paper, e.g. patrol-proximal).
     #[arg(long)]
     pub methods: Option<String>,
-    /// Seeds 0..N.
-    #[arg(long, default_value_t = 4)]
-    pub seeds: u64,
-    /// PATROL iterations I per run (the baselines get the same training budget).
-    #[arg(long)]
-    pub iterations: Option<usize>,
     /// Every solver setting as JSON (a `SolverConfig`) for every game; without it each game
     /// runs with the settings for its kind (matrix or Euclidean), recorded in results.json.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
-    /// Runs in parallel (each run is single-threaded), 1 to 256.
-    #[arg(long, default_value_t = 2, value_parser = parse_threads)]
-    pub threads: usize,
     /// Where the Euclidean games' policies start: `spread` (the middle half of the box, from
     /// the seed) or `official` (3.5 for every seed).
     #[arg(long, default_value = "spread", value_parser = parse_start)]
@@ -577,7 +591,7 @@ pub struct ToyExperimentArgs {
 }
 
 /// The file `experiment toy` writes last: a run folder with it is finished.
-const EXPERIMENT_DONE: &str = "results.json";
+pub(crate) const EXPERIMENT_DONE: &str = "results.json";
 /// Every file `experiment toy` writes into its run folder.
 const EXPERIMENT_OUTPUTS: [&str; 4] =
     ["checkpoint.json", "results.md", "fig2.svg", EXPERIMENT_DONE];
@@ -585,6 +599,7 @@ const EXPERIMENT_OUTPUTS: [&str; 4] =
 pub fn experiment(a: ExperimentArgs) -> Result<()> {
     match a.which {
         ExperimentKind::Toy(t) => toy_experiment(t),
+        ExperimentKind::Matrix(t) => crate::matrix::matrix_experiment(t),
         ExperimentKind::Attacks(t) => crate::attack::attack_experiment(t),
         ExperimentKind::Crossplay(t) => crate::crossplay::crossplay(t),
     }
@@ -606,7 +621,7 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
     }
     // Each game's settings: `--config` (read once) for all, else Experiment I's for its kind.
     let given = match a.config.as_deref() {
-        Some(p) => Some(read_config(Some(p), None, a.iterations)?),
+        Some(p) => Some(read_config(Some(p), None, a.run.iterations)?),
         None => None,
     };
     let mut configs = Vec::with_capacity(games.len());
@@ -616,23 +631,26 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
             .with_context(|| format!("`{g}` lists no equilibrium to compare the runs with"))?;
         configs.push(match &given {
             Some(cfg) => cfg.clone(),
-            None => read_config(None, Some(t.kind()), a.iterations)?,
+            None => read_config(None, Some(t.kind()), a.run.iterations)?,
         });
     }
     let methods: Vec<Method> = match &a.methods {
-        None => Method::ALL.to_vec(),
+        None => Method::ALL
+            .into_iter()
+            .filter(|m| !m.is_variant())
+            .collect(),
         Some(m) => m.split(',').map(Method::parse).collect::<Result<_>>()?,
     };
     let count = (games.len() as u64)
         .checked_mul(methods.len() as u64)
-        .and_then(|n| n.checked_mul(a.seeds))
+        .and_then(|n| n.checked_mul(a.run.seeds))
         .filter(|&n| n <= MAX_RUNS);
-    if count.is_none() || a.seeds == 0 {
+    if count.is_none() || a.run.seeds == 0 {
         bail!(
             "{} games × {} methods × --seeds {} is not 1 to {MAX_RUNS} runs; give fewer seeds",
             games.len(),
             methods.len(),
-            a.seeds
+            a.run.seeds
         );
     }
     let other = match a.start {
@@ -665,7 +683,7 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
         }
         for start in starts {
             for m in &methods {
-                for s in 0..a.seeds {
+                for s in 0..a.run.seeds {
                     runs.push(ToyRun {
                         game: g.clone(),
                         method: *m,
@@ -680,19 +698,93 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
     let args = json!({
         "games": games,
         "methods": methods,
-        "seeds": a.seeds,
+        "seeds": a.run.seeds,
         "start": a.start,
         "both_starts": both,
         "configs": configs,
     });
-    let (folder, status) = RunFolder::open(
-        &a.out,
+    let (folder, records, wall) = run_experiment(
+        &a.run,
         "experiment toy",
         &args,
-        EXPERIMENT_DONE,
         &EXPERIMENT_OUTPUTS,
-        a.force,
+        &runs,
+        "experiment I",
     )?;
+    let results = json!({
+        "experiment": "toy",
+        "games": games,
+        "methods": methods,
+        "configs": games.iter().zip(&configs).map(|(g, c)| json!({"game": g, "config": c})).collect::<Vec<_>>(),
+    });
+    let figure = [("fig2.svg", toy::svg(&records))];
+    write_results(
+        &folder,
+        &a.run,
+        &records,
+        wall,
+        results,
+        toy::markdown(&records),
+        &figure,
+    )
+}
+
+/// Runs the toy `runs` of an experiment in the run folder `run.out` (recorded with `args`):
+/// resumes the runs `checkpoint.json` holds, saves every finished run there, and shows a
+/// progress bar. Returns the folder, every run's record in the order of `runs`, and the wall
+/// time of this sitting.
+/// Writes a toy-game experiment's outputs into its run folder: `results.md` (`md` with the
+/// runs, samples and wall time below it), the `extra` files, and last `results.json`
+/// (`results` with the seeds, threads, wall time, samples and every run added), so that a
+/// folder with `results.json` is a finished experiment; then says what it wrote.
+pub(crate) fn write_results(
+    folder: &RunFolder,
+    run: &ExperimentRun,
+    records: &[ToyRecord],
+    wall: f64,
+    mut results: serde_json::Value,
+    mut md: String,
+    extra: &[(&str, String)],
+) -> Result<()> {
+    let samples: u64 = records.iter().map(|r| r.samples).sum();
+    results["seeds"] = json!(run.seeds);
+    results["threads"] = json!(run.threads);
+    results["wall_seconds"] = json!(wall);
+    results["total_samples"] = json!(samples);
+    results["runs"] = serde_json::to_value(records)?;
+    md.push_str(&format!(
+        "\n{} runs, {samples} samples, {wall:.1} s wall time on {} threads.\n",
+        records.len(),
+        run.threads
+    ));
+    folder.write("results.md", md.as_bytes())?;
+    for (name, text) in extra {
+        folder.write(name, text.as_bytes())?;
+    }
+    folder.write(
+        EXPERIMENT_DONE,
+        serde_json::to_string_pretty(&results)?.as_bytes(),
+    )?;
+    let ok = records.iter().filter(|r| r.converged).count();
+    eprintln!(
+        "{} runs ({ok} at an ε-NE by NashConv) in {wall:.1} s; wrote {}",
+        records.len(),
+        run.out.display()
+    );
+    Ok(())
+}
+
+pub(crate) fn run_experiment(
+    run: &ExperimentRun,
+    command: &str,
+    args: &serde_json::Value,
+    outputs: &[&str],
+    runs: &[ToyRun],
+    label: &str,
+) -> Result<(RunFolder, Vec<ToyRecord>, f64)> {
+    let (out, threads) = (&run.out, run.threads);
+    let (folder, status) =
+        RunFolder::open(out, command, args, EXPERIMENT_DONE, outputs, run.force)?;
     // An interrupted experiment: the runs it finished.
     let checkpoint = folder.path("checkpoint.json");
     let done: Vec<ToyRecord> = if status == RunStatus::Unfinished && checkpoint.exists() {
@@ -713,16 +805,16 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
     if !finished.is_empty() {
         eprintln!(
             "resuming {}: {} of {} runs done",
-            a.out.display(),
+            out.display(),
             finished.len(),
             runs.len()
         );
     }
     let t0 = Instant::now();
-    let pb = bar(runs.len() as u64, "experiment I");
+    let pb = bar(runs.len() as u64, label);
     pb.set_position(finished.len() as u64);
     let so_far = Mutex::new((&pb, finished.values().cloned().collect::<Vec<_>>(), None));
-    let new_records = toy::experiment(&todo, a.threads, &|r: &ToyRecord| {
+    let new_records = toy::experiment(&todo, threads, &|r: &ToyRecord| {
         let mut guard = so_far.lock().expect("no panics while holding the records");
         let (pb, records, failed) = &mut *guard;
         pb.inc(1);
@@ -763,35 +855,5 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
         )
         .collect::<Result<_>>()?;
     pb.finish_and_clear();
-    let wall = t0.elapsed().as_secs_f64();
-    let samples: u64 = records.iter().map(|r| r.samples).sum();
-    let results = json!({
-        "experiment": "toy",
-        "games": games,
-        "methods": methods,
-        "seeds": a.seeds,
-        "threads": a.threads,
-        "configs": games.iter().zip(&configs).map(|(g, c)| json!({"game": g, "config": c})).collect::<Vec<_>>(),
-        "wall_seconds": wall,
-        "total_samples": samples,
-        "runs": records,
-    });
-    let write = |name: &str, text: String| folder.write(name, text.as_bytes());
-    let mut md = toy::markdown(&records);
-    md.push_str(&format!(
-        "\n{} runs, {samples} samples, {wall:.1} s wall time on {} threads.\n",
-        records.len(),
-        a.threads
-    ));
-    write("results.md", md)?;
-    write("fig2.svg", toy::svg(&records))?;
-    // Last: a folder with results.json is a finished experiment.
-    write(EXPERIMENT_DONE, serde_json::to_string_pretty(&results)?)?;
-    let ok = records.iter().filter(|r| r.converged).count();
-    eprintln!(
-        "{} runs ({ok} at an ε-NE by NashConv) in {wall:.1} s; wrote {}",
-        records.len(),
-        a.out.display()
-    );
-    Ok(())
+    Ok((folder, records, t0.elapsed().as_secs_f64()))
 }

@@ -11,9 +11,16 @@
 //!    gap (Eqn 8);
 //! 4. after `I` iterations the last table has played every `π1_j` against every `π2_j`; the
 //!    output is the strongest policy of each side ([`super::FinalPick`]).
+//!
+//! `patrol-proximal` ([`Method::PatrolProximal`], beyond the paper) is the same loop with
+//! one change in step 2.2: each learner's PPO loss also pulls it towards its side's magnet
+//! ([`super::magnet`]), a slow average of the side's policies: it starts as their mean and
+//! after every iteration moves a step `β` ([`SolverConfig::magnet_rate`]) towards their
+//! current mean.
 
 use anyhow::{Result, anyhow};
 
+use super::magnet::{Averages, Magnet};
 use super::population::estimate_table;
 use super::{
     Checkpoints, IterationLog, Meter, Method, Populations, Problem, Progress, RunState, SaveState,
@@ -28,14 +35,19 @@ use crate::seed::derive_seed;
 const LEARNER_STREAM: u64 = 0x5041_5452;
 const EVAL_STREAM: u64 = 0x4556_414c;
 
-/// Runs Algorithm 1 (see the module docs), from `checkpoints.from` if given.
+/// Runs Algorithm 1 as `method` (`patrol` or `patrol-proximal`, see the module docs), from
+/// `checkpoints.from` if given.
 pub fn patrol(
+    method: Method,
     problem: &Problem,
     cfg: &SolverConfig,
     seed: u64,
     progress: &mut Progress,
     checkpoints: &mut Checkpoints,
 ) -> Result<Solution> {
+    if !method.is_patrol() {
+        return Err(anyhow!("{method} is not PATROL; call solvers::baselines"));
+    }
     let k_pairs = cfg.pairs;
     problem.check(k_pairs)?;
     let game = problem.game;
@@ -81,17 +93,18 @@ pub fn patrol(
         minimax: Some(table.minimax().1),
         gap: Some(table.gap()),
         values: Some(table.values.clone()),
-        ..meter.log(Method::Patrol, t)
+        ..meter.log(method, t)
     };
 
     let save = |save: &mut Option<&mut SaveState>,
                 learners: &[Vec<Learner>; 2],
                 table: &super::ValueTable,
+                averages: &Option<Averages>,
                 meter: &Meter,
                 log: &[IterationLog]| {
         match save {
             Some(f) => f(&RunState {
-                method: Method::Patrol,
+                method,
                 seed,
                 config: config_text(cfg),
                 iteration: log.len() - 1,
@@ -102,7 +115,11 @@ pub fn patrol(
                 eval_seconds: meter.eval_seconds,
                 log: log.to_vec(),
                 table: Some(table_bits(table)),
-                history: Default::default(),
+                // patrol-proximal: each side's magnet and average.
+                history: averages
+                    .as_ref()
+                    .map(Averages::to_history)
+                    .unwrap_or_default(),
                 choice_rng: None,
                 returns: [0; 2],
                 format: RunState::FORMAT,
@@ -111,21 +128,35 @@ pub fn patrol(
         }
     };
 
-    let (mut table, mut log) = match checkpoints.from.take() {
+    let proximal = method == Method::PatrolProximal;
+    let (mut table, mut averages, mut log) = match checkpoints.from.take() {
         Some(state) => {
             learners = state.restore_learners()?;
             if (0..2).any(|s| learners[s].len() != k_pairs) {
                 return Err(anyhow!("the checkpoint does not hold {k_pairs} pairs"));
             }
             meter = Meter::resumed(&state);
-            (state.restore_table(cfg)?, state.log)
+            let averages = match proximal {
+                true => Some(Averages::from_history(&state, &current(&learners))?),
+                false => None,
+            };
+            (state.restore_table(cfg)?, averages, state.log)
         }
         None => {
-            let table = refit(&current(&learners), 0, &mut meter)?;
+            let pops = current(&learners);
+            let table = refit(&pops, 0, &mut meter)?;
+            let averages = proximal.then(|| Averages::start(&pops));
             let log = vec![table_log(&meter, 0, &table)];
-            progress(&log[0], &current(&learners));
-            save(&mut checkpoints.save, &learners, &table, &meter, &log)?;
-            (table, log)
+            progress(&log[0], &pops);
+            save(
+                &mut checkpoints.save,
+                &learners,
+                &table,
+                &averages,
+                &meter,
+                &log,
+            )?;
+            (table, averages, log)
         }
     };
     let mut pops = current(&learners);
@@ -149,15 +180,32 @@ pub fn patrol(
                 };
                 let learner = &mut learners[side][k];
                 let g = train_game.at(game, t as f64 / cfg.iterations as f64)?;
-                let stats = learner.train_against(
-                    g,
-                    side,
-                    &factory,
-                    cfg.inner_iterations,
-                    &cfg.ppo,
-                    derive_seed(seed ^ LEARNER_STREAM, (side * k_pairs + k) as u64),
-                    &mut |_| {},
-                )?;
+                let learner_seed = derive_seed(seed ^ LEARNER_STREAM, (side * k_pairs + k) as u64);
+                let stats = match &averages {
+                    None => learner.train_against(
+                        g,
+                        side,
+                        &factory,
+                        cfg.inner_iterations,
+                        &cfg.ppo,
+                        learner_seed,
+                        &mut |_| {},
+                    )?,
+                    Some(m) => learner.train_against_with(
+                        g,
+                        side,
+                        &factory,
+                        cfg.inner_iterations,
+                        &cfg.ppo,
+                        learner_seed,
+                        &mut |_| {},
+                        &mut Magnet::new(
+                            &problem.layouts[side],
+                            std::slice::from_ref(&m.magnets[side]),
+                            cfg.magnet_weight,
+                        )?,
+                    )?,
+                };
                 meter.train += stats.samples;
                 returns[side] += stats.last_mean_return / k_pairs as f64;
             }
@@ -172,14 +220,35 @@ pub fn patrol(
             train_return: Some(returns),
             ..table_log(&meter, t + 1, &table)
         };
+        if let Some(a) = &mut averages {
+            a.update(&pops, cfg);
+        }
         progress(&entry, &pops);
         log.push(entry);
-        save(&mut checkpoints.save, &learners, &table, &meter, &log)?;
+        save(
+            &mut checkpoints.save,
+            &learners,
+            &table,
+            &averages,
+            &meter,
+            &log,
+        )?;
     }
     // (4) the last table played every π1_j against every π2_j: output the strongest.
-    let picked = table.pick(cfg.final_pick);
+    // patrol-proximal outputs each side's averaged policy instead, with a last table that
+    // plays it too (so the final gap covers what is output).
+    let picked = match &averages {
+        None => table.pick(cfg.final_pick),
+        Some(a) => {
+            for (pop, out) in pops.iter_mut().zip(&a.outputs) {
+                pop.push(out.clone());
+            }
+            table = refit(&pops, 1 + cfg.iterations * k_pairs, &mut meter)?;
+            [k_pairs, k_pairs]
+        }
+    };
     Ok(Solution {
-        method: Method::Patrol,
+        method,
         seed,
         policies: [pops[0][picked[0]].clone(), pops[1][picked[1]].clone()],
         picked: Some(picked),
@@ -188,7 +257,7 @@ pub fn patrol(
         train_samples: meter.train,
         eval_samples: meter.eval,
         side_iterations: cfg.side_budget(),
-        optimizer_steps: cfg.optimizer_steps(Method::Patrol),
+        optimizer_steps: cfg.optimizer_steps(method),
         seconds: meter.seconds(),
         eval_seconds: meter.eval_seconds,
         log,
