@@ -6,7 +6,6 @@ use std::path::PathBuf;
 
 use anyhow::{Result, bail};
 use clap::Args;
-use patrol_learn::bounds::MAX_RUNS;
 use patrol_learn::solvers::Method;
 use patrol_learn::solvers::matrix::{
     BenchGame, MAX_SIZE, benchmark_config, constructed_games, markdown, random_games, summarise,
@@ -85,19 +84,7 @@ pub fn matrix_experiment(a: MatrixExperimentArgs) -> Result<()> {
         .split(',')
         .map(Method::parse)
         .collect::<Result<_>>()?;
-    let count = (games.len() as u64)
-        .checked_mul(methods.len() as u64)
-        .and_then(|n| n.checked_mul(a.run.seeds))
-        .filter(|&n| n <= MAX_RUNS);
-    if count.is_none() || a.run.seeds == 0 {
-        bail!(
-            "{} games × {} methods × --seeds {} is not 1 to {MAX_RUNS} runs; give fewer games \
-             or seeds",
-            games.len(),
-            methods.len(),
-            a.run.seeds
-        );
-    }
+    a.run.check_count(games.len(), methods.len())?;
     let mut runs = Vec::new();
     for g in &games {
         for m in &methods {

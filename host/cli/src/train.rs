@@ -552,6 +552,25 @@ pub struct ExperimentRun {
     pub threads: usize,
 }
 
+impl ExperimentRun {
+    /// Refuses an experiment of `games` × `methods` × `--seeds` runs that is empty or larger
+    /// than [`MAX_RUNS`].
+    pub(crate) fn check_count(&self, games: usize, methods: usize) -> Result<()> {
+        let count = (games as u64)
+            .checked_mul(methods as u64)
+            .and_then(|n| n.checked_mul(self.seeds))
+            .filter(|&n| n <= MAX_RUNS);
+        if count.is_none() || count == Some(0) {
+            bail!(
+                "{games} games × {methods} methods × --seeds {} is not 1 to {MAX_RUNS} runs; \
+                 give fewer games, methods or seeds",
+                self.seeds
+            );
+        }
+        Ok(())
+    }
+}
+
 #[derive(Args)]
 pub struct ToyExperimentArgs {
     #[command(flatten)]
@@ -632,18 +651,7 @@ fn toy_experiment(a: ToyExperimentArgs) -> Result<()> {
             .collect(),
         Some(m) => m.split(',').map(Method::parse).collect::<Result<_>>()?,
     };
-    let count = (games.len() as u64)
-        .checked_mul(methods.len() as u64)
-        .and_then(|n| n.checked_mul(a.run.seeds))
-        .filter(|&n| n <= MAX_RUNS);
-    if count.is_none() || a.run.seeds == 0 {
-        bail!(
-            "{} games × {} methods × --seeds {} is not 1 to {MAX_RUNS} runs; give fewer seeds",
-            games.len(),
-            methods.len(),
-            a.run.seeds
-        );
-    }
+    a.run.check_count(games.len(), methods.len())?;
     let other = match a.start {
         ToyStart::Spread => ToyStart::Official,
         ToyStart::Official => ToyStart::Spread,
