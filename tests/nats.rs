@@ -361,6 +361,11 @@ fn training_and_certifying_on_two_workers_give_the_local_bots_and_certificate() 
         .map(|l| read(l).matches("(eval-chunk)").count())
         .sum();
     assert!(evaluated > 0, "no worker ran an evaluation chunk");
+    let rolled: usize = logs
+        .iter()
+        .map(|l| read(l).matches("(rollout-env)").count())
+        .sum();
+    assert!(rolled > 0, "no worker played a rollout");
     // A certificate's value estimated on the workers: the same certificate.
     let bot = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/patrol-pennies/p1.wasm");
     let certify = |out: &Path, nats: Option<&str>| {

@@ -21,6 +21,7 @@ use futures_util::StreamExt;
 use patrol_arena::tournament::ChunkWork;
 use patrol_games::Game;
 use patrol_learn::certify::ValueWork;
+use patrol_learn::rollout::RolloutWork;
 use patrol_learn::value::EvalWork;
 use patrol_learn::work::{Resources, Work, run_json};
 use patrol_runtime::{Guest, Limits, Mode, Runtime};
@@ -56,6 +57,7 @@ pub fn dispatch(kind: &str, doc: &str, resources: &dyn Resources) -> Result<Stri
         ChunkWork::KIND => run_json::<ChunkWork>(doc, resources),
         EvalWork::KIND => run_json::<EvalWork>(doc, resources),
         ValueWork::KIND => run_json::<ValueWork>(doc, resources),
+        RolloutWork::KIND => run_json::<RolloutWork>(doc, resources),
         other => Err(format!(
             "this worker does not know work of kind `{}`: run a `patrol worker` of the \
              coordinator's version",

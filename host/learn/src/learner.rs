@@ -31,7 +31,7 @@ use crate::ppo::{
     LossCoefs, Objective, OutputLoss, PpoConfig, Prepared, UpdateBuffers, UpdateLog,
     UpdateSettings, explained_variance, gae, run_epochs,
 };
-use crate::rollout::{PlayerFactory, Rollout, RolloutConfig, collect};
+use crate::rollout::{PlayerFactory, RemoteRollouts, Rollout, RolloutConfig, collect};
 use crate::seed::derive_seed;
 
 /// gym's `RunningMeanStd` (count starts at 1e-4), merged batch by batch.
@@ -312,7 +312,27 @@ impl Learner {
         seed: u64,
         log: &mut dyn FnMut(&UpdateLog),
     ) -> Result<TrainStats> {
-        self.ppo(game, side, opponent, iterations, cfg, seed, log, None)
+        self.ppo(game, side, opponent, None, iterations, cfg, seed, log, None)
+    }
+
+    /// As [`Learner::train_against`] (with `extra` as [`Learner::train_against_with`]), the
+    /// rollouts played on `remote`'s workers when given: the same batches, so the same run.
+    #[allow(clippy::too_many_arguments)]
+    pub fn train_against_on(
+        &mut self,
+        remote: Option<&RemoteRollouts>,
+        game: &dyn Game,
+        side: usize,
+        opponent: &PlayerFactory,
+        iterations: u32,
+        cfg: &PpoConfig,
+        seed: u64,
+        log: &mut dyn FnMut(&UpdateLog),
+        extra: Option<&mut dyn BatchLoss>,
+    ) -> Result<TrainStats> {
+        self.ppo(
+            game, side, opponent, remote, iterations, cfg, seed, log, extra,
+        )
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -321,6 +341,7 @@ impl Learner {
         game: &dyn Game,
         side: usize,
         opponent: &PlayerFactory,
+        remote: Option<&RemoteRollouts>,
         iterations: u32,
         cfg: &PpoConfig,
         seed: u64,
@@ -353,7 +374,9 @@ impl Learner {
             },
             lr_at: &|t| cfg.lr_at(t),
         };
-        self.train(game, side, opponent, iterations, &plan, seed, log, extra)
+        self.train(
+            game, side, opponent, remote, iterations, &plan, seed, log, extra,
+        )
     }
 
     /// As [`Learner::train_against`], with an extra loss on the actor's outputs that sees
@@ -376,6 +399,7 @@ impl Learner {
             game,
             side,
             opponent,
+            None,
             iterations,
             cfg,
             seed,
@@ -388,6 +412,22 @@ impl Learner {
     #[allow(clippy::too_many_arguments)]
     pub fn train_a2c_against(
         &mut self,
+        game: &dyn Game,
+        side: usize,
+        opponent: &PlayerFactory,
+        iterations: u32,
+        cfg: &A2cConfig,
+        seed: u64,
+        log: &mut dyn FnMut(&UpdateLog),
+    ) -> Result<TrainStats> {
+        self.train_a2c_against_on(None, game, side, opponent, iterations, cfg, seed, log)
+    }
+
+    /// As [`Learner::train_a2c_against`], the rollouts on `remote`'s workers when given.
+    #[allow(clippy::too_many_arguments)]
+    pub fn train_a2c_against_on(
+        &mut self,
+        remote: Option<&RemoteRollouts>,
         game: &dyn Game,
         side: usize,
         opponent: &PlayerFactory,
@@ -422,7 +462,9 @@ impl Learner {
             },
             lr_at: &|_| cfg.learning_rate,
         };
-        self.train(game, side, opponent, iterations, &plan, seed, log, None)
+        self.train(
+            game, side, opponent, remote, iterations, &plan, seed, log, None,
+        )
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -431,6 +473,7 @@ impl Learner {
         game: &dyn Game,
         side: usize,
         opponent: &PlayerFactory,
+        remote: Option<&RemoteRollouts>,
         iterations: u32,
         plan: &Plan,
         seed: u64,
@@ -466,10 +509,13 @@ impl Learner {
                 record_opponent: extra.is_some(),
             };
             let (layout, actor) = (&self.layout, &self.actor);
-            let ro = in_pool(pool.as_ref(), || {
-                let g = proto.lock().expect("no panics while holding the game");
-                collect(g.as_ref(), side, layout, actor, opponent, &rcfg)
-            })?;
+            let ro = match remote {
+                None => in_pool(pool.as_ref(), || {
+                    let g = proto.lock().expect("no panics while holding the game");
+                    collect(g.as_ref(), side, layout, actor, opponent, &rcfg)
+                })?,
+                Some(r) => crate::rollout::collect_remote(r, game, side, layout, actor, &rcfg)?,
+            };
             let t1 = Instant::now();
             // Values and advantages of the whole batch at once.
             let mut data = Prepared {

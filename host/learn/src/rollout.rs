@@ -26,6 +26,7 @@ use crate::matches::{Moment, Observer, play_observed};
 use crate::native::NativeMlp;
 use crate::player::Player;
 use crate::seed::derive_seed;
+use crate::work::{Backend, Resources, Work};
 
 /// Makes a fresh opponent, once per environment per batch. Called from worker threads.
 pub type PlayerFactory<'a> = dyn Fn() -> Result<Box<dyn Player>> + Sync + 'a;
@@ -113,28 +114,36 @@ pub struct RolloutConfig {
 }
 
 /// The learner's side of a batch of complete episodes, environment after environment.
-#[derive(Clone, Debug, Default, PartialEq)]
+/// (Serialised with its floats as bits, for rollouts played on workers.)
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Rollout {
     pub obs_size: usize,
     /// Values per action: 1 for a discrete action (its index as f32), else the box dimension.
     pub action_size: usize,
     /// Raw (unnormalised) observations, `len() x obs_size`.
+    #[serde(with = "crate::work::f32s_bits")]
     pub obs: Vec<f32>,
     /// The sampled actions (unclipped: the game clips into its box).
+    #[serde(with = "crate::work::f32s_bits")]
     pub actions: Vec<f32>,
+    #[serde(with = "crate::work::f32s_bits")]
     pub log_probs: Vec<f32>,
+    #[serde(with = "crate::work::f32s_bits")]
     pub rewards: Vec<f32>,
     /// Whether the episode ended after this step.
     pub dones: Vec<bool>,
     /// The learner's return of each episode, in order.
+    #[serde(with = "crate::work::f64s_bits")]
     pub episode_returns: Vec<f64>,
     /// With [`RolloutConfig::record_opponent`]: the opponent's observation at each step
     /// (`len() x opponent_obs_size`) ...
+    #[serde(with = "crate::work::f32s_bits")]
     pub opponent_obs: Vec<f32>,
     pub opponent_obs_size: usize,
     /// ... and the distribution it returned, as numbers (`len() x opponent_out_size`):
     /// categorical probabilities, a Gaussian's mean, an exact box action, or an exact
     /// discrete action one-hot.
+    #[serde(with = "crate::work::f32s_bits")]
     pub opponent_out: Vec<f32>,
     pub opponent_out_size: usize,
 }
@@ -184,14 +193,12 @@ impl Rollout {
     }
 }
 
-/// Plays a batch: the policy `layout`/`params` on `side` (0 or 1) against fresh opponents from
-/// `opponent`, as described in the module docs.
-pub fn collect(
+/// The empty rollout of a batch (its sizes), after checking that the policy fits `side`.
+fn batch_shape(
     game: &dyn Game,
     side: usize,
     layout: &Layout,
     params: &[f32],
-    opponent: &PlayerFactory,
     cfg: &RolloutConfig,
 ) -> Result<Rollout> {
     let spec = &game.spec().players[side];
@@ -219,7 +226,9 @@ pub fn collect(
     }
     NativeMlp::new(layout, params).map_err(|e| anyhow!("the policy's parameters: {e}"))?;
     let theirs = &game.spec().players[1 - side];
-    let shape = Rollout {
+    Ok(Rollout {
+        obs_size: spec.obs_size,
+        action_size,
         opponent_obs_size: if cfg.record_opponent {
             theirs.obs_size
         } else {
@@ -231,7 +240,54 @@ pub fn collect(
             0
         },
         ..Rollout::default()
-    };
+    })
+}
+
+/// Environment `env` of a batch: its episodes (seeded from `(cfg.seed, env, episode)`) until
+/// it has `cfg.steps_per_env` steps, its last episode finished.
+#[allow(clippy::too_many_arguments)]
+fn collect_env(
+    game: &mut dyn Game,
+    side: usize,
+    layout: &Layout,
+    params: &[f32],
+    opponent: &PlayerFactory,
+    cfg: &RolloutConfig,
+    env: usize,
+    shape: &Rollout,
+) -> Result<Rollout> {
+    let mut me = NativePolicy::new("learner", layout, params)?;
+    let mut them = opponent().context("creating the opponent")?;
+    let mut out = shape.clone();
+    let mut j = 0u64;
+    while out.len() < cfg.steps_per_env.max(1) {
+        let seed = derive_seed(cfg.seed, ((env as u64) << 32) | j);
+        play_recorded(
+            game,
+            side,
+            &mut me,
+            them.as_mut(),
+            seed,
+            cfg.record_opponent,
+            &mut out,
+        )
+        .with_context(|| format!("environment {env}, episode {j}"))?;
+        j += 1;
+    }
+    Ok(out)
+}
+
+/// Plays a batch: the policy `layout`/`params` on `side` (0 or 1) against fresh opponents from
+/// `opponent`, as described in the module docs.
+pub fn collect(
+    game: &dyn Game,
+    side: usize,
+    layout: &Layout,
+    params: &[f32],
+    opponent: &PlayerFactory,
+    cfg: &RolloutConfig,
+) -> Result<Rollout> {
+    let shape = batch_shape(game, side, layout, params, cfg)?;
     let prototype = Mutex::new(game.boxed_clone());
     let parts: Vec<Result<Rollout>> = (0..cfg.envs.max(1))
         .into_par_iter()
@@ -240,39 +296,147 @@ pub fn collect(
                 .lock()
                 .expect("no panics while cloning")
                 .boxed_clone();
-            let mut me = NativePolicy::new("learner", layout, params)?;
-            let mut them = opponent().context("creating the opponent")?;
-            let mut out = Rollout {
-                obs_size: spec.obs_size,
-                action_size,
-                ..shape.clone()
-            };
-            let mut j = 0u64;
-            while out.len() < cfg.steps_per_env.max(1) {
-                let seed = derive_seed(cfg.seed, ((env as u64) << 32) | j);
-                let rec = cfg.record_opponent;
-                play_recorded(
-                    game.as_mut(),
-                    side,
-                    &mut me,
-                    them.as_mut(),
-                    seed,
-                    rec,
-                    &mut out,
-                )
-                .with_context(|| format!("environment {env}, episode {j}"))?;
-                j += 1;
-            }
-            Ok(out)
+            collect_env(
+                game.as_mut(),
+                side,
+                layout,
+                params,
+                opponent,
+                cfg,
+                env,
+                &shape,
+            )
         })
         .collect();
-    let mut all = Rollout {
-        obs_size: spec.obs_size,
-        action_size,
-        ..shape
-    };
+    let mut all = shape;
     for p in parts {
         all.append(p?);
+    }
+    Ok(all)
+}
+
+/// The parameters of a policy in a work item (bits on the wire).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Params(#[serde(with = "crate::work::f32s_bits")] pub Vec<f32>);
+
+/// An opponent as data, for rollouts on workers: what the solvers' opponent factories make.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub enum OpponentSpec {
+    /// A frozen native policy.
+    Native { layout: Layout, params: Params },
+    /// A uniformly drawn member of a pool each episode
+    /// ([`crate::solvers::baselines::MixturePlayer`]).
+    Pool {
+        layout: Layout,
+        members: Vec<Params>,
+    },
+}
+
+impl OpponentSpec {
+    /// A fresh player of this opponent.
+    pub fn player(&self) -> Result<Box<dyn Player>> {
+        Ok(match self {
+            OpponentSpec::Native { layout, params } => {
+                Box::new(NativePolicy::new("opponent", layout, &params.0)?)
+            }
+            OpponentSpec::Pool { layout, members } => {
+                Box::new(crate::solvers::baselines::MixturePlayer::new(
+                    layout.clone(),
+                    std::sync::Arc::new(
+                        members
+                            .iter()
+                            .map(|p| std::sync::Arc::new(p.0.clone()))
+                            .collect(),
+                    ),
+                )?)
+            }
+        })
+    }
+}
+
+/// Where a batch's rollouts run instead of here: the workers (and the game's description),
+/// the shaping weight the training game has now, and the opponent as data.
+pub struct RemoteRollouts<'a> {
+    pub workers: crate::solvers::Workers<'a>,
+    pub shaping: Option<f32>,
+    pub opponent: OpponentSpec,
+}
+
+/// One environment of a batch as a unit of work.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RolloutWork {
+    pub game: String,
+    pub shaping: Option<f32>,
+    pub side: usize,
+    pub learner: crate::value::NativeSide,
+    pub opponent: OpponentSpec,
+    pub cfg: RolloutConfig,
+    pub env: usize,
+}
+
+impl Work for RolloutWork {
+    const KIND: &'static str = "rollout-env";
+    type Output = Rollout;
+
+    fn run(&self, resources: &dyn Resources) -> Result<Rollout> {
+        let max = crate::bounds::MAX_BATCH_ROWS;
+        if self.side > 1 || self.env >= max || self.cfg.steps_per_env > max {
+            return Err(anyhow!(
+                "a rollout item must be side 0 or 1, with an environment and steps below {max}"
+            ));
+        }
+        let mut game = resources.game(&self.game)?;
+        if let Some(w) = self.shaping {
+            game.set_shaping(w)
+                .map_err(|e| anyhow!("the game cannot be shaped: {e}"))?;
+        }
+        let (layout, params) = (&self.learner.layout, &self.learner.params);
+        let shape = batch_shape(game.as_ref(), self.side, layout, params, &self.cfg)?;
+        let opponent = || self.opponent.player();
+        collect_env(
+            game.as_mut(),
+            self.side,
+            layout,
+            params,
+            &opponent,
+            &self.cfg,
+            self.env,
+            &shape,
+        )
+    }
+}
+
+/// [`collect`] on workers: one item per environment, appended in environment order, so the
+/// batch is the one `collect` plays here.
+pub fn collect_remote(
+    remote: &RemoteRollouts,
+    game: &dyn Game,
+    side: usize,
+    layout: &Layout,
+    params: &[f32],
+    cfg: &RolloutConfig,
+) -> Result<Rollout> {
+    let mut all = batch_shape(game, side, layout, params, cfg)?;
+    let items: Vec<RolloutWork> = (0..cfg.envs.max(1))
+        .map(|env| RolloutWork {
+            game: remote.workers.game.to_string(),
+            shaping: remote.shaping,
+            side,
+            learner: crate::value::NativeSide {
+                layout: layout.clone(),
+                params: params.to_vec(),
+            },
+            opponent: remote.opponent.clone(),
+            cfg: cfg.clone(),
+            env,
+        })
+        .collect();
+    for part in Backend::Remote(remote.workers.remote).run_all(&items)? {
+        let part = part.map_err(|e| anyhow!("a rollout failed on a worker: {e}"))?;
+        if part.obs_size != all.obs_size || part.action_size != all.action_size {
+            return Err(anyhow!("a worker's rollout has other sizes than the batch"));
+        }
+        all.append(part);
     }
     Ok(all)
 }

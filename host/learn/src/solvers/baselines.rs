@@ -37,7 +37,7 @@ use crate::checkpoint::RngState;
 use crate::learner::{Learner, TrainStats};
 use crate::native::NativeMlp;
 use crate::player::Player;
-use crate::rollout::NativePolicy;
+use crate::rollout::{NativePolicy, OpponentSpec, Params, RemoteRollouts};
 use crate::seed::derive_seed;
 
 const LEARNER_STREAM: u64 = 0x5041_5452;
@@ -305,13 +305,15 @@ impl<'a> Run<'a> {
     }
 
     /// `iters` training iterations of `side` against `opp` on `game` (PPO, or A2C for
-    /// self-play-VB), counted in the meter.
+    /// self-play-VB), counted in the meter; the rollouts on the problem's workers if it has
+    /// them (`shaping`: the game's shaping weight now).
     fn train(
         &mut self,
         side: usize,
         opp: &Opponent,
         iters: u32,
         game: &dyn patrol_games::Game,
+        shaping: Option<f32>,
     ) -> Result<()> {
         let layout = &self.problem.layouts[1 - side];
         let factory = || -> Result<Box<dyn Player>> {
@@ -322,6 +324,21 @@ impl<'a> Run<'a> {
                 }
             })
         };
+        let remote = self.problem.workers.map(|workers| RemoteRollouts {
+            workers,
+            shaping,
+            opponent: match opp {
+                Opponent::Fixed(p, _) => OpponentSpec::Native {
+                    layout: layout.clone(),
+                    params: Params(p.clone()),
+                },
+                Opponent::Mixture(pool) => OpponentSpec::Pool {
+                    layout: layout.clone(),
+                    members: pool.iter().map(|p| Params(p.to_vec())).collect(),
+                },
+            },
+        });
+        let remote = remote.as_ref();
         let seed = Self::learner_seed(self.seed, side);
         let cfg = self.cfg;
         let learner = &mut self.learners[side];
@@ -329,9 +346,28 @@ impl<'a> Run<'a> {
             let mut a2c = cfg.a2c.clone();
             a2c.envs = cfg.ppo.envs;
             a2c.steps_per_env = cfg.ppo.steps_per_env;
-            learner.train_a2c_against(game, side, &factory, iters, &a2c, seed, &mut |_| {})?
+            learner.train_a2c_against_on(
+                remote,
+                game,
+                side,
+                &factory,
+                iters,
+                &a2c,
+                seed,
+                &mut |_| {},
+            )?
         } else {
-            learner.train_against(game, side, &factory, iters, &cfg.ppo, seed, &mut |_| {})?
+            learner.train_against_on(
+                remote,
+                game,
+                side,
+                &factory,
+                iters,
+                &cfg.ppo,
+                seed,
+                &mut |_| {},
+                None,
+            )?
         };
         self.meter.train += stats.samples;
         self.returns[side] = stats.last_mean_return;
@@ -360,8 +396,10 @@ impl<'a> Run<'a> {
                 0
             };
             let frozen = self.learners[1 - side].params();
-            let g = train_game.at(game, c as f64 / chunks as f64)?;
-            self.train(side, &Opponent::Fixed(frozen, 0), l, g)?;
+            let at = c as f64 / chunks as f64;
+            let w = train_game.weight_at(at);
+            let g = train_game.at(game, at)?;
+            self.train(side, &Opponent::Fixed(frozen, 0), l, g, w)?;
             if (c + 1) % (2 * per_iteration) == 0 {
                 self.log_iteration(
                     (c + 1) / (2 * per_iteration),
@@ -396,8 +434,10 @@ impl<'a> Run<'a> {
                 if let Opponent::Fixed(_, i) = &opp {
                     chosen[side] = *i;
                 }
-                let g = train_game.at(game, r as f64 / rounds as f64)?;
-                self.train(side, &opp, cfg.inner_iterations, g)?;
+                let at = r as f64 / rounds as f64;
+                let w = train_game.weight_at(at);
+                let g = train_game.at(game, at)?;
+                self.train(side, &opp, cfg.inner_iterations, g, w)?;
             }
             if self.symmetric {
                 self.returns[1] = -self.returns[0];

@@ -28,7 +28,7 @@ use super::{
 };
 use crate::learner::Learner;
 use crate::player::Player;
-use crate::rollout::NativePolicy;
+use crate::rollout::{NativePolicy, OpponentSpec, Params, RemoteRollouts};
 use crate::seed::derive_seed;
 
 /// Seed streams of a run.
@@ -179,33 +179,38 @@ pub fn patrol(
                     )
                 };
                 let learner = &mut learners[side][k];
-                let g = train_game.at(game, t as f64 / cfg.iterations as f64)?;
+                let at = t as f64 / cfg.iterations as f64;
+                let remote = problem.workers.map(|workers| RemoteRollouts {
+                    workers,
+                    shaping: train_game.weight_at(at),
+                    opponent: OpponentSpec::Native {
+                        layout: layout.clone(),
+                        params: Params(params.clone()),
+                    },
+                });
+                let g = train_game.at(game, at)?;
                 let learner_seed = derive_seed(seed ^ LEARNER_STREAM, (side * k_pairs + k) as u64);
-                let stats = match &averages {
-                    None => learner.train_against(
-                        g,
-                        side,
-                        &factory,
-                        cfg.inner_iterations,
-                        &cfg.ppo,
-                        learner_seed,
-                        &mut |_| {},
-                    )?,
-                    Some(m) => learner.train_against_with(
-                        g,
-                        side,
-                        &factory,
-                        cfg.inner_iterations,
-                        &cfg.ppo,
-                        learner_seed,
-                        &mut |_| {},
-                        &mut Magnet::new(
-                            &problem.layouts[side],
-                            std::slice::from_ref(&m.magnets[side]),
-                            cfg.magnet_weight,
-                        )?,
-                    )?,
+                let mut magnet = match &averages {
+                    None => None,
+                    Some(m) => Some(Magnet::new(
+                        &problem.layouts[side],
+                        std::slice::from_ref(&m.magnets[side]),
+                        cfg.magnet_weight,
+                    )?),
                 };
+                let stats = learner.train_against_on(
+                    remote.as_ref(),
+                    g,
+                    side,
+                    &factory,
+                    cfg.inner_iterations,
+                    &cfg.ppo,
+                    learner_seed,
+                    &mut |_| {},
+                    magnet
+                        .as_mut()
+                        .map(|m| m as &mut dyn crate::learner::BatchLoss),
+                )?;
                 meter.train += stats.samples;
                 returns[side] += stats.last_mean_return / k_pairs as f64;
             }
