@@ -324,7 +324,7 @@ fn curve_and_bots(dir: &Path) -> (Vec<serde_json::Value>, Vec<String>) {
 }
 
 #[test]
-fn training_and_certifying_on_two_workers_give_the_local_bots_and_certificate() {
+fn training_certifying_and_matches_on_two_workers_give_the_local_results() {
     let d = tempdir();
     let server = Server::start(d.path(), None);
     let logs: Vec<PathBuf> = (0..2).map(|i| d.path().join(format!("w{i}.log"))).collect();
@@ -401,6 +401,38 @@ fn training_and_certifying_on_two_workers_give_the_local_bots_and_certificate() 
         .map(|l| read(l).matches("(value-chunk)").count())
         .sum();
     assert!(valued > 0, "no worker ran a value chunk");
+    // A match on the workers: the same report.
+    let p2 = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/patrol-pennies/p2.wasm");
+    let play = |nats: Option<&str>| {
+        let mut args = vec![
+            "match",
+            "--game",
+            "matching-pennies",
+            "--p1",
+            bot.to_str().unwrap(),
+            "--p2",
+            p2.to_str().unwrap(),
+            "--episodes",
+            "9000",
+            "--seed",
+            "4",
+            "--json",
+        ];
+        if let Some(u) = nats {
+            args.extend(["--nats", u]);
+        }
+        crate::util::ok(&args)
+    };
+    assert_eq!(
+        play(None),
+        play(Some(&server.url)),
+        "the match on workers differs"
+    );
+    let matched: usize = logs
+        .iter()
+        .map(|l| read(l).matches("(match-chunk)").count())
+        .sum();
+    assert!(matched > 0, "no worker played a match chunk");
     // A game description that names a file of this machine is refused up front.
     let msg = crate::util::fails(&[
         "train",

@@ -14,8 +14,8 @@ use patrol_learn::attack::{
     deviation_attack, guest_attack, ppo_attack, ppo_attack_resumable,
 };
 use patrol_learn::certify::{
-    CertificateParts, EstimateConfig, GuestRef, RemoteValue, audit_entry, certificate,
-    estimate_value, exact_worst_case,
+    CertificateParts, EstimateConfig, RemoteValue, audit_entry, certificate, estimate_value,
+    exact_worst_case,
 };
 use patrol_learn::deviation::DeviationConfig;
 use patrol_learn::matches::instantiate_for;
@@ -26,7 +26,6 @@ use patrol_learn::solvers::Workers;
 use patrol_runtime::certificate::{AuditEntry, Certificate, public_key_of};
 use patrol_runtime::{BotInfo, Guest, Limits, Runtime};
 use serde_json::json;
-use sha2::Digest;
 
 use crate::commands::{RunOpts, load_guest, make_bot, read_fields_file};
 
@@ -706,22 +705,8 @@ fn remote_value<'a>(
     guests: [(&String, &Guest); 2],
     run: &RunOpts,
 ) -> Result<RemoteValue<'a>> {
-    use patrol_learn::work::Remote;
-    let [bot, partner] = guests.map(|(source, guest)| -> Result<GuestRef> {
-        let bytes = match source.strip_prefix("builtin:") {
-            Some(name) => crate::commands::builtin_bytes(name)?.to_vec(),
-            None => std::fs::read(source).with_context(|| format!("cannot read `{source}`"))?,
-        };
-        let sha = hex::encode(sha2::Sha256::digest(&bytes));
-        if sha != guest.sha256() {
-            bail!("`{source}` changed while it was being certified: run it again");
-        }
-        coordinator.offer_guest(&sha, &bytes)?;
-        Ok(GuestRef {
-            sha256: sha,
-            name: source.clone(),
-        })
-    });
+    let [bot, partner] =
+        guests.map(|(source, guest)| crate::worker::offer(coordinator, source, guest));
     Ok(RemoteValue {
         workers: Workers {
             remote: coordinator,

@@ -616,12 +616,31 @@ pub struct MatchArgs {
     pub json: bool,
     #[command(flatten)]
     pub run: RunOpts,
+    /// The episodes on workers; the report is the same.
+    #[command(flatten)]
+    pub nats: crate::worker::NatsArgs,
 }
 
 pub fn play(a: MatchArgs) -> Result<()> {
     let threads = bounds::threads(a.threads, "--threads")?;
     let (game, p1, p2) = a.pair.load(&a.run, threads)?;
-    let report = play_match(
+    let coordinator = a.nats.coordinator_for(&a.pair.game)?;
+    let remote = match &coordinator {
+        None => None,
+        Some(c) => Some(patrol_learn::matches::RemoteMatch {
+            workers: patrol_learn::solvers::Workers {
+                remote: c,
+                game: &a.pair.game,
+            },
+            players: [
+                crate::worker::offer(c, &a.pair.p1, &p1)?,
+                crate::worker::offer(c, &a.pair.p2, &p2)?,
+            ],
+            mode: a.run.mode(),
+            limits: a.run.limits()?,
+        }),
+    };
+    let report = patrol_learn::matches::play_match_on(
         game.as_ref(),
         &p1,
         &p2,
@@ -631,6 +650,7 @@ pub fn play(a: MatchArgs) -> Result<()> {
             threads: Some(threads),
             ..MatchConfig::default()
         },
+        remote.as_ref(),
     )?;
     if a.json {
         print_json(&report)

@@ -15,7 +15,7 @@ use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
 use patrol_learn::bounds::MAX_RUNS;
 use patrol_learn::crossplay::{self, MatchResult};
-use patrol_learn::matches::{MatchConfig, play_match};
+use patrol_learn::matches::{MatchConfig, play_match_on};
 use patrol_learn::output::{read_saved, write_atomic};
 use patrol_learn::seed::derive_seed;
 use patrol_learn::solvers::Method;
@@ -63,8 +63,8 @@ pub struct CrossplayArgs {
     pub threads: Option<usize>,
     #[command(flatten)]
     pub run: RunOpts,
-    /// Each training run's evaluation episodes on workers (see `patrol train --nats`); the
-    /// bots are the same as without it.
+    /// Each training run's episodes (see `patrol train --nats`) and the matches' episodes on
+    /// workers; the bots and the tables are the same as without it.
     #[command(flatten)]
     pub nats: crate::worker::NatsArgs,
 }
@@ -265,6 +265,7 @@ pub fn crossplay(a: CrossplayArgs) -> Result<()> {
             t.dir.join(format!("p{seat}.wasm"))
         };
         let g = patrol_games::load_game(game)?;
+        let coordinator = a.nats.coordinator_for(game)?;
         let pairs = a.runs * (methods.len() * methods.len()) as u64;
         let mut k = 0;
         for run in 0..a.runs {
@@ -295,16 +296,30 @@ pub fn crossplay(a: CrossplayArgs) -> Result<()> {
                             .load_file(p, limits.clone())
                             .with_context(|| format!("loading the bot `{}`", p.display()))
                     };
-                    let report = play_match(
+                    let (x, y) = (load(&b1)?, load(&b2)?);
+                    let remote = match &coordinator {
+                        None => None,
+                        Some(c) => Some(patrol_learn::matches::RemoteMatch {
+                            workers: patrol_learn::solvers::Workers { remote: c, game },
+                            players: [
+                                crate::worker::offer(c, &b1.display().to_string(), &x)?,
+                                crate::worker::offer(c, &b2.display().to_string(), &y)?,
+                            ],
+                            mode: runtime.config().mode,
+                            limits: limits.clone(),
+                        }),
+                    };
+                    let report = play_match_on(
                         g.as_ref(),
-                        &load(&b1)?,
-                        &load(&b2)?,
+                        &x,
+                        &y,
                         &MatchConfig {
                             episodes: a.episodes,
                             seed,
                             threads: Some(threads),
                             ..MatchConfig::default()
                         },
+                        remote.as_ref(),
                     )?;
                     let p = &report.players[0];
                     played.retain(|m| {

@@ -108,3 +108,28 @@ pub fn worker(a: WorkerArgs) -> Result<()> {
     );
     Ok(())
 }
+
+/// Offers a guest loaded from `source` (a file or `builtin:NAME`) to the workers: its bytes,
+/// checked against the hash it was loaded with. Returns how work items name it.
+pub fn offer(
+    coordinator: &Coordinator,
+    source: &str,
+    guest: &patrol_runtime::Guest,
+) -> Result<patrol_learn::work::GuestRef> {
+    use anyhow::Context;
+    use patrol_learn::work::Remote;
+    use sha2::Digest;
+    let bytes = match source.strip_prefix("builtin:") {
+        Some(name) => crate::commands::builtin_bytes(name)?.to_vec(),
+        None => std::fs::read(source).with_context(|| format!("cannot read `{source}`"))?,
+    };
+    let sha = hex::encode(sha2::Sha256::digest(&bytes));
+    if sha != guest.sha256() {
+        bail!("`{source}` changed while it was in use: run the command again");
+    }
+    coordinator.offer_guest(&sha, &bytes)?;
+    Ok(patrol_learn::work::GuestRef {
+        sha256: sha,
+        name: source.to_string(),
+    })
+}

@@ -21,6 +21,7 @@ use futures_util::StreamExt;
 use patrol_arena::tournament::ChunkWork;
 use patrol_games::Game;
 use patrol_learn::certify::ValueWork;
+use patrol_learn::matches::MatchWork;
 use patrol_learn::rollout::RolloutWork;
 use patrol_learn::value::EvalWork;
 use patrol_learn::work::{Resources, Work, run_json};
@@ -58,6 +59,7 @@ pub fn dispatch(kind: &str, doc: &str, resources: &dyn Resources) -> Result<Stri
         EvalWork::KIND => run_json::<EvalWork>(doc, resources),
         ValueWork::KIND => run_json::<ValueWork>(doc, resources),
         RolloutWork::KIND => run_json::<RolloutWork>(doc, resources),
+        MatchWork::KIND => run_json::<MatchWork>(doc, resources),
         other => Err(format!(
             "this worker does not know work of kind `{}`: run a `patrol worker` of the \
              coordinator's version",

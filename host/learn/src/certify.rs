@@ -64,12 +64,7 @@ const VALUE_CHUNK: u64 = 16;
 /// Episodes per work item on workers (a whole number of [`VALUE_CHUNK`]s).
 const VALUE_ITEM: u64 = 4096;
 
-/// A guest as a work item names it: by its sha256, with the name its errors use.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct GuestRef {
-    pub sha256: String,
-    pub name: String,
-}
+pub use crate::work::GuestRef;
 
 /// Where [`estimate_value`] plays its episodes when not here: the workers, the game's
 /// description, and the two guests (already offered to the workers) with the mode and limits

@@ -18,6 +18,7 @@ use serde::{Deserialize, Serialize};
 use crate::player::{Player, sample};
 use crate::seed::derive_seed;
 use crate::stats::{Estimate, Moments, wilson};
+use crate::work::{Backend, GuestRef, Resources, Work};
 
 /// How to play a match.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -240,15 +241,127 @@ pub fn record_episode(
     Ok(Some((replay, result)))
 }
 
-/// Plays `config.episodes` episodes of `game` between `p1` and `p2`. Results are folded
-/// chunk by chunk in episode order ([`Tally`]), so memory does not grow with the count;
-/// counts above [`MAX_EPISODES`](crate::bounds::MAX_EPISODES) are refused, and so are more
-/// than [`MAX_THREADS`](crate::bounds::MAX_THREADS) threads.
+/// [`play_match_on`] here.
 pub fn play_match(
     game: &dyn Game,
     p1: &Guest,
     p2: &Guest,
     config: &MatchConfig,
+) -> Result<MatchReport> {
+    play_match_on(game, p1, p2, config, None)
+}
+
+/// Episodes per match work item (rounded up to whole chunks).
+const MATCH_ITEM: u64 = 4096;
+
+/// Where a match's episodes run instead of here: the workers (and the game's description)
+/// and both guests as the workers fetch them, with the mode and limits they were loaded
+/// with.
+pub struct RemoteMatch<'a> {
+    pub workers: crate::solvers::Workers<'a>,
+    pub players: [GuestRef; 2],
+    pub mode: patrol_runtime::Mode,
+    pub limits: patrol_runtime::Limits,
+}
+
+/// Episodes `start..end` of a match as a unit of work, fresh instances every `chunk`
+/// episodes (from a multiple of it), as [`play_factories`] plays them here.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct MatchWork {
+    pub game: String,
+    pub players: [GuestRef; 2],
+    pub mode: patrol_runtime::Mode,
+    pub limits: patrol_runtime::Limits,
+    pub seed: u64,
+    pub chunk: u64,
+    pub start: u64,
+    pub end: u64,
+}
+
+/// An episode's result on the wire (returns as bits).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct WireEpisode {
+    pub steps: u32,
+    #[serde(with = "crate::work::f64_bits")]
+    pub r1: f64,
+    #[serde(with = "crate::work::f64_bits")]
+    pub r2: f64,
+    pub outcome: Outcome,
+}
+
+impl WireEpisode {
+    pub fn result(&self) -> EpisodeResult {
+        EpisodeResult {
+            steps: self.steps,
+            returns: [self.r1, self.r2],
+            outcome: self.outcome,
+        }
+    }
+}
+
+/// A match item's episodes, in order.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct MatchEpisodes(pub Vec<WireEpisode>);
+
+impl Work for MatchWork {
+    const KIND: &'static str = "match-chunk";
+    type Output = MatchEpisodes;
+
+    fn run(&self, resources: &dyn Resources) -> Result<MatchEpisodes> {
+        if self.chunk == 0
+            || !self.start.is_multiple_of(self.chunk)
+            || self.end < self.start
+            || self.end - self.start > 64 * MATCH_ITEM.max(self.chunk)
+        {
+            return Err(anyhow!(
+                "a match item must start at a multiple of its chunk and span at most {} \
+                 episodes",
+                64 * MATCH_ITEM.max(self.chunk)
+            ));
+        }
+        let game = resources.game(&self.game)?;
+        let spec = game.spec().clone();
+        let [a, b] = &self.players;
+        let ga = resources.guest(&a.sha256, &a.name, self.mode, &self.limits)?;
+        let gb = resources.guest(&b.sha256, &b.name, self.mode, &self.limits)?;
+        let mut out = Vec::with_capacity((self.end - self.start) as usize);
+        let mut start = self.start;
+        while start < self.end {
+            let end = (start + self.chunk).min(self.end);
+            let mut g = game.boxed_clone();
+            let mut x = fitted(&ga, &spec, 0).context("creating player 1")?;
+            let mut y = fitted(&gb, &spec, 1).context("creating player 2")?;
+            for ep in start..end {
+                let r = play_episode(
+                    g.as_mut(),
+                    [x.as_mut(), y.as_mut()],
+                    derive_seed(self.seed, ep),
+                    &mut |_| {},
+                )
+                .with_context(|| format!("episode {ep}"))?;
+                out.push(WireEpisode {
+                    steps: r.steps,
+                    r1: r.returns[0],
+                    r2: r.returns[1],
+                    outcome: r.outcome,
+                });
+            }
+            start = end;
+        }
+        Ok(MatchEpisodes(out))
+    }
+}
+
+/// Plays `config.episodes` episodes of `game` between `p1` and `p2`. Results are folded
+/// chunk by chunk in episode order ([`Tally`]), so memory does not grow with the count;
+/// counts above [`MAX_EPISODES`](crate::bounds::MAX_EPISODES) are refused, and so are more
+/// than [`MAX_THREADS`](crate::bounds::MAX_THREADS) threads.
+pub fn play_match_on(
+    game: &dyn Game,
+    p1: &Guest,
+    p2: &Guest,
+    config: &MatchConfig,
+    remote: Option<&RemoteMatch>,
 ) -> Result<MatchReport> {
     let episodes = crate::bounds::episodes(config.episodes, "episodes")?;
     let threads = match config.threads {
@@ -261,6 +374,31 @@ pub fn play_match(
 
     let mut tally = Tally::default();
     let spec = game.spec().clone();
+    let chunk = config
+        .chunk
+        .unwrap_or_else(|| default_chunk(spec.max_steps))
+        .max(1);
+    if let Some(r) = remote {
+        // Whole chunks per item, about MATCH_ITEM episodes each.
+        let per_item = chunk * MATCH_ITEM.div_ceil(chunk).max(1);
+        let items: Vec<MatchWork> = (0..episodes.div_ceil(per_item))
+            .map(|i| MatchWork {
+                game: r.workers.game.to_string(),
+                players: r.players.clone(),
+                mode: r.mode,
+                limits: r.limits.clone(),
+                seed: config.seed,
+                chunk,
+                start: i * per_item,
+                end: ((i + 1) * per_item).min(episodes),
+            })
+            .collect();
+        for answer in Backend::Remote(r.workers.remote).run_all(&items)? {
+            let results = answer.map_err(|e| anyhow!("a worker could not play it: {e}"))?;
+            results.0.iter().for_each(|w| tally.add(&w.result()));
+        }
+        return Ok(tally.report(&game.spec().name, [p1.label(), p2.label()], config.seed));
+    }
     // The pool's closure must be Send: the game goes in behind a mutex.
     let prototype = Mutex::new(game.boxed_clone());
     let mut run = || {
@@ -270,9 +408,7 @@ pub fn play_match(
             [&|| fitted(p1, &spec, 0), &|| fitted(p2, &spec, 1)],
             episodes,
             config.seed,
-            config
-                .chunk
-                .unwrap_or_else(|| default_chunk(spec.max_steps)),
+            chunk,
             &mut |r| tally.add(r),
         )
     };

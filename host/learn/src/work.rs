@@ -38,6 +38,14 @@ pub trait Work: Serialize + DeserializeOwned + Send + Sync {
     fn run(&self, resources: &dyn Resources) -> Result<Self::Output>;
 }
 
+/// A guest as a work item names it: by its sha256 (the workers fetch it by that), with the
+/// name its errors use.
+#[derive(Clone, Debug, PartialEq, Eq, serde::Deserialize, Serialize)]
+pub struct GuestRef {
+    pub sha256: String,
+    pub name: String,
+}
+
 /// Runs items on other machines.
 pub trait Remote: Sync {
     /// Makes a guest available to the workers by its sha256 (a no-op if it already is).
