@@ -74,6 +74,18 @@ fn worker(url: &str, log: &Path, extra: &[&str], token: Option<&str>) -> Child {
     cmd.spawn().unwrap()
 }
 
+/// A kind of work no worker knows.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct Unknown;
+
+impl patrol_learn::work::Work for Unknown {
+    const KIND: &'static str = "no-such-kind";
+    type Output = ();
+    fn run(&self, _: &dyn patrol_learn::work::Resources) -> anyhow::Result<()> {
+        Ok(())
+    }
+}
+
 fn read(p: &Path) -> String {
     std::fs::read_to_string(p).unwrap_or_default()
 }
@@ -283,6 +295,17 @@ fn a_worker_rejects_bad_items_records_a_missing_guest_and_needs_the_servers_toke
     assert!(status.success(), "{}", read(&log));
     let text = read(&log);
     assert!(text.contains("2 rejected"), "{text}");
+    // An item of a kind the worker does not know is answered with that error.
+    let mut w = worker(&server.url, &log, &["--max-items", "1"], Some("s3cret"));
+    let answers = Backend::Remote(&coordinator).run_all(&[Unknown]).unwrap();
+    let err = answers[0]
+        .as_ref()
+        .expect_err("an unknown kind cannot succeed");
+    assert!(
+        err.contains("does not know work of kind `no-such-kind`"),
+        "{err}"
+    );
+    assert!(w.wait().unwrap().success());
     drop(server);
 }
 

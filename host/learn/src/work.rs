@@ -124,34 +124,64 @@ pub mod f64_bits {
     }
 }
 
-/// A `Vec<f64>` on the wire as bits (see [`f64_bits`]).
+/// A `Vec<f64>` on the wire as bits (see [`f64_bits`]): base64 of the little-endian bytes.
 pub mod f64s_bits {
-    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+    use serde::{Deserializer, Serializer};
 
     pub fn serialize<S: Serializer>(xs: &[f64], s: S) -> Result<S::Ok, S::Error> {
-        xs.iter()
-            .map(|x| x.to_bits())
-            .collect::<Vec<_>>()
-            .serialize(s)
+        let bytes: Vec<u8> = xs.iter().flat_map(|x| x.to_le_bytes()).collect();
+        super::b64::serialize(&bytes, s)
     }
 
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
-        Vec::<u64>::deserialize(d).map(|v| v.into_iter().map(f64::from_bits).collect())
+        let bytes = super::b64::deserialize(d, 8)?;
+        Ok(bytes
+            .chunks_exact(8)
+            .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
+            .collect())
     }
 }
 
-/// A `Vec<f32>` on the wire as bits (see [`f64_bits`]): parameters arrive exactly.
+/// A `Vec<f32>` on the wire as bits (see [`f64_bits`]): base64 of the little-endian bytes,
+/// about 5.3 bytes a value (a rollout's observations are most of a rollout item's answer).
 pub mod f32s_bits {
-    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+    use serde::{Deserializer, Serializer};
 
     pub fn serialize<S: Serializer>(xs: &[f32], s: S) -> Result<S::Ok, S::Error> {
-        xs.iter()
-            .map(|x| x.to_bits())
-            .collect::<Vec<_>>()
-            .serialize(s)
+        let bytes: Vec<u8> = xs.iter().flat_map(|x| x.to_le_bytes()).collect();
+        super::b64::serialize(&bytes, s)
     }
 
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f32>, D::Error> {
-        Vec::<u32>::deserialize(d).map(|v| v.into_iter().map(f32::from_bits).collect())
+        let bytes = super::b64::deserialize(d, 4)?;
+        Ok(bytes
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
+            .collect())
+    }
+}
+
+/// Bytes as a base64 string.
+mod b64 {
+    use base64::Engine;
+    use base64::engine::general_purpose::STANDARD;
+    use serde::de::Error;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(bytes: &[u8], s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&STANDARD.encode(bytes))
+    }
+
+    /// The bytes, refused unless a whole number of `width`-byte values.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D, width: usize) -> Result<Vec<u8>, D::Error> {
+        let text = String::deserialize(d)?;
+        let bytes = STANDARD.decode(text).map_err(D::Error::custom)?;
+        if bytes.len() % width != 0 {
+            return Err(D::Error::custom(format!(
+                "{} bytes are not a whole number of {width}-byte values",
+                bytes.len()
+            )));
+        }
+        Ok(bytes)
     }
 }
