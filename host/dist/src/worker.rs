@@ -269,14 +269,23 @@ async fn serve(nats: &NatsOptions, options: WorkerOptions) -> Result<WorkerStats
             Some(m) => (m - stats.items).min(per_pull as u64) as usize,
             None => per_pull,
         };
-        let mut batch = conn
+        // A server that is away (restarting, a network blip) is waited for: the client
+        // reconnects by itself, and unacknowledged items come back to some worker.
+        let mut batch = match conn
             .consumer
             .fetch()
             .max_messages(want)
             .expires(Duration::from_millis(500))
             .messages()
             .await
-            .map_err(|e| anyhow!("cannot pull work: {e}"))?;
+        {
+            Ok(b) => b,
+            Err(e) => {
+                log(&format!("cannot pull work ({e}); trying again in 1 s"));
+                tokio::time::sleep(Duration::from_secs(1)).await;
+                continue;
+            }
+        };
         let mut run: Vec<(Message, Envelope)> = Vec::new();
         while let Some(m) = batch.next().await {
             let m = match m {
@@ -349,15 +358,28 @@ async fn serve(nats: &NatsOptions, options: WorkerOptions) -> Result<WorkerStats
                     .map_err(|e| anyhow!("cannot store the answer of {}: {e}", env.id))
             }
         });
-        for put in futures_util::future::join_all(puts).await {
-            put?;
+        // An answer that could not be stored is not acknowledged: its item comes back after
+        // the ack wait, to this worker or another.
+        let stored: Vec<bool> = futures_util::future::join_all(puts)
+            .await
+            .into_iter()
+            .map(|put| match put {
+                Ok(_) => true,
+                Err(e) => {
+                    log(&format!("{e}; it will be redelivered"));
+                    false
+                }
+            })
+            .collect();
+        for ((msg, env), ok) in run.iter().zip(&stored) {
+            if *ok && let Err(e) = msg.ack().await {
+                log(&format!(
+                    "cannot acknowledge {} ({e}): it may be answered again",
+                    env.id
+                ));
+            }
         }
-        for (msg, env) in &run {
-            msg.ack()
-                .await
-                .map_err(|e| anyhow!("cannot acknowledge {}: {e}", env.id))?;
-        }
-        stats.items += count as u64;
+        stats.items += stored.iter().filter(|&&ok| ok).count() as u64;
         let took = started.elapsed();
         per_pull = if took < Duration::from_millis(100) {
             (per_pull * 2).min(most)
