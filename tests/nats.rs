@@ -456,6 +456,51 @@ fn training_certifying_and_matches_on_two_workers_give_the_local_results() {
         .map(|l| read(l).matches("(match-chunk)").count())
         .sum();
     assert!(matched > 0, "no worker played a match chunk");
+    // Experiment II at a tiny budget: the same tables (the bots differ only in their
+    // creation time, so in their hashes).
+    let crossplay = |out: &Path, nats: Option<&str>| {
+        let mut args = vec![
+            "experiment",
+            "crossplay",
+            "--game",
+            "matching-pennies",
+            "--runs",
+            "1",
+            "--iterations",
+            "2",
+            "--episodes",
+            "3000",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        if let Some(u) = nats {
+            args.extend(["--nats", u]);
+        }
+        crate::util::ok(&args);
+        let mut v: serde_json::Value =
+            serde_json::from_str(&read(&out.join("results.json"))).unwrap();
+        fn strip(v: &mut serde_json::Value) {
+            match v {
+                serde_json::Value::Object(m) => {
+                    m.retain(|k, _| !(k.contains("seconds") || k == "sha256" || k == "dir"));
+                    m.values_mut().for_each(strip);
+                }
+                serde_json::Value::Array(a) => a.iter_mut().for_each(strip),
+                _ => {}
+            }
+        }
+        strip(&mut v);
+        v
+    };
+    let (here, there) = (
+        crossplay(&d.path().join("x-local"), None),
+        crossplay(&d.path().join("x-remote"), Some(&server.url)),
+    );
+    assert!(
+        here["matches"].as_array().is_some_and(|m| !m.is_empty()),
+        "{here}"
+    );
+    assert_eq!(here, there, "experiment crossplay on workers differs");
     // A game description that names a file of this machine is refused up front.
     let msg = crate::util::fails(&[
         "train",
