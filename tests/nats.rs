@@ -24,6 +24,11 @@ struct Server {
 
 impl Server {
     fn start(dir: &Path, token: Option<&str>) -> Server {
+        Self::start_with(dir, token, None)
+    }
+
+    /// With `config`, a nats-server configuration file's text (for nkey users).
+    fn start_with(dir: &Path, token: Option<&str>, config: Option<&str>) -> Server {
         let port = std::net::TcpListener::bind("127.0.0.1:0")
             .unwrap()
             .local_addr()
@@ -37,6 +42,11 @@ impl Server {
             .stderr(Stdio::null());
         if let Some(t) = token {
             cmd.args(["--auth", t]);
+        }
+        if let Some(text) = config {
+            let file = dir.join(format!("nats-{port}.conf"));
+            std::fs::write(&file, text).unwrap();
+            cmd.arg("-c").arg(&file);
         }
         let child = cmd.spawn().expect(
             "nats-server is needed for these tests: install it (`apt-get install nats-server`, \
@@ -573,4 +583,49 @@ fn a_coordinator_killed_mid_tournament_resumes_from_its_store_on_the_workers() {
         let _ = w.kill();
         let _ = w.wait();
     }
+}
+
+#[test]
+fn a_worker_authenticates_with_an_nkey_and_is_refused_without_it() {
+    let d = tempdir();
+    let user = nkeys::KeyPair::new_user();
+    let config = format!(
+        "authorization {{ users = [ {{ nkey: {} }} ] }}\n",
+        user.public_key()
+    );
+    let server = Server::start_with(d.path(), None, Some(&config));
+    let out = patrol()
+        .args(["worker", "--nats", &server.url, "--max-items", "1"])
+        .env_remove("PATROL_NATS_NKEY")
+        .env_remove("PATROL_NATS_TOKEN")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).to_string();
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("PATROL_NATS_NKEY"), "{err}");
+    // With the seed: it serves (an item of a kind it does not know, answered as such).
+    let log = d.path().join("w.log");
+    let mut cmd = patrol();
+    cmd.args([
+        "worker",
+        "--nats",
+        &server.url,
+        "--threads",
+        "1",
+        "--max-items",
+        "1",
+    ])
+    .env("PATROL_NATS_NKEY", user.seed().unwrap())
+    .stdout(Stdio::null())
+    .stderr(std::fs::File::create(&log).unwrap());
+    let mut w = cmd.spawn().unwrap();
+    wait_for(&log, "serving", 20);
+    let opts = NatsOptions {
+        nkey: Some(user.seed().unwrap()),
+        ..NatsOptions::from_env(&server.url)
+    };
+    let coordinator = Coordinator::connect(opts).unwrap();
+    let answers = Backend::Remote(&coordinator).run_all(&[Unknown]).unwrap();
+    assert!(answers[0].is_err());
+    assert!(w.wait().unwrap().success(), "{}", read(&log));
 }
