@@ -72,16 +72,30 @@ impl Drop for Server {
 }
 
 /// A `patrol worker` logging to `log`.
-fn worker(url: &str, log: &Path, extra: &[&str], token: Option<&str>) -> Child {
-    let mut cmd = patrol();
-    cmd.args(["worker", "--nats", url, "--threads", "1", "--ack-wait", "2"])
+/// A `patrol worker` logging to `log`, with `env` (credentials) set.
+fn worker(url: &str, log: &Path, extra: &[&str], env: &[(&str, &str)]) -> Child {
+    patrol()
+        .args(["worker", "--nats", url, "--threads", "1", "--ack-wait", "2"])
         .args(extra)
+        .envs(env.iter().copied())
         .stdout(Stdio::null())
-        .stderr(std::fs::File::create(log).unwrap());
-    if let Some(t) = token {
-        cmd.env("PATROL_NATS_TOKEN", t);
+        .stderr(std::fs::File::create(log).unwrap())
+        .spawn()
+        .unwrap()
+}
+
+/// How many items of `kind` the workers logging to `logs` ran.
+fn ran(logs: &[PathBuf], kind: &str) -> usize {
+    let tag = format!("({kind})");
+    logs.iter().map(|l| read(l).matches(&tag).count()).sum()
+}
+
+/// `args`, with `--nats URL` when given.
+fn with_nats<'a>(mut args: Vec<&'a str>, nats: Option<&'a str>) -> Vec<&'a str> {
+    if let Some(u) = nats {
+        args.extend(["--nats", u]);
     }
-    cmd.spawn().unwrap()
+    args
 }
 
 /// A kind of work no worker knows.
@@ -185,7 +199,7 @@ fn three_workers_give_the_local_report_even_when_one_is_killed_mid_item() {
 
     // The first worker makes the consumer (ack wait 2 s) and is killed in its first item.
     let logs: Vec<PathBuf> = (0..3).map(|i| d.path().join(format!("w{i}.log"))).collect();
-    let mut first = worker(&server.url, &logs[0], &[], None);
+    let mut first = worker(&server.url, &logs[0], &[], &[]);
     wait_for(&logs[0], "serving", 20);
     let remote = d.path().join("remote");
     let run = tournament(&e, &cfg, &remote, Some(&server.url));
@@ -198,7 +212,7 @@ fn three_workers_give_the_local_report_even_when_one_is_killed_mid_item() {
         read(&logs[0])
     );
     let mut others: Vec<Child> = (1..3)
-        .map(|i| worker(&server.url, &logs[i], &[], None))
+        .map(|i| worker(&server.url, &logs[i], &[], &[]))
         .collect();
     finish(run);
     let (a, b) = (
@@ -256,7 +270,7 @@ fn a_worker_rejects_bad_items_records_a_missing_guest_and_needs_the_servers_toke
         &server.url,
         &log,
         &["--max-item-bytes", "4000", "--max-items", "1"],
-        Some("s3cret"),
+        &[("PATROL_NATS_TOKEN", "s3cret")],
     );
     wait_for(&log, "serving", 20);
     let opts = NatsOptions {
@@ -306,7 +320,12 @@ fn a_worker_rejects_bad_items_records_a_missing_guest_and_needs_the_servers_toke
     let text = read(&log);
     assert!(text.contains("2 rejected"), "{text}");
     // An item of a kind the worker does not know is answered with that error.
-    let mut w = worker(&server.url, &log, &["--max-items", "1"], Some("s3cret"));
+    let mut w = worker(
+        &server.url,
+        &log,
+        &["--max-items", "1"],
+        &[("PATROL_NATS_TOKEN", "s3cret")],
+    );
     let answers = Backend::Remote(&coordinator).run_all(&[Unknown]).unwrap();
     let err = answers[0]
         .as_ref()
@@ -363,25 +382,21 @@ fn training_certifying_and_matches_on_two_workers_give_the_local_results() {
     let logs: Vec<PathBuf> = (0..2).map(|i| d.path().join(format!("w{i}.log"))).collect();
     let mut workers: Vec<Child> = logs
         .iter()
-        .map(|l| worker(&server.url, l, &[], None))
+        .map(|l| worker(&server.url, l, &[], &[]))
         .collect();
     let train = |out: &Path, nats: Option<&str>| {
-        let mut args = vec![
-            "train".to_string(),
-            "--game".into(),
-            "matching-pennies".into(),
-            "--iterations".into(),
-            "3".into(),
-            "--seed".into(),
-            "5".into(),
-            "--out".into(),
-            out.display().to_string(),
+        let args = vec![
+            "train",
+            "--game",
+            "matching-pennies",
+            "--iterations",
+            "3",
+            "--seed",
+            "5",
+            "--out",
+            out.to_str().unwrap(),
         ];
-        if let Some(u) = nats {
-            args.extend(["--nats".to_string(), u.to_string()]);
-        }
-        let o = patrol().args(&args).output().unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        crate::util::ok(&with_nats(args, nats));
     };
     let (local, remote) = (d.path().join("local"), d.path().join("remote"));
     train(&local, None);
@@ -389,20 +404,14 @@ fn training_certifying_and_matches_on_two_workers_give_the_local_results() {
     let (a, b) = (curve_and_bots(&local), curve_and_bots(&remote));
     assert!(!a.0.is_empty() && a.1[0].contains("logits"), "{:?}", a.1);
     assert_eq!(a, b, "training with --nats differs from the local run");
-    let evaluated: usize = logs
-        .iter()
-        .map(|l| read(l).matches("(eval-chunk)").count())
-        .sum();
+    let evaluated = ran(&logs, "eval-chunk");
     assert!(evaluated > 0, "no worker ran an evaluation chunk");
-    let rolled: usize = logs
-        .iter()
-        .map(|l| read(l).matches("(rollout-env)").count())
-        .sum();
+    let rolled = ran(&logs, "rollout-env");
     assert!(rolled > 0, "no worker played a rollout");
     // A certificate's value estimated on the workers: the same certificate.
     let bot = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/patrol-pennies/p1.wasm");
     let certify = |out: &Path, nats: Option<&str>| {
-        let mut args = vec![
+        let args = vec![
             "certify",
             bot.to_str().unwrap(),
             "--game",
@@ -416,9 +425,7 @@ fn training_certifying_and_matches_on_two_workers_give_the_local_results() {
             "--out",
             out.to_str().unwrap(),
         ];
-        if let Some(u) = nats {
-            args.extend(["--nats", u]);
-        }
+        let args = with_nats(args, nats);
         crate::util::ok(&args);
         read(out)
             .lines()
@@ -429,15 +436,13 @@ fn training_certifying_and_matches_on_two_workers_give_the_local_results() {
     let here = certify(&d.path().join("c-local.json"), None);
     let there = certify(&d.path().join("c-remote.json"), Some(&server.url));
     assert_eq!(here, there, "the certificate made on workers differs");
-    let valued: usize = logs
-        .iter()
-        .map(|l| read(l).matches("(value-chunk)").count())
-        .sum();
+    // The value's episodes are played as match items.
+    let valued = ran(&logs, "match-chunk");
     assert!(valued > 0, "no worker ran a value chunk");
     // A match on the workers: the same report.
     let p2 = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/patrol-pennies/p2.wasm");
     let play = |nats: Option<&str>| {
-        let mut args = vec![
+        let args = vec![
             "match",
             "--game",
             "matching-pennies",
@@ -451,9 +456,7 @@ fn training_certifying_and_matches_on_two_workers_give_the_local_results() {
             "4",
             "--json",
         ];
-        if let Some(u) = nats {
-            args.extend(["--nats", u]);
-        }
+        let args = with_nats(args, nats);
         crate::util::ok(&args)
     };
     assert_eq!(
@@ -461,15 +464,12 @@ fn training_certifying_and_matches_on_two_workers_give_the_local_results() {
         play(Some(&server.url)),
         "the match on workers differs"
     );
-    let matched: usize = logs
-        .iter()
-        .map(|l| read(l).matches("(match-chunk)").count())
-        .sum();
-    assert!(matched > 0, "no worker played a match chunk");
+    let matched = ran(&logs, "match-chunk");
+    assert!(matched > valued, "no worker played a match chunk");
     // Experiment II at a tiny budget: the same tables (the bots differ only in their
     // creation time, so in their hashes).
     let crossplay = |out: &Path, nats: Option<&str>| {
-        let mut args = vec![
+        let args = vec![
             "experiment",
             "crossplay",
             "--game",
@@ -483,9 +483,7 @@ fn training_certifying_and_matches_on_two_workers_give_the_local_results() {
             "--out",
             out.to_str().unwrap(),
         ];
-        if let Some(u) = nats {
-            args.extend(["--nats", u]);
-        }
+        let args = with_nats(args, nats);
         crate::util::ok(&args);
         let mut v: serde_json::Value =
             serde_json::from_str(&read(&out.join("results.json"))).unwrap();
@@ -545,7 +543,7 @@ fn a_coordinator_killed_mid_tournament_resumes_from_its_store_on_the_workers() {
     let logs: Vec<PathBuf> = (0..2).map(|i| d.path().join(format!("w{i}.log"))).collect();
     let mut workers: Vec<Child> = logs
         .iter()
-        .map(|l| worker(&server.url, l, &[], None))
+        .map(|l| worker(&server.url, l, &[], &[]))
         .collect();
     let remote = d.path().join("remote");
     let mut first = tournament(&e, &cfg, &remote, Some(&server.url));
@@ -605,23 +603,16 @@ fn a_worker_authenticates_with_an_nkey_and_is_refused_without_it() {
     assert!(err.contains("PATROL_NATS_NKEY"), "{err}");
     // With the seed: it serves (an item of a kind it does not know, answered as such).
     let log = d.path().join("w.log");
-    let mut cmd = patrol();
-    cmd.args([
-        "worker",
-        "--nats",
+    let seed = user.seed().unwrap();
+    let mut w = worker(
         &server.url,
-        "--threads",
-        "1",
-        "--max-items",
-        "1",
-    ])
-    .env("PATROL_NATS_NKEY", user.seed().unwrap())
-    .stdout(Stdio::null())
-    .stderr(std::fs::File::create(&log).unwrap());
-    let mut w = cmd.spawn().unwrap();
+        &log,
+        &["--max-items", "1"],
+        &[("PATROL_NATS_NKEY", &seed)],
+    );
     wait_for(&log, "serving", 20);
     let opts = NatsOptions {
-        nkey: Some(user.seed().unwrap()),
+        nkey: Some(seed.clone()),
         ..NatsOptions::from_env(&server.url)
     };
     let coordinator = Coordinator::connect(opts).unwrap();

@@ -14,15 +14,13 @@ use patrol_learn::attack::{
     deviation_attack, guest_attack, ppo_attack, ppo_attack_resumable,
 };
 use patrol_learn::certify::{
-    CertificateParts, EstimateConfig, RemoteValue, audit_entry, certificate, estimate_value,
-    exact_worst_case,
+    CertificateParts, EstimateConfig, audit_entry, certificate, estimate_value, exact_worst_case,
 };
 use patrol_learn::deviation::DeviationConfig;
 use patrol_learn::matches::instantiate_for;
 use patrol_learn::output::{RunFolder, RunStatus, check_new_file, write_atomic};
 use patrol_learn::ppo::PpoConfig;
 use patrol_learn::seed::derive_seed;
-use patrol_learn::solvers::Workers;
 use patrol_runtime::certificate::{AuditEntry, Certificate, public_key_of};
 use patrol_runtime::{BotInfo, Guest, Limits, Runtime};
 use serde_json::json;
@@ -697,26 +695,21 @@ fn audit_attack(
     Ok(audit_entry(&name, last, bound))
 }
 
-/// The bot and its partner offered to the workers, for a value estimate there: each guest's
-/// bytes (its file, or a built-in's) checked against the hash it was loaded with.
+/// The bot and its partner offered to the workers for a value estimate there, as player 1
+/// and player 2 with the bot on `side`.
 fn remote_value<'a>(
     coordinator: &'a patrol_dist::Coordinator,
     game: &'a str,
-    guests: [(&String, &Guest); 2],
+    [bot, partner]: [(&'a str, &'a Guest); 2],
+    side: usize,
     run: &RunOpts,
-) -> Result<RemoteValue<'a>> {
-    let [bot, partner] =
-        guests.map(|(source, guest)| crate::worker::offer(coordinator, source, guest));
-    Ok(RemoteValue {
-        workers: Workers {
-            remote: coordinator,
-            game,
-        },
-        bot: bot?,
-        partner: partner?,
-        mode: run.mode(),
-        limits: run.limits()?,
-    })
+) -> Result<patrol_learn::matches::RemoteMatch<'a>> {
+    let players = if side == 0 {
+        [bot, partner]
+    } else {
+        [partner, bot]
+    };
+    crate::worker::remote_match(coordinator, game, players, run.mode(), run.limits()?)
 }
 
 pub fn certify(a: CertifyArgs) -> Result<()> {
@@ -758,6 +751,7 @@ pub fn certify(a: CertifyArgs) -> Result<()> {
                 c,
                 &a.game,
                 [(&a.bot, &bot), (&partner_src, &partner)],
+                side,
                 &a.run,
             )
         })
@@ -974,6 +968,7 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
                 c,
                 &cert.bot.game,
                 [(&bot_src, &bot), (&partner_src, &partner)],
+                side,
                 &a.run,
             )
         })

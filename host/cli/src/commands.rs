@@ -627,18 +627,13 @@ pub fn play(a: MatchArgs) -> Result<()> {
     let coordinator = a.nats.coordinator_for(&a.pair.game)?;
     let remote = match &coordinator {
         None => None,
-        Some(c) => Some(patrol_learn::matches::RemoteMatch {
-            workers: patrol_learn::solvers::Workers {
-                remote: c,
-                game: &a.pair.game,
-            },
-            players: [
-                crate::worker::offer(c, &a.pair.p1, &p1)?,
-                crate::worker::offer(c, &a.pair.p2, &p2)?,
-            ],
-            mode: a.run.mode(),
-            limits: a.run.limits()?,
-        }),
+        Some(c) => Some(crate::worker::remote_match(
+            c,
+            &a.pair.game,
+            [(&a.pair.p1, &p1), (&a.pair.p2, &p2)],
+            a.run.mode(),
+            a.run.limits()?,
+        )?),
     };
     let report = patrol_learn::matches::play_match_on(
         game.as_ref(),

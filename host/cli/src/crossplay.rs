@@ -297,17 +297,16 @@ pub fn crossplay(a: CrossplayArgs) -> Result<()> {
                             .with_context(|| format!("loading the bot `{}`", p.display()))
                     };
                     let (x, y) = (load(&b1)?, load(&b2)?);
+                    let (s1, s2) = (b1.display().to_string(), b2.display().to_string());
                     let remote = match &coordinator {
                         None => None,
-                        Some(c) => Some(patrol_learn::matches::RemoteMatch {
-                            workers: patrol_learn::solvers::Workers { remote: c, game },
-                            players: [
-                                crate::worker::offer(c, &b1.display().to_string(), &x)?,
-                                crate::worker::offer(c, &b2.display().to_string(), &y)?,
-                            ],
-                            mode: runtime.config().mode,
-                            limits: limits.clone(),
-                        }),
+                        Some(c) => Some(crate::worker::remote_match(
+                            c,
+                            game,
+                            [(&s1, &x), (&s2, &y)],
+                            runtime.config().mode,
+                            limits.clone(),
+                        )?),
                     };
                     let report = play_match_on(
                         g.as_ref(),

@@ -133,3 +133,24 @@ pub fn offer(
         name: source.to_string(),
     })
 }
+
+/// The two guests of a match (player 1, player 2), loaded from these sources, offered to the
+/// workers of `coordinator` for a match there in `mode` with `limits`.
+pub fn remote_match<'a>(
+    coordinator: &'a Coordinator,
+    game: &'a str,
+    players: [(&str, &patrol_runtime::Guest); 2],
+    mode: patrol_runtime::Mode,
+    limits: patrol_runtime::Limits,
+) -> Result<patrol_learn::matches::RemoteMatch<'a>> {
+    let [a, b] = players.map(|(source, guest)| offer(coordinator, source, guest));
+    Ok(patrol_learn::matches::RemoteMatch {
+        workers: patrol_learn::solvers::Workers {
+            remote: coordinator,
+            game,
+        },
+        players: [a?, b?],
+        mode,
+        limits,
+    })
+}

@@ -20,7 +20,6 @@ use async_nats::jetstream::{AckKind, Message};
 use futures_util::StreamExt;
 use patrol_arena::tournament::ChunkWork;
 use patrol_games::Game;
-use patrol_learn::certify::ValueWork;
 use patrol_learn::matches::MatchWork;
 use patrol_learn::rollout::RolloutWork;
 use patrol_learn::value::EvalWork;
@@ -57,7 +56,6 @@ pub fn dispatch(kind: &str, doc: &str, resources: &dyn Resources) -> Result<Stri
     match kind {
         ChunkWork::KIND => run_json::<ChunkWork>(doc, resources),
         EvalWork::KIND => run_json::<EvalWork>(doc, resources),
-        ValueWork::KIND => run_json::<ValueWork>(doc, resources),
         RolloutWork::KIND => run_json::<RolloutWork>(doc, resources),
         MatchWork::KIND => run_json::<MatchWork>(doc, resources),
         other => Err(format!(

@@ -10,25 +10,21 @@
 //! A bot from another method, or without a partner from its own run, gets `V̂`, the audit and
 //! no bound, with the reason.
 
-use anyhow::{Context, Result, anyhow, bail};
+use anyhow::{Context, Result, bail};
 use patrol_games::Game;
 use patrol_games::toy::Toy;
+use patrol_runtime::Guest;
 use patrol_runtime::bot::now_rfc3339;
 use patrol_runtime::certificate::{
     AuditEntry, BoundBot, CERTIFICATE_FORMAT, Certificate, ExactWorstCase, Partner, TrainingGap,
     ValueClaim,
 };
-use patrol_runtime::{Guest, Limits, Mode};
 use serde::{Deserialize, Serialize};
 
 use crate::attack::{CurvePoint, exact_values, victim_strategy};
-use crate::matches::{fitted, play_episode, play_factories};
-use crate::player::Player;
-use crate::seed::derive_seed;
-use crate::solvers::Workers;
+use crate::matches::{RemoteMatch, fitted, play_factories, play_remote};
 use crate::stats::{Estimate, Moments};
 use crate::value::hoeffding_epsilon;
-use crate::work::{Backend, Resources, Work};
 
 /// What `patrol train` records in each bot's metadata (`extra`), for certificates.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -61,101 +57,18 @@ pub struct EstimateConfig {
 
 /// Episodes per fresh pair of instances when estimating a value, here and on workers.
 const VALUE_CHUNK: u64 = 16;
-/// Episodes per work item on workers (a whole number of [`VALUE_CHUNK`]s).
-const VALUE_ITEM: u64 = 4096;
-
-pub use crate::work::GuestRef;
-
-/// Where [`estimate_value`] plays its episodes when not here: the workers, the game's
-/// description, and the two guests (already offered to the workers) with the mode and limits
-/// they were loaded with.
-pub struct RemoteValue<'a> {
-    pub workers: Workers<'a>,
-    pub bot: GuestRef,
-    pub partner: GuestRef,
-    pub mode: Mode,
-    pub limits: Limits,
-}
-
-/// Episodes `start..end` of a value estimate as a unit of work: each episode's value to the
-/// bot's side, in order, the instances fresh every [`VALUE_CHUNK`] episodes as here.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct ValueWork {
-    pub game: String,
-    pub bot: GuestRef,
-    pub partner: GuestRef,
-    /// The bot's side, 0 or 1.
-    pub side: usize,
-    pub mode: Mode,
-    pub limits: Limits,
-    pub seed: u64,
-    pub start: u64,
-    pub end: u64,
-}
-
-/// Each episode's value, in order (as bits on the wire: [`crate::work::f64s_bits`]).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct EpisodeValues(#[serde(with = "crate::work::f64s_bits")] pub Vec<f64>);
-
-impl Work for ValueWork {
-    const KIND: &'static str = "value-chunk";
-    type Output = EpisodeValues;
-
-    fn run(&self, resources: &dyn Resources) -> Result<EpisodeValues> {
-        if self.side > 1
-            || !self.start.is_multiple_of(VALUE_CHUNK)
-            || self.end < self.start
-            || self.end - self.start > VALUE_ITEM
-        {
-            bail!(
-                "a value item must be side 0 or 1 and at most {VALUE_ITEM} episodes from a \
-                 multiple of {VALUE_CHUNK}"
-            );
-        }
-        let game = resources.game(&self.game)?;
-        let spec = game.spec().clone();
-        let scale = game.value_scale();
-        let bot = resources.guest(&self.bot.sha256, &self.bot.name, self.mode, &self.limits)?;
-        let partner = resources.guest(
-            &self.partner.sha256,
-            &self.partner.name,
-            self.mode,
-            &self.limits,
-        )?;
-        let mut out = Vec::with_capacity((self.end - self.start) as usize);
-        let mut start = self.start;
-        while start < self.end {
-            let end = (start + VALUE_CHUNK).min(self.end);
-            let mut g = game.boxed_clone();
-            let (mut me, mut them) = (
-                fitted(&bot, &spec, self.side)?,
-                fitted(&partner, &spec, 1 - self.side)?,
-            );
-            for ep in start..end {
-                let players: [&mut dyn Player; 2] = if self.side == 0 {
-                    [me.as_mut(), them.as_mut()]
-                } else {
-                    [them.as_mut(), me.as_mut()]
-                };
-                let r = play_episode(g.as_mut(), players, derive_seed(self.seed, ep), &mut |_| {})
-                    .with_context(|| format!("episode {ep}"))?;
-                out.push(scale.value_of(self.side, r.returns, r.outcome));
-            }
-            start = end;
-        }
-        Ok(EpisodeValues(out))
-    }
-}
 
 /// `bot`'s mean value on `side` (0 or 1) against `partner` over `cfg.episodes` episodes,
-/// with Hoeffding's ε on the game's value range; here, or on workers with the same result.
+/// with Hoeffding's ε on the game's value range; here, or on workers with the same result
+/// (`remote`'s players are player 1 and player 2: the bot on `side`, the partner on the
+/// other).
 pub fn estimate_value(
     game: &dyn Game,
     bot: &Guest,
     side: usize,
     partner: &Guest,
     cfg: &EstimateConfig,
-    remote: Option<&RemoteValue>,
+    remote: Option<&RemoteMatch>,
 ) -> Result<ValueClaim> {
     if !(cfg.confidence > 0.0 && cfg.confidence < 1.0) {
         bail!("the confidence must be in (0, 1), not {}", cfg.confidence);
@@ -183,25 +96,9 @@ pub fn estimate_value(
                 &mut |r| m.add(scale.value_of(side, r.returns, r.outcome)),
             )?;
         }
-        Some(r) => {
-            let items: Vec<ValueWork> = (0..cfg.episodes.div_ceil(VALUE_ITEM))
-                .map(|i| ValueWork {
-                    game: r.workers.game.to_string(),
-                    bot: r.bot.clone(),
-                    partner: r.partner.clone(),
-                    side,
-                    mode: r.mode,
-                    limits: r.limits.clone(),
-                    seed: cfg.seed,
-                    start: i * VALUE_ITEM,
-                    end: ((i + 1) * VALUE_ITEM).min(cfg.episodes),
-                })
-                .collect();
-            for answer in Backend::Remote(r.workers.remote).run_all(&items)? {
-                let values = answer.map_err(|e| anyhow!("a worker could not play it: {e}"))?;
-                values.0.into_iter().for_each(|v| m.add(v));
-            }
-        }
+        Some(r) => play_remote(r, cfg.episodes, cfg.seed, VALUE_CHUNK, &mut |e| {
+            m.add(scale.value_of(side, e.returns, e.outcome))
+        })?,
     }
     let [r0, r1] = scale.range_for(side);
     Ok(ValueClaim {

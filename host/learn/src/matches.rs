@@ -328,24 +328,18 @@ impl Work for MatchWork {
         let mut start = self.start;
         while start < self.end {
             let end = (start + self.chunk).min(self.end);
-            let mut g = game.boxed_clone();
-            let mut x = fitted(&ga, &spec, 0).context("creating player 1")?;
-            let mut y = fitted(&gb, &spec, 1).context("creating player 2")?;
-            for ep in start..end {
-                let r = play_episode(
-                    g.as_mut(),
-                    [x.as_mut(), y.as_mut()],
-                    derive_seed(self.seed, ep),
-                    &mut |_| {},
-                )
-                .with_context(|| format!("episode {ep}"))?;
-                out.push(WireEpisode {
-                    steps: r.steps,
-                    r1: r.returns[0],
-                    r2: r.returns[1],
-                    outcome: r.outcome,
-                });
-            }
+            let played = play_range(
+                game.boxed_clone().as_mut(),
+                [&|| fitted(&ga, &spec, 0), &|| fitted(&gb, &spec, 1)],
+                self.seed,
+                start..end,
+            )?;
+            out.extend(played.iter().map(|r| WireEpisode {
+                steps: r.steps,
+                r1: r.returns[0],
+                r2: r.returns[1],
+                outcome: r.outcome,
+            }));
             start = end;
         }
         Ok(MatchEpisodes(out))
@@ -379,24 +373,7 @@ pub fn play_match_on(
         .unwrap_or_else(|| default_chunk(spec.max_steps))
         .max(1);
     if let Some(r) = remote {
-        // Whole chunks per item, about MATCH_ITEM episodes each.
-        let per_item = chunk * MATCH_ITEM.div_ceil(chunk).max(1);
-        let items: Vec<MatchWork> = (0..episodes.div_ceil(per_item))
-            .map(|i| MatchWork {
-                game: r.workers.game.to_string(),
-                players: r.players.clone(),
-                mode: r.mode,
-                limits: r.limits.clone(),
-                seed: config.seed,
-                chunk,
-                start: i * per_item,
-                end: ((i + 1) * per_item).min(episodes),
-            })
-            .collect();
-        for answer in Backend::Remote(r.workers.remote).run_all(&items)? {
-            let results = answer.map_err(|e| anyhow!("a worker could not play it: {e}"))?;
-            results.0.iter().for_each(|w| tally.add(&w.result()));
-        }
+        play_remote(r, episodes, config.seed, chunk, &mut |e| tally.add(e))?;
         return Ok(tally.report(&game.spec().name, [p1.label(), p2.label()], config.seed));
     }
     // The pool's closure must be Send: the game goes in behind a mutex.
@@ -446,22 +423,65 @@ pub fn play_factories(
                 .lock()
                 .expect("no panics while cloning")
                 .boxed_clone();
-            let mut x = players[0]().context("creating player 1")?;
-            let mut y = players[1]().context("creating player 2")?;
-            (start..end)
-                .map(|ep| {
-                    play_episode(
-                        game.as_mut(),
-                        [x.as_mut(), y.as_mut()],
-                        derive_seed(seed, ep),
-                        &mut |_| {},
-                    )
-                    .with_context(|| format!("episode {ep}"))
-                })
-                .collect()
+            play_range(game.as_mut(), players, seed, start..end)
         },
         |results| results.iter().for_each(&mut *fold),
     )
+}
+
+/// One chunk of [`play_factories`]: episodes `range` of `game` (episode `i` seeded
+/// `derive_seed(seed, i)`) between two fresh players from the factories, in order. What a
+/// work item plays of a chunk, too.
+pub fn play_range(
+    game: &mut dyn Game,
+    players: [&crate::rollout::PlayerFactory; 2],
+    seed: u64,
+    range: std::ops::Range<u64>,
+) -> Result<Vec<EpisodeResult>> {
+    let mut x = players[0]().context("creating player 1")?;
+    let mut y = players[1]().context("creating player 2")?;
+    range
+        .map(|ep| {
+            play_episode(
+                game,
+                [x.as_mut(), y.as_mut()],
+                derive_seed(seed, ep),
+                &mut |_| {},
+            )
+            .with_context(|| format!("episode {ep}"))
+        })
+        .collect()
+}
+
+/// [`play_factories`] between two guests on `remote`'s workers: items of whole chunks of
+/// about [`MATCH_ITEM`] episodes, and `fold` sees every result in episode order, so what it
+/// computes is what the local run computes.
+pub fn play_remote(
+    remote: &RemoteMatch,
+    episodes: u64,
+    seed: u64,
+    chunk: u64,
+    fold: &mut dyn FnMut(&EpisodeResult),
+) -> Result<()> {
+    let chunk = chunk.max(1);
+    let per_item = chunk * MATCH_ITEM.div_ceil(chunk).max(1);
+    let items: Vec<MatchWork> = (0..episodes.div_ceil(per_item))
+        .map(|i| MatchWork {
+            game: remote.workers.game.to_string(),
+            players: remote.players.clone(),
+            mode: remote.mode,
+            limits: remote.limits.clone(),
+            seed,
+            chunk,
+            start: i * per_item,
+            end: ((i + 1) * per_item).min(episodes),
+        })
+        .collect();
+    for answer in Backend::Remote(remote.workers.remote).run_all(&items)? {
+        let played = answer.map_err(|e| anyhow!("a worker could not play it: {e}"))?;
+        played.0.iter().for_each(|w| fold(&w.result()));
+    }
+    Ok(())
 }
 
 /// [`instantiate_for_spec`] as a boxed [`Player`].

@@ -82,16 +82,26 @@ impl Work for EvalWork {
         };
         let mut game = resources.game(&self.game)?;
         let [a, b] = &self.players;
-        let mut x = crate::rollout::NativePolicy::new("player 1", &a.layout, &a.params)?;
-        let mut y = crate::rollout::NativePolicy::new("player 2", &b.layout, &b.params)?;
+        let played = crate::matches::play_range(
+            game.as_mut(),
+            [
+                &|| {
+                    Ok(Box::new(crate::rollout::NativePolicy::new(
+                        "player 1", &a.layout, &a.params,
+                    )?))
+                },
+                &|| {
+                    Ok(Box::new(crate::rollout::NativePolicy::new(
+                        "player 2", &b.layout, &b.params,
+                    )?))
+                },
+            ],
+            self.seed,
+            self.start..self.end,
+        )?;
+        // Summed in episode order from 0, as `PairEvaluator::mean_return` sums a chunk.
         let (mut sum, mut steps) = (0.0f64, 0u64);
-        for ep in self.start..self.end {
-            let r = crate::matches::play_episode(
-                game.as_mut(),
-                [&mut x, &mut y],
-                crate::seed::derive_seed(self.seed, ep),
-                &mut |_| {},
-            )?;
+        for r in &played {
             sum += r.returns[0];
             steps += u64::from(r.steps);
         }

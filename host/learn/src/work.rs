@@ -124,42 +124,44 @@ pub mod f64_bits {
     }
 }
 
-/// A `Vec<f64>` on the wire as bits (see [`f64_bits`]): base64 of the little-endian bytes.
-pub mod f64s_bits {
-    use serde::{Deserializer, Serializer};
+/// A module of `serialize`/`deserialize` for a `Vec` of a float type as base64 of its
+/// little-endian bytes (`#[serde(with = "...")]`).
+macro_rules! float_vec_bits {
+    ($(#[$doc:meta])* $name:ident, $t:ty) => {
+        $(#[$doc])*
+        pub mod $name {
+            use serde::{Deserializer, Serializer};
 
-    pub fn serialize<S: Serializer>(xs: &[f64], s: S) -> Result<S::Ok, S::Error> {
-        let bytes: Vec<u8> = xs.iter().flat_map(|x| x.to_le_bytes()).collect();
-        super::b64::serialize(&bytes, s)
-    }
+            const WIDTH: usize = std::mem::size_of::<$t>();
 
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
-        let bytes = super::b64::deserialize(d, 8)?;
-        Ok(bytes
-            .chunks_exact(8)
-            .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
-            .collect())
-    }
+            pub fn serialize<S: Serializer>(xs: &[$t], s: S) -> Result<S::Ok, S::Error> {
+                let bytes: Vec<u8> = xs.iter().flat_map(|x| x.to_le_bytes()).collect();
+                super::b64::serialize(&bytes, s)
+            }
+
+            pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<$t>, D::Error> {
+                let bytes = super::b64::deserialize(d, WIDTH)?;
+                Ok(bytes
+                    .chunks_exact(WIDTH)
+                    .map(|c| <$t>::from_le_bytes(c.try_into().expect("WIDTH bytes")))
+                    .collect())
+            }
+        }
+    };
 }
 
-/// A `Vec<f32>` on the wire as bits (see [`f64_bits`]): base64 of the little-endian bytes,
-/// about 5.3 bytes a value (a rollout's observations are most of a rollout item's answer).
-pub mod f32s_bits {
-    use serde::{Deserializer, Serializer};
-
-    pub fn serialize<S: Serializer>(xs: &[f32], s: S) -> Result<S::Ok, S::Error> {
-        let bytes: Vec<u8> = xs.iter().flat_map(|x| x.to_le_bytes()).collect();
-        super::b64::serialize(&bytes, s)
-    }
-
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f32>, D::Error> {
-        let bytes = super::b64::deserialize(d, 4)?;
-        Ok(bytes
-            .chunks_exact(4)
-            .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
-            .collect())
-    }
-}
+float_vec_bits!(
+    /// A `Vec<f64>` on the wire as bits (see [`f64_bits`]): base64 of the little-endian bytes.
+    f64s_bits,
+    f64
+);
+float_vec_bits!(
+    /// A `Vec<f32>` on the wire as bits (see [`f64_bits`]): base64 of the little-endian
+    /// bytes, about 5.3 bytes a value (a rollout's observations are most of a rollout
+    /// item's answer).
+    f32s_bits,
+    f32
+);
 
 /// Bytes as a base64 string.
 mod b64 {

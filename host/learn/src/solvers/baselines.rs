@@ -396,9 +396,7 @@ impl<'a> Run<'a> {
                 0
             };
             let frozen = self.learners[1 - side].params();
-            let at = c as f64 / chunks as f64;
-            let w = train_game.weight_at(at);
-            let g = train_game.at(game, at)?;
+            let (g, w) = train_game.at(game, c as f64 / chunks as f64)?;
             self.train(side, &Opponent::Fixed(frozen, 0), l, g, w)?;
             if (c + 1) % (2 * per_iteration) == 0 {
                 self.log_iteration(
@@ -434,9 +432,7 @@ impl<'a> Run<'a> {
                 if let Opponent::Fixed(_, i) = &opp {
                     chosen[side] = *i;
                 }
-                let at = r as f64 / rounds as f64;
-                let w = train_game.weight_at(at);
-                let g = train_game.at(game, at)?;
+                let (g, w) = train_game.at(game, r as f64 / rounds as f64)?;
                 self.train(side, &opp, cfg.inner_iterations, g, w)?;
             }
             if self.symmetric {

@@ -756,23 +756,21 @@ impl TrainGame {
         Ok(TrainGame { shaped })
     }
 
-    /// The shaping weight of the game [`TrainGame::at`] gives at `progress` (`None`: the
-    /// game as given), for rollouts played on workers, who shape their own copy.
-    pub fn weight_at(&self, progress: f64) -> Option<f32> {
-        self.shaped
-            .as_ref()
-            .map(|(_, w0, frac)| crate::learner::annealed_weight(*w0, *frac, progress))
-    }
-
-    /// The game to train in at `progress` (0 at the start of the run, 1 at its end).
-    pub fn at<'a>(&'a mut self, game: &'a dyn Game, progress: f64) -> Result<&'a dyn Game> {
+    /// The game to train in at `progress` (0 at the start of the run, 1 at its end), and its
+    /// shaping weight (`None`: the game as given) for rollouts played on workers, who shape
+    /// their own copy.
+    pub fn at<'a>(
+        &'a mut self,
+        game: &'a dyn Game,
+        progress: f64,
+    ) -> Result<(&'a dyn Game, Option<f32>)> {
         match &mut self.shaped {
-            None => Ok(game),
+            None => Ok((game, None)),
             Some((g, w0, frac)) => {
                 let w = crate::learner::annealed_weight(*w0, *frac, progress);
                 g.set_shaping(w)
                     .map_err(|e| anyhow!("anneal_shaping: {e}"))?;
-                Ok(&**g)
+                Ok((&**g, Some(w)))
             }
         }
     }

@@ -179,16 +179,15 @@ pub fn patrol(
                     )
                 };
                 let learner = &mut learners[side][k];
-                let at = t as f64 / cfg.iterations as f64;
+                let (g, shaping) = train_game.at(game, t as f64 / cfg.iterations as f64)?;
                 let remote = problem.workers.map(|workers| RemoteRollouts {
                     workers,
-                    shaping: train_game.weight_at(at),
+                    shaping,
                     opponent: OpponentSpec::Native {
                         layout: layout.clone(),
                         params: Params(params.clone()),
                     },
                 });
-                let g = train_game.at(game, at)?;
                 let learner_seed = derive_seed(seed ^ LEARNER_STREAM, (side * k_pairs + k) as u64);
                 let mut magnet = match &averages {
                     None => None,
