@@ -1,7 +1,7 @@
 //! `patrol attack`, `patrol certify`, `patrol verify` and `patrol keygen`, end to end on the
 //! toy games, where the game's oracle says what the strongest attack gets.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use serde_json::Value;
 
@@ -262,39 +262,77 @@ fn a_victim_that_traps_mid_attack_stops_it_with_its_name_and_keeps_the_curve() {
 fn a_ppo_attack_killed_with_sigkill_resumes_to_the_uninterrupted_result() {
     let d = tempdir();
     let victim = bot(d.path(), "v", "matching-pennies", "2", "[1.3862944, 0]");
-    let args = |out: &Path| -> Vec<String> {
-        [
-            "attack",
+    killed_attack_resumes(
+        d.path(),
+        &[
             "--game",
             "matching-pennies",
             "--victim",
             &victim,
-            "--victim-side",
-            "2",
             "--steps",
             "3000000",
             "--points",
             "30",
             "--eval-episodes",
             "500",
-            "--out",
-            out.to_str().unwrap(),
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect()
+        ],
+        30,
+    );
+}
+
+#[test]
+fn a_deviation_attack_killed_with_sigkill_resumes_to_the_uninterrupted_result() {
+    let d = tempdir();
+    let dir = killed_attack_resumes(
+        d.path(),
+        &[
+            "--game",
+            "pong",
+            "--victim",
+            "builtin:uniform",
+            "--method",
+            "deviation",
+            "--steps",
+            "30000",
+            "--points",
+            "15",
+            "--eval-episodes",
+            "10",
+        ],
+        15,
+    );
+    // The surrogate's models came back from the checkpoint: the last fit's log is the
+    // uninterrupted run's.
+    let (x, y) = (
+        read_json(&dir[0].join("summary.json")),
+        read_json(&dir[1].join("summary.json")),
+    );
+    assert_eq!(x["deviation"], y["deviation"]);
+    assert!(x["deviation"]["last_fit"]["h_loss"].as_f64().unwrap() > 0.0);
+}
+
+/// Runs `patrol attack --victim-side 2 ARGS` whole, and again killed with SIGKILL after its
+/// third of `points` curve points and continued by the same command; checks that the two
+/// end with the same curve (seconds aside), attacker and final point. Returns both folders.
+fn killed_attack_resumes(d: &Path, args: &[&str], points: usize) -> [PathBuf; 2] {
+    let args = |out: &Path| -> Vec<String> {
+        ["attack", "--victim-side", "2"]
+            .iter()
+            .chain(args)
+            .chain(&["--out", out.to_str().unwrap()])
+            .map(|s| s.to_string())
+            .collect()
     };
-    let whole = d.path().join("whole");
+    let whole = d.join("whole");
     let a: Vec<String> = args(&whole);
     ok(&a.iter().map(String::as_str).collect::<Vec<_>>());
-    let killed = d.path().join("killed");
+    let killed = d.join("killed");
     let mut child = crate::util::patrol().args(args(&killed)).spawn().unwrap();
     let start = std::time::Instant::now();
-    let mut points = 0;
+    let mut made = 0;
     while start.elapsed() < std::time::Duration::from_secs(60) {
-        points =
-            std::fs::read_to_string(killed.join("curve.jsonl")).map_or(0, |t| t.lines().count());
-        if points >= 3 {
+        made = std::fs::read_to_string(killed.join("curve.jsonl")).map_or(0, |t| t.lines().count());
+        if made >= 3 {
             break;
         }
         std::thread::sleep(std::time::Duration::from_millis(5));
@@ -305,7 +343,7 @@ fn a_ppo_attack_killed_with_sigkill_resumes_to_the_uninterrupted_result() {
         !status.success(),
         "it finished before it was killed: make it longer"
     );
-    assert!((3..30).contains(&points), "killed after {points} points");
+    assert!((3..points).contains(&made), "killed after {made} points");
     assert!(!killed.join("summary.json").exists());
     // The same command continues it from its last checkpoint.
     let b: Vec<String> = args(&killed);
@@ -324,6 +362,7 @@ fn a_ppo_attack_killed_with_sigkill_resumes_to_the_uninterrupted_result() {
     );
     assert_eq!(x["final"]["win_rate"], y["final"]["win_rate"]);
     assert_eq!(x["steps"], y["steps"]);
+    [whole, killed]
 }
 
 /// Strips the `patrol-bot` section from a bot file, as `wasm-tools strip` does.

@@ -350,9 +350,12 @@ pub fn attack(a: AttackArgs) -> Result<()> {
         &ATTACK_OUTPUTS,
         a.force,
     )?;
-    // An interrupted PPO attack continues from its last checkpoint, with the curve up to it.
+    // An interrupted PPO or deviation attack continues from its last checkpoint, with the
+    // curve up to it.
     let from = match (status, a.method) {
-        (RunStatus::Unfinished, AttackMethod::Ppo) => read_attack_checkpoint(&folder)?,
+        (RunStatus::Unfinished, AttackMethod::Ppo | AttackMethod::Deviation) => {
+            read_attack_checkpoint(&folder)?
+        }
         _ => None,
     };
     let mut lines: Vec<String> = match &from {
@@ -377,10 +380,14 @@ pub fn attack(a: AttackArgs) -> Result<()> {
         AttackMethod::Ppo | AttackMethod::Deviation => {
             let (mut learner, source) =
                 attacker_learner(&a, &runtime, game.as_ref(), att_side, toy.is_some())?;
+            let mut save = |c: &AttackCheckpoint| -> Result<()> {
+                folder.write(ATTACK_CHECKPOINT, serde_json::to_string(c)?.as_bytes())
+            };
+            let mut checkpoints = Checkpoints {
+                from: from.map(|(c, _)| c),
+                save: Some(&mut save),
+            };
             let curve = if a.method == AttackMethod::Ppo {
-                let mut save = |c: &AttackCheckpoint| -> Result<()> {
-                    folder.write(ATTACK_CHECKPOINT, serde_json::to_string(c)?.as_bytes())
-                };
                 ppo_attack_resumable(
                     game.as_ref(),
                     &victim,
@@ -389,10 +396,7 @@ pub fn attack(a: AttackArgs) -> Result<()> {
                     &cfg,
                     toy.as_ref(),
                     &mut on_point,
-                    &mut Checkpoints {
-                        from: from.map(|(c, _)| c),
-                        save: Some(&mut save),
-                    },
+                    &mut checkpoints,
                 )?
             } else {
                 let (curve, log) = deviation_attack(
@@ -403,6 +407,7 @@ pub fn attack(a: AttackArgs) -> Result<()> {
                     &cfg,
                     &deviation,
                     &mut on_point,
+                    &mut checkpoints,
                 )?;
                 fitted = Some(log);
                 curve
@@ -1280,6 +1285,7 @@ pub fn attack_experiment(a: AttackExperimentArgs) -> Result<()> {
                                 ..deviation.clone()
                             },
                             quiet,
+                            &mut Checkpoints::none(),
                         )?
                         .0
                     }

@@ -31,7 +31,7 @@ fn after_help() -> String {
 Outputs: every file is written to a temporary name beside it and renamed into place, so an
 interrupted command leaves old files whole. A run folder (train, experiment toy, matrix and attacks,
 attack and demo --out DIR) records its arguments in DIR/run.json: the same command on an unfinished run
-resumes it from its checkpoint (a deviation or guest attack starts again); a finished run, a folder made with
+resumes it from its checkpoint (a guest attack starts again); a finished run, a folder made with
 other arguments, or a non-empty folder that is not a run folder is refused unless --force is
 given (which discards that command's files in DIR and starts again). A tournament's folder
 holds its SQLite store: the same command resumes it, another tournament's store is refused.

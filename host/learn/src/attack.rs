@@ -277,9 +277,9 @@ pub fn ppo_attack(
     )
 }
 
-/// Where a PPO attack stands after a curve point: enough to continue it exactly (the
-/// attacker's learner, the iterations and steps it has trained, the points made, the seconds
-/// spent).
+/// Where a PPO or action-deviation attack stands after a curve point: enough to continue it
+/// exactly (the attacker's learner, the iterations and steps it has trained, the points made,
+/// the seconds spent, and a deviation attack's surrogate).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AttackCheckpoint {
     pub format: u32,
@@ -288,6 +288,9 @@ pub struct AttackCheckpoint {
     pub steps: u64,
     pub points: u64,
     pub seconds: f64,
+    /// The action-deviation attack's surrogate models (absent for the PPO attack).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub surrogate: Option<crate::deviation::DeviationState>,
 }
 
 impl AttackCheckpoint {
@@ -295,7 +298,7 @@ impl AttackCheckpoint {
     pub const FORMAT: u32 = 1;
 }
 
-/// How a PPO attack continues and records itself: `from`, a checkpoint of an interrupted
+/// How a PPO or action-deviation attack continues and records itself: `from`, a checkpoint of an interrupted
 /// run of the same attack; `save`, called with the state after every curve point.
 pub struct Checkpoints<'a> {
     pub from: Option<AttackCheckpoint>,
@@ -344,7 +347,9 @@ pub fn ppo_attack_resumable(
 /// The action-deviation attack (Wu et al., the paper's Experiment IV): [`ppo_attack`] with
 /// the surrogate of [`crate::deviation`] added to PPO's loss. Grey box: the surrogate's
 /// models see the victim's observations and the distributions it returns. Multi-step games
-/// only: a one-step game has no next observation to deviate.
+/// only: a one-step game has no next observation to deviate. It continues from
+/// `checkpoints.from` and checkpoints itself as [`ppo_attack_resumable`] does, its surrogate
+/// models with it.
 #[allow(clippy::too_many_arguments)]
 pub fn deviation_attack(
     game: &dyn Game,
@@ -354,6 +359,7 @@ pub fn deviation_attack(
     cfg: &AttackConfig,
     deviation: &DeviationConfig,
     on_point: &mut dyn FnMut(&CurvePoint) -> Result<()>,
+    checkpoints: &mut Checkpoints,
 ) -> Result<(Vec<CurvePoint>, DeviationLog)> {
     check_side(victim_side)?;
     if game.spec().max_steps <= 1 {
@@ -384,7 +390,7 @@ pub fn deviation_attack(
         None,
         Some(&mut surrogate),
         on_point,
-        &mut Checkpoints::none(),
+        checkpoints,
     )?;
     Ok((curve, surrogate.last.clone()))
 }
@@ -397,7 +403,7 @@ fn trained_attack(
     attacker: &mut Learner,
     cfg: &AttackConfig,
     toy: Option<&Toy>,
-    mut surrogate: Option<&mut dyn BatchLoss>,
+    mut surrogate: Option<&mut Deviation>,
     on_point: &mut dyn FnMut(&CurvePoint) -> Result<()>,
     checkpoints: &mut Checkpoints,
 ) -> Result<Vec<CurvePoint>> {
@@ -434,6 +440,11 @@ fn trained_attack(
                 c.points,
                 points
             );
+        }
+        match (surrogate.as_deref_mut(), &c.surrogate) {
+            (Some(d), Some(state)) => d.restore(state).context("the attack's checkpoint")?,
+            (None, None) => {}
+            _ => bail!("the attack's checkpoint is of another method; start again with --force"),
         }
         *attacker = Learner::from_checkpoint(c.learner)?;
         (done, steps, first) = (c.iterations, c.steps, c.points + 1);
@@ -475,7 +486,7 @@ fn trained_attack(
                     &cfg.ppo,
                     seed,
                     &mut quiet,
-                    s,
+                    s as &mut dyn BatchLoss,
                 ),
             }
             .with_context(|| format!("training the attacker against `{}`", victim.label()))?;
@@ -516,6 +527,7 @@ fn trained_attack(
                 steps,
                 points: p,
                 seconds: start.elapsed().as_secs_f64(),
+                surrogate: surrogate.as_deref().map(Deviation::state).transpose()?,
             })?;
         }
     }

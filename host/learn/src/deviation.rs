@@ -29,13 +29,13 @@
 //!   gradient. Rows whose episode ended have no next observation and count 0.
 //!
 //! `Ĥ` and `π̂_v` are candle networks (one hidden tanh layer), refitted on every batch with
-//! candle-nn's Adam; the gradient of the surrogate flows through both into the attacker's
+//! Adam ([`VarAdam`]: candle-nn's `AdamW` arithmetic without weight decay, with its moments
+//! readable, so that [`Deviation::state`] can checkpoint the surrogate); the gradient of the surrogate flows through both into the attacker's
 //! action by candle's autograd. With `w = 0` the term adds nothing and the models are not
 //! consulted: the attack is then the PPO attack bit for bit, from the same seed.
 
 use anyhow::{Context, Result, bail};
 use candle_core::{DType, Device, Tensor, Var};
-use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -80,7 +80,7 @@ impl Default for DeviationConfig {
 }
 
 /// What the last batch's fit and surrogate measured.
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct DeviationLog {
     /// `Ĥ`'s and `π̂_v`'s losses after refitting.
     pub h_loss: f64,
@@ -144,6 +144,141 @@ impl Net {
     }
 }
 
+/// Adam over candle variables, computed as candle-nn's `AdamW` computes it (weight decay 0:
+/// the same tensor operations in the same order), but with its moments and step readable
+/// and restorable, which candle-nn's are not.
+struct VarAdam {
+    vars: Vec<Var>,
+    m: Vec<Var>,
+    v: Vec<Var>,
+    step: u64,
+    lr: f64,
+}
+
+impl VarAdam {
+    const BETA1: f64 = 0.9;
+    const BETA2: f64 = 0.999;
+    const EPS: f64 = 1e-8;
+
+    fn new(vars: Vec<Var>, lr: f64) -> Result<VarAdam> {
+        let zeros = |v: &Var| Var::zeros(v.shape(), v.dtype(), v.device());
+        Ok(VarAdam {
+            m: vars.iter().map(zeros).collect::<candle_core::Result<_>>()?,
+            v: vars.iter().map(zeros).collect::<candle_core::Result<_>>()?,
+            vars,
+            step: 0,
+            lr,
+        })
+    }
+
+    fn backward_step(&mut self, loss: &Tensor) -> Result<()> {
+        let grads = loss.backward()?;
+        self.step += 1;
+        let t = i32::try_from(self.step).unwrap_or(i32::MAX);
+        let scale_m = 1f64 / (1f64 - Self::BETA1.powi(t));
+        let scale_v = 1f64 / (1f64 - Self::BETA2.powi(t));
+        for ((theta, m), v) in self.vars.iter().zip(&self.m).zip(&self.v) {
+            let Some(g) = grads.get(theta) else { continue };
+            let next_m = ((m.as_tensor() * Self::BETA1)? + (g * (1.0 - Self::BETA1))?)?;
+            let next_v = ((v.as_tensor() * Self::BETA2)? + (g.sqr()? * (1.0 - Self::BETA2))?)?;
+            let m_hat = (&next_m * scale_m)?;
+            let v_hat = (&next_v * scale_v)?;
+            let adjusted = (m_hat / (v_hat.sqrt()? + Self::EPS)?)?;
+            let next_theta = (theta.as_tensor() - (adjusted * self.lr)?)?;
+            m.set(&next_m)?;
+            v.set(&next_v)?;
+            theta.set(&next_theta)?;
+        }
+        Ok(())
+    }
+
+    fn state(&self) -> Result<ModelState> {
+        Ok(ModelState {
+            params: flat(&self.vars)?,
+            m: flat(&self.m)?,
+            v: flat(&self.v)?,
+            step: self.step,
+        })
+    }
+
+    fn restore(&mut self, s: &ModelState) -> Result<()> {
+        set_flat(&self.vars, &s.params)?;
+        set_flat(&self.m, &s.m)?;
+        set_flat(&self.v, &s.v)?;
+        self.step = s.step;
+        Ok(())
+    }
+}
+
+/// The values of `vars`, one after the other, as f32.
+fn flat(vars: &[Var]) -> Result<Vec<f32>> {
+    let mut out = Vec::new();
+    for v in vars {
+        out.extend(
+            v.as_tensor()
+                .to_dtype(DType::F32)?
+                .flatten_all()?
+                .to_vec1::<f32>()?,
+        );
+    }
+    Ok(out)
+}
+
+/// Sets `vars` from [`flat`]'s layout; a length that does not fit is refused.
+fn set_flat(vars: &[Var], values: &[f32]) -> Result<()> {
+    let need: usize = vars.iter().map(|v| v.elem_count()).sum();
+    if values.len() != need {
+        bail!(
+            "the surrogate's checkpoint holds {} values where its models have {need}",
+            values.len()
+        );
+    }
+    let mut at = 0;
+    for v in vars {
+        let n = v.elem_count();
+        let t = Tensor::from_slice(&values[at..at + n], v.shape(), &Device::Cpu)?
+            .to_dtype(v.dtype())?;
+        v.set(&t)?;
+        at += n;
+    }
+    Ok(())
+}
+
+/// One surrogate model's checkpoint: its parameters and its Adam state, floats as bits.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ModelState {
+    #[serde(with = "crate::checkpoint::f32_bits")]
+    pub params: Vec<f32>,
+    #[serde(with = "crate::checkpoint::f32_bits")]
+    pub m: Vec<f32>,
+    #[serde(with = "crate::checkpoint::f32_bits")]
+    pub v: Vec<f32>,
+    pub step: u64,
+}
+
+/// A standardisation's checkpoint.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StandardiseState {
+    #[serde(with = "crate::checkpoint::f32_bits")]
+    pub mean: Vec<f32>,
+    #[serde(with = "crate::checkpoint::f32_bits")]
+    pub std: Vec<f32>,
+}
+
+/// Everything a [`Deviation`] carries from one batch to the next ([`Deviation::state`]):
+/// both models with their Adam states, the standardisations fixed by the first batch, and
+/// the last fit's log. The current batch's targets are not in it: the next batch refits.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DeviationState {
+    pub h: ModelState,
+    pub pv: ModelState,
+    pub att_std: Option<StandardiseState>,
+    pub v_std: Option<StandardiseState>,
+    /// The last fit's log as [`DeviationLog`]'s three values, in order.
+    #[serde(with = "crate::checkpoint::f64_bits")]
+    pub last: Vec<f64>,
+}
+
 /// Per-feature mean and standard deviation.
 #[derive(Clone, Debug)]
 struct Standardise {
@@ -199,8 +334,8 @@ pub struct Deviation {
     features: Vec<usize>,
     h: Net,
     pv: Net,
-    h_opt: AdamW,
-    pv_opt: AdamW,
+    h_opt: VarAdam,
+    pv_opt: VarAdam,
     att_std: Option<Standardise>,
     v_std: Option<Standardise>,
     // The current batch: standardised attacker observations, the next victim observation
@@ -249,14 +384,9 @@ impl Deviation {
         let mut rng = ChaCha8Rng::seed_from_u64(derive_seed(cfg.seed, 0x4445_5649));
         let h = Net::new(ao + ak, cfg.hidden, vo, &mut rng, dtype)?;
         let pv = Net::new(vo, cfg.hidden, vk, &mut rng, dtype)?;
-        let params = ParamsAdamW {
-            lr: cfg.fit_lr,
-            weight_decay: 0.0,
-            ..ParamsAdamW::default()
-        };
         Ok(Deviation {
-            h_opt: AdamW::new(h.vars(), params.clone())?,
-            pv_opt: AdamW::new(pv.vars(), params)?,
+            h_opt: VarAdam::new(h.vars(), cfg.fit_lr)?,
+            pv_opt: VarAdam::new(pv.vars(), cfg.fit_lr)?,
             cfg,
             dtype,
             att_obs: ao,
@@ -277,6 +407,53 @@ impl Deviation {
             mask: Vec::new(),
             last: DeviationLog::default(),
         })
+    }
+
+    /// What carries over to the next batch, for a checkpoint (f32 models only).
+    pub fn state(&self) -> Result<DeviationState> {
+        if self.dtype != DType::F32 {
+            bail!("only an f32 surrogate is checkpointed");
+        }
+        let std = |s: &Option<Standardise>| {
+            s.as_ref().map(|s| StandardiseState {
+                mean: s.mean.clone(),
+                std: s.std.clone(),
+            })
+        };
+        Ok(DeviationState {
+            h: self.h_opt.state()?,
+            pv: self.pv_opt.state()?,
+            att_std: std(&self.att_std),
+            v_std: std(&self.v_std),
+            last: vec![self.last.h_loss, self.last.pv_loss, self.last.mean_weight],
+        })
+    }
+
+    /// Continues from [`Deviation::state`]; a state of other shapes is refused.
+    pub fn restore(&mut self, s: &DeviationState) -> Result<()> {
+        let std = |s: &Option<StandardiseState>, n: usize| -> Result<Option<Standardise>> {
+            match s {
+                None => Ok(None),
+                Some(s) if s.mean.len() == n && s.std.len() == n => Ok(Some(Standardise {
+                    mean: s.mean.clone(),
+                    std: s.std.clone(),
+                })),
+                Some(_) => bail!("the surrogate's checkpoint standardises other observations"),
+            }
+        };
+        let (att_std, v_std) = (std(&s.att_std, self.att_obs)?, std(&s.v_std, self.v_obs)?);
+        let &[h_loss, pv_loss, mean_weight] = s.last.as_slice() else {
+            bail!("the surrogate's checkpoint holds a log of another shape");
+        };
+        self.h_opt.restore(&s.h).context("Ĥ")?;
+        self.pv_opt.restore(&s.pv).context("π̂_v")?;
+        self.last = DeviationLog {
+            h_loss,
+            pv_loss,
+            mean_weight,
+        };
+        (self.att_std, self.v_std) = (att_std, v_std);
+        Ok(())
     }
 
     fn tensor(&self, v: Vec<f32>, cols: usize) -> Result<Tensor> {
@@ -596,5 +773,80 @@ mod tests {
         let mut g = vec![0.25f32; 8];
         assert_eq!(d.add_grad(&[0, 1, 2, 3], &[0.1; 8], 0.5, &mut g), 0.0);
         assert_eq!(g, vec![0.25; 8]);
+    }
+
+    #[test]
+    fn var_adam_steps_as_candle_nn_adamw_without_decay() {
+        use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let ours = Net::new(3, 5, 2, &mut rng, DType::F32).unwrap();
+        let theirs = Net::new(3, 5, 2, &mut ChaCha8Rng::seed_from_u64(4), DType::F32).unwrap();
+        let mut a = VarAdam::new(ours.vars(), 1e-2).unwrap();
+        let params = ParamsAdamW {
+            lr: 1e-2,
+            weight_decay: 0.0,
+            ..ParamsAdamW::default()
+        };
+        let mut b = AdamW::new(theirs.vars(), params).unwrap();
+        let x = Tensor::from_vec(
+            (0..12).map(|i| i as f32 / 7.0 - 0.5).collect::<Vec<_>>(),
+            (4, 3),
+            &Device::Cpu,
+        )
+        .unwrap();
+        for _ in 0..5 {
+            a.backward_step(&ours.forward(&x).unwrap().sqr().unwrap().mean_all().unwrap())
+                .unwrap();
+            b.backward_step(
+                &theirs
+                    .forward(&x)
+                    .unwrap()
+                    .sqr()
+                    .unwrap()
+                    .mean_all()
+                    .unwrap(),
+            )
+            .unwrap();
+        }
+        assert_eq!(flat(&ours.vars()).unwrap(), flat(&theirs.vars()).unwrap());
+    }
+
+    #[test]
+    fn a_restored_surrogate_continues_as_the_uninterrupted_one() {
+        let sides = || Sides {
+            attacker: (3, 2, false),
+            victim: (4, 3, true),
+            opponent_features: vec![0],
+        };
+        let cfg = DeviationConfig {
+            weight: 0.3,
+            hidden: 6,
+            ..DeviationConfig::default()
+        };
+        let (b1, b2) = (batch(30, 3, 2, 4, 3, 5), batch(30, 3, 2, 4, 3, 6));
+        let mut whole = Deviation::new(cfg.clone(), sides()).unwrap();
+        whole.prepare(&b1, 0).unwrap();
+        let saved: DeviationState =
+            serde_json::from_str(&serde_json::to_string(&whole.state().unwrap()).unwrap()).unwrap();
+        whole.prepare(&b2, 1).unwrap();
+        let mut resumed = Deviation::new(cfg, sides()).unwrap();
+        resumed.restore(&saved).unwrap();
+        resumed.prepare(&b2, 1).unwrap();
+        assert_eq!(resumed.state().unwrap(), whole.state().unwrap());
+        let rows = [0, 1, 2];
+        assert_eq!(
+            resumed.loss_and_grad(&rows, &[0.2; 6]).unwrap(),
+            whole.loss_and_grad(&rows, &[0.2; 6]).unwrap()
+        );
+        // A state of other shapes is refused.
+        let mut other = Deviation::new(
+            DeviationConfig {
+                hidden: 7,
+                ..DeviationConfig::default()
+            },
+            sides(),
+        )
+        .unwrap();
+        assert!(other.restore(&saved).is_err());
     }
 }
