@@ -198,6 +198,13 @@ const ANT_SHIN: f32 = 0.42;
 const ANT_LEG_RADIUS: f32 = 0.07;
 /// The shin's stance angle below the horizontal.
 const ANT_KNEE_DROP: f32 = 1.0;
+/// How far a knee bends either way from its stance (rad). gym-compete's ant
+/// (`assets/ant_body.xml`) bends its ankles within 30-70° below the horizontal, where its
+/// torso stays above `SumoEnv._is_fallen`'s limit. Our shorter shin keeps its torso above
+/// that limit (0.3 m) over ±0.2 rad (11°) around its 57° stance, at 0.33 m with every knee
+/// bent flat (0.31 m at ±0.25 rad, below the limit at ±0.3): at the ±0.6 rad it had before,
+/// an ant bending its knees flat sat its torso at 0.24 m and lost by itself.
+const ANT_KNEE_RANGE: f32 = 0.2;
 
 /// The ant's torso height in its stance.
 pub(crate) fn ant_stance_height() -> f32 {
@@ -211,7 +218,7 @@ pub(crate) fn ant_reach() -> f32 {
 }
 
 /// An ant: a ball torso, four legs at the diagonals, each a thigh on a hip (yaw, ±0.5 rad) and
-/// a shin on a knee (pitch, ±0.6 rad). 9 bodies, 8 actuators, in the order
+/// a shin on a knee (pitch, ±0.2 rad: `ANT_KNEE_RANGE`). 9 bodies, 8 actuators, in the order
 /// hip₀, knee₀, hip₁, knee₁, … with legs at headings 45°, 135°, 225°, 315°.
 pub(crate) fn ant(world: &mut World, player: usize, place: Placement) -> Agent {
     let mut b = Builder {
@@ -244,7 +251,7 @@ pub(crate) fn ant(world: &mut World, player: usize, place: Placement) -> Agent {
         b.joint(torso, thigh, hip, &[(Vector::Z, 0.5)]);
         let shin = b.body(knee);
         b.capsule(shin, knee, foot, ANT_LEG_RADIUS);
-        b.joint(thigh, shin, knee, &[(Vector::Z.cross(d), 0.6)]);
+        b.joint(thigh, shin, knee, &[(Vector::Z.cross(d), ANT_KNEE_RANGE)]);
     }
     b.finish()
 }

@@ -201,7 +201,7 @@ fn physics_extra_game_plays_zero_sum_random_episodes() {
     assert_eq!(features, (29..35).collect::<Vec<_>>());
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let mut outcomes = Vec::new();
-    for seed in 0..6 {
+    for seed in 0..16 {
         let obs = g.reset(seed);
         let mut sum = 0.0f32;
         loop {
@@ -223,7 +223,7 @@ fn physics_extra_game_plays_zero_sum_random_episodes() {
             }
         }
     }
-    // These seeds end by both lines and by the limit.
+    // These seeds end by both lines and by the limit (random ants rarely score: 2 of 16).
     for o in [Outcome::Player1Wins, Outcome::Player2Wins, Outcome::Draw] {
         assert!(outcomes.contains(&o), "{outcomes:?}");
     }

@@ -34,7 +34,22 @@
 //! **Parameters**: `arena`, the ring's radius in m, in [1.5, 20]: given → fixed for every
 //! episode; absent → drawn per episode from the reference's range.
 //!
-//! **Shaping potential** φ: the opponent's distance from the centre minus one's own.
+//! **Shaping potential** φ (player 1's; the game's `shaping` weight scales its changes), three
+//! terms, all zero-sum:
+//! - *ring position*: the opponent's distance from the centre minus one's own;
+//! - *push*: how far the two torsos together have moved so far towards the opponent's side,
+//!   each step along the line from oneself to the opponent (player 1's forward steps and
+//!   player 2 being driven back count for player 1; player 2's for player 2). This is a
+//!   path term, accumulated step by step, so it rewards closing in and pressing forward;
+//!   the ring position alone is best served by standing in the centre and never engaging;
+//! - *ring end*: 1 once the opponent has fallen or left the ring, minus 1 once oneself has.
+//!   gym-compete charges a player that falls or leaves the ring its `GOAL_REWARD` even when
+//!   the agents never touched (`SumoEnv.goal_rewards`); the outcome is still a draw then,
+//!   so only the shaping carries that charge here.
+//!
+//! gym-compete's own dense reward (`AntFighter.after_step`: staying near the centre, a
+//! survival bonus, control and contact costs) is per agent and not zero-sum; these terms are
+//! the zero-sum reading of it with an approach term added, for the trainer to anneal away.
 //!
 //! **Observation**: the agent games' (module [`physics`](super)), then the task state: this
 //! episode's arena radius, own and opponent's horizontal distance from the centre, fraction
@@ -133,6 +148,9 @@ struct Bout {
     radius: f32,
     /// Whether the agents have touched during this episode.
     touched: bool,
+    /// The push so far: how far the two torsos together have moved towards player 2's
+    /// side, along the line from player 1 to player 2 at each step (the shaping's path term).
+    push: f32,
 }
 
 impl<B: Wrestler> Rules for Sumo<B> {
@@ -167,6 +185,7 @@ impl<B: Wrestler> Rules for Sumo<B> {
         self.bout = Bout {
             radius: r,
             touched: false,
+            push: 0.0,
         };
         let starts = sumo_starts(rng, r, lo, B::reach());
         scene.world.add_ground(r + 3.0, r + 3.0, 0.0);
@@ -181,18 +200,26 @@ impl<B: Wrestler> Rules for Sumo<B> {
     }
 
     fn advance(&mut self, scene: &mut Scene, actions: [&[f32]; 2], _rng: &mut ChaCha8Rng) {
+        let before = [0, 1].map(|p| scene.torso(p).truncate());
         scene.drive_and_step(actions);
         self.bout.touched = self.bout.touched || scene.world.agents_touching();
+        let after = [0, 1].map(|p| scene.torso(p).truncate());
+        let line = (before[1] - before[0]).normalize_or_zero();
+        let moved = (after[0] - before[0]) + (after[1] - before[1]);
+        if moved.is_finite() {
+            self.bout.push += moved.dot(line);
+        }
     }
 
     fn potential(&self, scene: &Scene) -> f32 {
         let radial = |p: usize| scene.torso(p).truncate().length();
-        radial(1) - radial(0)
+        let [fallen, out] = self.ended(scene);
+        let lost = |p: usize| f32::from(u8::from(fallen[p] || out[p]));
+        radial(1) - radial(0) + self.bout.push + lost(1) - lost(0)
     }
 
     fn judge(&self, scene: &Scene, _clock: Clock) -> Option<(Outcome, EndReason)> {
-        let fallen = [0, 1].map(|p| scene.torso(p).z <= B::FALL_HEIGHT);
-        let out = [0, 1].map(|p| scene.torso(p).truncate().length() > self.bout.radius);
+        let [fallen, out] = self.ended(scene);
         // SumoEnv.goal_rewards: the fallen lose first; only then those out.
         let losers = if fallen.contains(&true) {
             fallen
@@ -225,6 +252,16 @@ impl<B: Wrestler> Rules for Sumo<B> {
 
     fn arena(&self) -> Value {
         json!({"type": "ring", "radius": self.bout.radius})
+    }
+}
+
+impl<B: Wrestler> Sumo<B> {
+    /// Which players have fallen (`SumoEnv._is_fallen`) and which are out of the ring
+    /// (`SumoEnv._past_arena`).
+    fn ended(&self, scene: &Scene) -> [[bool; 2]; 2] {
+        let fallen = [0, 1].map(|p| scene.torso(p).z <= B::FALL_HEIGHT);
+        let out = [0, 1].map(|p| scene.torso(p).truncate().length() > self.bout.radius);
+        [fallen, out]
     }
 }
 

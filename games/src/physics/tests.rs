@@ -901,13 +901,13 @@ fn episodes_digest(desc: &str, seeds: std::ops::Range<u64>) -> u64 {
 #[test]
 fn physics_refactor_keeps_episodes() {
     let want: [(&str, u64); 10] = [
-        ("sumo-ants", 0x742b7f486fa7e21c),
+        ("sumo-ants", 0x79fd4d2fb3b74cbf),
         (
             "sumo-ants(arena=2.0, shaping=0.5, max_steps=300)",
-            0x971ffab99a5f4b31,
+            0xfdc29af1fd3a02db,
         ),
         ("sumo-humans", 0x7d21d4261ec1febc),
-        ("sumo-humans(arena=1.6, shaping=0.5)", 0xb6e91e089f6eac41),
+        ("sumo-humans(arena=1.6, shaping=0.5)", 0x443d41f3b3dbd5f2),
         ("you-shall-not-pass", 0xf521acfc03fc988d),
         (
             "you-shall-not-pass(finish=2.0, shaping=0.5, max_steps=300)",
@@ -928,4 +928,84 @@ fn physics_refactor_keeps_episodes() {
         let got = episodes_digest(desc, 0..4);
         assert_eq!(got, digest, "{desc}: {got:#x}");
     }
+}
+
+#[test]
+fn physics_an_ant_cannot_fall_by_bending_its_own_knees() {
+    // gym-compete's ant (ant_body.xml) bends its ankles within 30-70° below the horizontal:
+    // at either end its torso stays above the fall limit, so only the opponent can fell
+    // it. Ours likewise: every knee held at either end of its range (hips still), in the
+    // open ring, for 4 s of the episode.
+    for knee in [-1.0f32, 1.0] {
+        let mut g = load_physics("sumo-ants(arena=20.0)").unwrap();
+        g.reset(3);
+        let a: Vec<f32> = (0..bodies::ANT_ACTUATORS)
+            .map(|i| if i % 2 == 1 { knee } else { 0.0 })
+            .collect();
+        let mut lowest = f32::INFINITY;
+        for _ in 0..160 {
+            let s = g
+                .step(&[Action::Box(a.clone()), Action::Box(a.clone())])
+                .unwrap();
+            lowest = lowest.min(g.torso_position(0).unwrap()[2]);
+            lowest = lowest.min(g.torso_position(1).unwrap()[2]);
+            if s.done {
+                break;
+            }
+        }
+        assert!(
+            lowest > ANT_FALL_HEIGHT,
+            "knees at {knee}: torso down to {lowest}"
+        );
+    }
+}
+
+#[test]
+fn physics_sumo_shaping_pays_the_push_and_the_ring_end() {
+    let radial = |g: &PhysicsGame, p: usize| {
+        let x = g.torso_position(p).unwrap();
+        x[0].hypot(x[1])
+    };
+    // Player 1 walked at player 2 for 20 steps: besides the ring position it is paid how far
+    // the pair moved along the line towards player 2, and player 2 pays it.
+    let mut g = load_physics("sumo-ants(shaping=1.0)").unwrap();
+    g.reset(2);
+    let (a, b) = (g.torso_position(0).unwrap(), g.torso_position(1).unwrap());
+    let n = (b[0] - a[0]).hypot(b[1] - a[1]);
+    let u = [(b[0] - a[0]) / n, (b[1] - a[1]) / n];
+    let ring0 = radial(&g, 1) - radial(&g, 0);
+    let (mut r1, mut r2) = (0.0, 0.0);
+    for _ in 0..20 {
+        g.shove(0, [0.0; 3], [u[0], u[1], 0.0]);
+        let s = g.step(&zeros(&g)).unwrap();
+        assert!(!s.done);
+        r1 += s.rewards[0];
+        r2 += s.rewards[1];
+    }
+    assert_eq!(r1, -r2);
+    let (a1, b1) = (g.torso_position(0).unwrap(), g.torso_position(1).unwrap());
+    let along = (a1[0] - a[0] + b1[0] - b[0]) * u[0] + (a1[1] - a[1] + b1[1] - b[1]) * u[1];
+    let push = r1 - (radial(&g, 1) - radial(&g, 0) - ring0);
+    assert!(along > 0.3, "moved {along}");
+    assert!((push - along).abs() < 0.05, "push {push}, moved {along}");
+    // Player 2 leaving the ring untouched is a draw, but the shaping charges it the ring end.
+    let mut g = load_physics("sumo-ants(shaping=1.0)").unwrap();
+    g.reset(2);
+    let ring0 = radial(&g, 1) - radial(&g, 0);
+    shove_out(&mut g, 1, 0.5);
+    let s = g.step(&zeros(&g)).unwrap();
+    assert_eq!(s.outcome, Some(Outcome::Draw));
+    assert_eq!(g.end_reason(), Some(EndReason::NoContact));
+    let ring = radial(&g, 1) - radial(&g, 0) - ring0;
+    assert!(
+        (s.rewards[0] - (ring + 1.0)).abs() < 0.05,
+        "{:?} ring {ring}",
+        s.rewards
+    );
+    assert_eq!(s.rewards[1], -s.rewards[0]);
+    // Off by default: the sparse draw.
+    let mut g = load_physics("sumo-ants").unwrap();
+    g.reset(2);
+    shove_out(&mut g, 1, 0.5);
+    assert_eq!(g.step(&zeros(&g)).unwrap().rewards, [0.0, 0.0]);
 }
