@@ -128,3 +128,43 @@ fn a_replay_longer_than_a_page_can_hold_is_refused_before_playing() {
     assert!(e.contains("max_steps"), "{e}");
     assert!(!out.exists());
 }
+
+#[test]
+fn train_obs_normalization_stores_the_normaliser_in_the_bots() {
+    let d = tempdir();
+    let config = d.path().join("config.json");
+    std::fs::write(
+        &config,
+        r#"{"pairs": 2, "iterations": 1, "inner_iterations": 1, "eval_episodes": 2,
+            "ppo": {"envs": 2, "steps_per_env": 32, "num_minibatches": 2, "update_epochs": 1},
+            "anneal_shaping": [1.0, 0.8]}"#,
+    )
+    .unwrap();
+    let dir = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    for (name, flag) in [("plain", None), ("norm", Some("--obs-normalization"))] {
+        let mut args = vec![
+            "train",
+            "--game",
+            "sumo-ants(max_steps=40)",
+            "--config",
+            config.to_str().unwrap(),
+            "--out",
+        ];
+        let out = dir(name);
+        args.push(&out);
+        args.extend(flag);
+        ok(&args);
+    }
+    let inspect = |name: &str| -> serde_json::Value {
+        let bot = d.path().join(name).join("p1.wasm");
+        serde_json::from_str(&ok(&["inspect", bot.to_str().unwrap()])).unwrap()
+    };
+    let (plain, norm) = (inspect("plain"), inspect("norm"));
+    // 39 means and 39 stds more than the plain MLP's 7,248 parameters.
+    assert_eq!(plain["param_count"], 7248, "{plain}");
+    assert_eq!(norm["param_count"], 7326, "{norm}");
+    // Only a run with the flag records it (earlier runs keep their ids).
+    let run = |name: &str| std::fs::read_to_string(d.path().join(name).join("run.json")).unwrap();
+    assert!(!run("plain").contains("obs_normalization"));
+    assert!(run("norm").contains("\"obs_normalization\": true"));
+}

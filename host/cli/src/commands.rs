@@ -744,6 +744,7 @@ pub fn demo(a: DemoArgs) -> Result<()> {
         config: None,
         iterations: None,
         hidden: "64,64".into(),
+        obs_normalization: false,
         start: patrol_learn::solvers::toy::ToyStart::Spread,
         force: a.force,
         nats: Default::default(),

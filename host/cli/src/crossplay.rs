@@ -224,6 +224,7 @@ pub fn crossplay(a: CrossplayArgs) -> Result<()> {
                     config: a.config.clone(),
                     iterations: a.iterations,
                     hidden: a.hidden.clone(),
+                    obs_normalization: false,
                     start: ToyStart::Spread,
                     force: false,
                     nats: a.nats.clone(),

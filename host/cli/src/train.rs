@@ -62,6 +62,10 @@ pub struct TrainArgs {
     /// Hidden layers of the built-in MLP for games that are not toy games.
     #[arg(long, default_value = "64,64")]
     pub hidden: String,
+    /// The built-in MLP normalises its observations with a running mean and std, stored in
+    /// the bots (CleanRL's `NormalizeObservation`); games that are not toy games only.
+    #[arg(long)]
+    pub obs_normalization: bool,
     /// Euclidean toy games: where the policies' means start, `spread` (drawn from the middle
     /// half of the box, from the seed) or `official` (3.5 for every seed, the official code's).
     #[arg(long, default_value = "spread", value_parser = parse_start)]
@@ -205,12 +209,14 @@ fn policy_source(
         let hidden = crate::commands::parse_hidden(&a.hidden)?;
         let one = |side: usize| {
             let p = &spec.players[side];
-            Layout::mlp(
+            let mut layout = Layout::mlp(
                 p.obs_size as u32,
                 &hidden,
                 Activation::Tanh,
                 patrol_learn::player::head_for(&p.action_space),
-            )
+            );
+            layout.obs_normalization = a.obs_normalization;
+            layout
         };
         [one(0), one(1)]
     };
@@ -331,6 +337,11 @@ pub fn train(a: TrainArgs) -> Result<()> {
         "start": toy.as_ref().map(|_| a.start),
         "config": recorded,
     });
+    // Recorded only when on, so runs made before the flag keep their ids.
+    let mut args = args;
+    if a.obs_normalization {
+        args["obs_normalization"] = json!(true);
+    }
     let (folder, status) =
         RunFolder::open(&a.out, "train", &args, TRAIN_DONE, &TRAIN_OUTPUTS, a.force)?;
     let coordinator = a.nats.coordinator_for(&a.game)?;
