@@ -70,7 +70,7 @@ fn solvers_train_a_user_supplied_trainable_guest() {
     ok(&[
         "new-bot",
         "--game",
-        "matching-pennies",
+        "rock-paper-scissors",
         "--hidden",
         "4",
         "--seed",
@@ -82,7 +82,7 @@ fn solvers_train_a_user_supplied_trainable_guest() {
     ok(&[
         "train",
         "--game",
-        "matching-pennies",
+        "rock-paper-scissors",
         "--method",
         "self-play",
         "--iterations",

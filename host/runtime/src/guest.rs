@@ -499,7 +499,9 @@ impl Guest {
     /// A bot file: this guest's component (without any earlier bot section) with `params`
     /// for `layout` and the metadata embedded. The guest is configured with the layout and
     /// given the parameters first (its `set-params` read back), so a file that would not
-    /// play these parameters is never written.
+    /// play these parameters is never written. A bot's own layout and parameters are applied
+    /// first, as [`Guest::instantiate`] does: its bare component's default layout need not
+    /// fit the bot's game.
     pub fn bake(
         &self,
         name: &str,
@@ -507,7 +509,7 @@ impl Guest {
         params: &[f32],
         info: BotInfo,
     ) -> Result<Vec<u8>> {
-        let mut inst = Instance::new(&self.shared, Some(self.info.spec.clone()))?;
+        let mut inst = self.instantiate()?;
         if inst.layout()? != *layout {
             inst.configure(name, layout)?;
         }
