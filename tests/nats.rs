@@ -182,20 +182,29 @@ fn finish(mut c: Child) -> String {
     err
 }
 
+/// Writes a tournament config of `episodes` per pair in chunks of `chunk` (2 faults allowed,
+/// 5M fuel a call) into `dir`, and runs it locally into `dir/local`; returns both paths.
+fn local_tournament(dir: &Path, e: &Path, episodes: u64, chunk: u64) -> (PathBuf, PathBuf) {
+    let cfg = dir.join("t.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "episodes = {episodes}\nchunk = {chunk}\nmax_faults = 2\n[limits]\nfuel_per_call = 5000000\n"
+        ),
+    )
+    .unwrap();
+    let local = dir.join("local");
+    finish(tournament(e, &cfg, &local, None));
+    (cfg, local)
+}
+
 #[test]
 fn three_workers_give_the_local_report_even_when_one_is_killed_mid_item() {
     let d = tempdir();
     let server = Server::start(d.path(), None);
     let e = entries(d.path());
     // 12 ordered pairs in chunks of 40,000 episodes: items long enough to be killed in.
-    let cfg = d.path().join("t.toml");
-    std::fs::write(
-        &cfg,
-        "episodes = 120000\nchunk = 40000\nmax_faults = 2\n[limits]\nfuel_per_call = 5000000\n",
-    )
-    .unwrap();
-    let local = d.path().join("local");
-    finish(tournament(&e, &cfg, &local, None));
+    let (cfg, local) = local_tournament(d.path(), &e, 120000, 40000);
 
     // The first worker makes the consumer (ack wait 2 s) and is killed in its first item.
     let logs: Vec<PathBuf> = (0..3).map(|i| d.path().join(format!("w{i}.log"))).collect();
@@ -532,14 +541,7 @@ fn a_coordinator_killed_mid_tournament_resumes_from_its_store_on_the_workers() {
     let server = Server::start(d.path(), None);
     let e = entries(d.path());
     // 12 pairs in chunks of 100 episodes: many windows of items, committed one by one.
-    let cfg = d.path().join("t.toml");
-    std::fs::write(
-        &cfg,
-        "episodes = 40000\nchunk = 100\nmax_faults = 2\n[limits]\nfuel_per_call = 5000000\n",
-    )
-    .unwrap();
-    let local = d.path().join("local");
-    finish(tournament(&e, &cfg, &local, None));
+    let (cfg, local) = local_tournament(d.path(), &e, 40000, 100);
     let logs: Vec<PathBuf> = (0..2).map(|i| d.path().join(format!("w{i}.log"))).collect();
     let mut workers: Vec<Child> = logs
         .iter()

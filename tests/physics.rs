@@ -167,4 +167,18 @@ fn train_obs_normalization_stores_the_normaliser_in_the_bots() {
     let run = |name: &str| std::fs::read_to_string(d.path().join(name).join("run.json")).unwrap();
     assert!(!run("plain").contains("obs_normalization"));
     assert!(run("norm").contains("\"obs_normalization\": true"));
+    // Where there is no built-in MLP to normalise, the flag is refused in one line.
+    for extra in [
+        &["--game", "matching-pennies"][..],
+        &["--game", "pong", "--policy", "builtin:mlp"][..],
+    ] {
+        let out = dir("refused");
+        let mut args = vec!["train", "--obs-normalization", "--out", &out];
+        args.extend(extra);
+        let e = fails(&args);
+        assert!(
+            e.contains("--obs-normalization is for the built-in MLP"),
+            "{e}"
+        );
+    }
 }

@@ -34,9 +34,9 @@
 //! # Bodies
 //!
 //! - **Ant**: a ball torso (radius 0.25) and four legs at the diagonals; each leg is a thigh on
-//!   a hip (yaw, target ±0.5 rad) and a shin on a knee (pitch, target ±0.2 rad, so that bending the knees never lowers the torso
-//!   to the fall limit, as in gym-compete's ant): 8 actuators
-//!   (hip₀, knee₀, hip₁, knee₁, … for legs at 45°, 135°, 225°, 315°). Its torso stands at
+//!   a hip (yaw, target ±0.5 rad) and a shin on a knee (pitch, target ±0.2 rad, so that
+//!   bending the knees never lowers the torso to the fall limit, as in gym-compete's ant):
+//!   8 actuators (hip₀, knee₀, hip₁, knee₁, … for legs at 45°, 135°, 225°, 315°). Its torso stands at
 //!   0.43 m.
 //! - **Humanoid**: chest with head, pelvis, thighs, shins, box feet, upper arms and forearms
 //!   (12 bodies); 16 actuators: abdomen pitch, roll; per side (right, left) hip pitch, hip roll,

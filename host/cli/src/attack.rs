@@ -10,8 +10,8 @@ use patrol_games::Game;
 use patrol_games::toy::{Toy, load_toy};
 use patrol_learn::Learner;
 use patrol_learn::attack::{
-    AttackCheckpoint, AttackConfig, Checkpoints, CurvePoint, attacker_layout, default_ppo,
-    deviation_attack, guest_attack, ppo_attack, ppo_attack_resumable,
+    AttackCheckpoint, AttackConfig, Checkpoints, CurvePoint, default_ppo, deviation_attack,
+    guest_attack, ppo_attack, ppo_attack_resumable,
 };
 use patrol_learn::certify::{
     CertificateParts, EstimateConfig, audit_entry, certificate, estimate_value, exact_worst_case,
@@ -19,6 +19,7 @@ use patrol_learn::certify::{
 use patrol_learn::deviation::DeviationConfig;
 use patrol_learn::matches::instantiate_for;
 use patrol_learn::output::{RunFolder, RunStatus, check_new_file, write_atomic};
+use patrol_learn::player::builtin_layout;
 use patrol_learn::ppo::PpoConfig;
 use patrol_learn::seed::derive_seed;
 use patrol_runtime::certificate::{AuditEntry, Certificate, public_key_of};
@@ -187,7 +188,7 @@ fn attacker_learner(
     match &a.attacker {
         None => {
             let hidden = crate::commands::parse_hidden(&a.hidden)?;
-            let layout = attacker_layout(spec, side, toy, &hidden);
+            let layout = builtin_layout(spec, side, toy, &hidden);
             Ok((Learner::new(layout, seed)?, None))
         }
         Some(src) => {
@@ -670,7 +671,7 @@ fn audit_attack(
     let quiet = &mut |_: &CurvePoint| Ok(());
     let (name, curve) = match attacker {
         None => {
-            let layout = attacker_layout(game.spec(), 1 - side, toy.is_some(), &[64, 64]);
+            let layout = builtin_layout(game.spec(), 1 - side, toy.is_some(), &[64, 64]);
             let mut learner = Learner::new(layout, derive_seed(seed, 1))?;
             let c = ppo_attack(game, bot, side, &mut learner, &cfg, toy, quiet)?;
             ("ppo".to_string(), c)
@@ -1260,7 +1261,7 @@ pub fn attack_experiment(a: AttackExperimentArgs) -> Result<()> {
                     ppo: default_ppo(toy.is_some(), steps),
                     anneal_shaping: anneal_for(game.as_ref(), 1.0, 0.5)?,
                 };
-                let layout = attacker_layout(game.spec(), 1 - side, toy.is_some(), &[64, 64]);
+                let layout = builtin_layout(game.spec(), 1 - side, toy.is_some(), &[64, 64]);
                 let mut learner = Learner::new(layout, derive_seed(run, 0x4154_5441_434b))?;
                 let quiet = &mut |_: &CurvePoint| Ok(());
                 let curve = match a.method {

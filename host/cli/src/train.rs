@@ -24,7 +24,7 @@ use patrol_learn::solvers::{
     solve_resumable,
 };
 use patrol_runtime::certificate::TrainingGap;
-use patrol_runtime::{Activation, BotInfo, Layout, Limits, Mode, Runtime};
+use patrol_runtime::{BotInfo, Layout, Limits, Mode, Runtime};
 use serde_json::json;
 
 use crate::commands::{builtin_bytes, make_bot, parse_threads, read_fields_file, runtime_for};
@@ -153,6 +153,12 @@ fn policy_source(
         )
     };
     if let Some(path) = &a.policy {
+        if a.obs_normalization {
+            bail!(
+                "--obs-normalization is for the built-in MLP; a --policy guest trains its own \
+                 layout (make one with a normaliser: `patrol new-bot --obs-normalization`)"
+            );
+        }
         let source = path.display().to_string();
         // The same names as everywhere else: a file, or a built-in guest. Read once: the
         // bots are saved from these bytes.
@@ -203,23 +209,22 @@ fn policy_source(
             starts,
         });
     }
-    let layouts: [Layout; 2] = if toy.is_some() {
-        [toy_layout(spec, 0), toy_layout(spec, 1)]
-    } else {
-        let hidden = crate::commands::parse_hidden(&a.hidden)?;
-        let one = |side: usize| {
-            let p = &spec.players[side];
-            let mut layout = Layout::mlp(
-                p.obs_size as u32,
-                &hidden,
-                Activation::Tanh,
-                patrol_learn::player::head_for(&p.action_space),
-            );
-            layout.obs_normalization = a.obs_normalization;
-            layout
-        };
-        [one(0), one(1)]
+    if a.obs_normalization && toy.is_some() {
+        bail!(
+            "--obs-normalization is for the built-in MLP of games that are not toy games; \
+             `{}` trains a bias-only policy, which has no observations to normalise",
+            a.game
+        );
+    }
+    let hidden = match toy {
+        Some(_) => Vec::new(),
+        None => crate::commands::parse_hidden(&a.hidden)?,
     };
+    let layouts = [0, 1].map(|side| {
+        let mut layout = patrol_learn::player::builtin_layout(spec, side, toy.is_some(), &hidden);
+        layout.obs_normalization = a.obs_normalization;
+        layout
+    });
     let starts = match toy_starts(&layouts)? {
         Some(s) => s,
         None => [0, 1].map(|side| {
@@ -327,7 +332,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
     let mut recorded = cfg.clone();
     recorded.ppo.threads = None;
     recorded.a2c.threads = None;
-    let args = json!({
+    let mut args = json!({
         "game": a.game,
         "method": method,
         "seed": a.seed,
@@ -338,7 +343,6 @@ pub fn train(a: TrainArgs) -> Result<()> {
         "config": recorded,
     });
     // Recorded only when on, so runs made before the flag keep their ids.
-    let mut args = args;
     if a.obs_normalization {
         args["obs_normalization"] = json!(true);
     }

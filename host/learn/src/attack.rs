@@ -74,26 +74,6 @@ pub fn default_ppo(toy: bool, steps: u64) -> PpoConfig {
     cfg
 }
 
-/// The network an attack trains on `side` of a game by default: bias-only on toy games (as
-/// training plays them), else an MLP of `hidden` tanh layers.
-pub fn attacker_layout(
-    spec: &patrol_games::GameSpec,
-    side: usize,
-    toy: bool,
-    hidden: &[u32],
-) -> patrol_runtime::Layout {
-    if toy {
-        return crate::solvers::toy::toy_layout(spec, side);
-    }
-    let p = &spec.players[side];
-    patrol_runtime::Layout::mlp(
-        p.obs_size as u32,
-        hidden,
-        patrol_runtime::Activation::Tanh,
-        crate::player::head_for(&p.action_space),
-    )
-}
-
 /// PPO iterations that spend `steps` steps (at least 1).
 pub fn iterations_for(cfg: &PpoConfig, steps: u64) -> u64 {
     let batch = (cfg.envs * cfg.steps_per_env).max(1) as u64;

@@ -349,7 +349,7 @@ pub fn bench_attack(
     use std::sync::Arc;
     use std::sync::atomic::{AtomicU64, Ordering};
     let spec = game.spec().clone();
-    let layout = |side: usize| crate::attack::attacker_layout(&spec, side, false, &[64, 64]);
+    let layout = |side: usize| crate::player::builtin_layout(&spec, side, false, &[64, 64]);
     let vlayout = victim
         .layout()
         .cloned()

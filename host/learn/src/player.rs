@@ -83,6 +83,26 @@ pub fn head_for(s: &patrol_games::ActionSpace) -> patrol_runtime::Head {
     patrol_runtime::Head::for_space(s)
 }
 
+/// The built-in policy's network on `side` of a game, as training and the attacks make it:
+/// bias-only on toy games (`toy`), else an MLP of `hidden` tanh layers.
+pub fn builtin_layout(
+    spec: &patrol_games::GameSpec,
+    side: usize,
+    toy: bool,
+    hidden: &[u32],
+) -> patrol_runtime::Layout {
+    if toy {
+        return crate::solvers::toy::toy_layout(spec, side);
+    }
+    let p = &spec.players[side];
+    patrol_runtime::Layout::mlp(
+        p.obs_size as u32,
+        hidden,
+        patrol_runtime::Activation::Tanh,
+        head_for(&p.action_space),
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
