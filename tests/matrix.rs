@@ -17,51 +17,58 @@ fn summary(dir: &std::path::Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
 }
 
+/// Trains `game` from `seed` once per `(name, method, config)`, all at once (one thread
+/// each), and returns each run's NashConv, whether it is an ε-NE, and ε.
+fn train_all(game: &str, seed: &str, runs: &[(&str, &str, &str)]) -> Vec<(f64, bool, f64)> {
+    let dir = tempdir();
+    let children: Vec<_> = runs
+        .iter()
+        .map(|(name, method, cfg)| {
+            let cfg = write(dir.path(), &format!("{name}.json"), cfg.as_bytes());
+            let out = dir.path().join(name);
+            let child = crate::util::patrol()
+                .args(["train", "--game", game, "--method", method, "--seed", seed])
+                .args([
+                    "--config",
+                    cfg.to_str().unwrap(),
+                    "--out",
+                    out.to_str().unwrap(),
+                ])
+                .env("RAYON_NUM_THREADS", "1")
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap();
+            (out, child)
+        })
+        .collect();
+    children
+        .into_iter()
+        .map(|(out, child)| {
+            let done = child.wait_with_output().unwrap();
+            assert!(
+                done.status.success(),
+                "{}",
+                String::from_utf8_lossy(&done.stderr)
+            );
+            let toy = &summary(&out)["toy"];
+            (
+                toy["exploitability"]["nash_conv"].as_f64().unwrap(),
+                toy["converged"].as_bool().unwrap(),
+                toy["nash_conv_tolerance"].as_f64().unwrap(),
+            )
+        })
+        .collect()
+}
+
 #[test]
 fn matrix_the_proximal_variant_reaches_the_ne_where_algorithm_1_stalls() {
-    let dir = tempdir();
-    let cfg = write(dir.path(), "cfg.json", SMALL.as_bytes());
     // Both methods at once, from the same seed and starting policies.
-    let train = |method: &str| {
-        let out = dir.path().join(method);
-        let child = crate::util::patrol()
-            .args([
-                "train",
-                "--game",
-                PARTIAL,
-                "--method",
-                method,
-                "--seed",
-                "0",
-                "--config",
-                cfg.to_str().unwrap(),
-                "--out",
-                out.to_str().unwrap(),
-            ])
-            .env("RAYON_NUM_THREADS", "1")
-            .stderr(std::process::Stdio::piped())
-            .spawn()
-            .unwrap();
-        (out, child)
-    };
-    let runs = [train("patrol"), train("patrol-proximal")];
-    let mut nash_conv = Vec::new();
-    for (out, child) in runs {
-        let done = child.wait_with_output().unwrap();
-        assert!(
-            done.status.success(),
-            "{}",
-            String::from_utf8_lossy(&done.stderr)
-        );
-        let s = summary(&out);
-        let toy = &s["toy"];
-        nash_conv.push((
-            toy["exploitability"]["nash_conv"].as_f64().unwrap(),
-            toy["converged"].as_bool().unwrap(),
-            toy["nash_conv_tolerance"].as_f64().unwrap(),
-        ));
-    }
-    let [(patrol, patrol_ok, eps), (proximal, proximal_ok, _)] = nash_conv[..] else {
+    let runs = [
+        ("patrol", "patrol", SMALL),
+        ("proximal", "patrol-proximal", SMALL),
+    ];
+    let [(patrol, patrol_ok, eps), (proximal, proximal_ok, _)] = train_all(PARTIAL, "0", &runs)[..]
+    else {
         unreachable!()
     };
     assert!((eps - 0.035).abs() < 1e-9, "{eps}");
@@ -69,6 +76,28 @@ fn matrix_the_proximal_variant_reaches_the_ne_where_algorithm_1_stalls() {
     assert!(!patrol_ok && patrol > 5.0 * eps, "patrol: {patrol}");
     // ... the variant with the same budget at an ε-NE.
     assert!(proximal_ok, "patrol-proximal: {proximal} > {eps}");
+}
+
+/// A 3×3 game whose NE is nearly pure: row 1 with 0.83 against column 3 with 0.99. From seed
+/// 1, the row's row-1 probability and the column's column-2 probability fall close to 0 early.
+/// Without a floor the magnet, close behind the policies, holds them there; with
+/// `magnet_floor` = 0.05 they come back. ε = 1% of the payoff range 1.882.
+const NEARLY_PURE: &str =
+    "matrix(payoff=[[0.934,0.897,0.762],[0.199,0.099,0.767],[-0.948,0.057,0.261]])";
+
+#[test]
+fn matrix_a_magnet_floor_lets_an_abandoned_action_come_back() {
+    let with_floor = SMALL.replacen('{', r#"{"magnet_floor": 0.05, "#, 1);
+    let runs = [
+        ("no-floor", "patrol-proximal", SMALL),
+        ("floor", "patrol-proximal", with_floor.as_str()),
+    ];
+    let [(without, _, eps), (with, _, _)] = train_all(NEARLY_PURE, "1", &runs)[..] else {
+        unreachable!()
+    };
+    assert!((eps - 0.01882).abs() < 1e-9, "{eps}");
+    assert!(without > 5.0 * eps, "without a floor: {without}");
+    assert!(with <= eps, "with magnet_floor 0.05: {with} > {eps}");
 }
 
 #[test]

@@ -32,6 +32,8 @@ pub struct Magnet {
     categorical: bool,
     out_size: usize,
     weight: f32,
+    /// δ: the uniform share of a categorical magnet ([`SolverConfig::magnet_floor`]).
+    floor: f32,
     /// The magnet's output for each row of the current batch: probabilities (categorical)
     /// or the mean of the members' means (Gaussian), `rows x out_size`.
     target: Vec<f32>,
@@ -56,8 +58,16 @@ impl Magnet {
             categorical,
             out_size,
             weight: weight as f32,
+            floor: 0.0,
             target: Vec::new(),
         })
+    }
+
+    /// The same magnet with `δ` of the uniform distribution mixed in (categorical heads;
+    /// a Gaussian magnet is unchanged).
+    pub fn with_floor(mut self, floor: f64) -> Magnet {
+        self.floor = floor as f32;
+        self
     }
 }
 
@@ -171,6 +181,12 @@ impl BatchLoss for Magnet {
                 }
                 for (t, p) in t.iter_mut().zip(&probs) {
                     *t += share * p;
+                }
+            }
+            if self.categorical && self.floor > 0.0 {
+                let uniform = self.floor / k as f32;
+                for t in t.iter_mut() {
+                    *t = (1.0 - self.floor) * *t + uniform;
                 }
             }
         }
@@ -289,5 +305,29 @@ mod tests {
         let mut m = Magnet::new(&l, &[logit(0.1), logit(0.8)], 1.0).unwrap();
         m.prepare(&batch(1), 0).unwrap();
         assert!((m.target[0] - 0.45).abs() < 1e-6, "{:?}", m.target);
+    }
+
+    #[test]
+    fn a_floor_mixes_the_uniform_distribution_into_a_categorical_magnet_only() {
+        let logit = |p: f32| vec![(p / (1.0 - p)).ln(), 0.0];
+        let l = layout(Head::Categorical { n: 2 });
+        let mut m = Magnet::new(&l, &[logit(0.1)], 1.0).unwrap().with_floor(0.2);
+        m.prepare(&batch(1), 0).unwrap();
+        // 0.8 · (0.1, 0.9) + 0.2 · (0.5, 0.5).
+        assert!((m.target[0] - 0.18).abs() < 1e-6, "{:?}", m.target);
+        assert!((m.target[1] - 0.82).abs() < 1e-6, "{:?}", m.target);
+        // An action the magnet had given up is pulled back up: π(first) = 0.01 < 0.18.
+        let mut d = vec![0.0; 2];
+        m.add_grad(&[0], &logit(0.01), 1.0, &mut d);
+        assert!(d[0] < 0.0, "gradient descent raises the first logit: {d:?}");
+        let g = layout(Head::Gaussian {
+            low: vec![-1.0],
+            high: vec![1.0],
+        });
+        let mut m = Magnet::new(&g, &[vec![0.3, 0.0]], 1.0)
+            .unwrap()
+            .with_floor(0.2);
+        m.prepare(&batch(1), 0).unwrap();
+        assert_eq!(m.target, vec![0.3]);
     }
 }

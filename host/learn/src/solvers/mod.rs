@@ -199,6 +199,16 @@ pub struct SolverConfig {
         skip_serializing_if = "is_default_average_rate"
     )]
     pub average_rate: f64,
+    /// `patrol-proximal`: δ, the share of the uniform distribution mixed into a categorical
+    /// magnet, `(1 − δ)·μ + δ/n`. With δ = 0 an action whose probability fell to about 0
+    /// stays there: the magnet, close behind the policy, pulls it back down as hard as a
+    /// better payoff pushes it up. Not written when 0 (the default).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub magnet_floor: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 /// [`SolverConfig::average_rate`]'s default.
@@ -254,6 +264,7 @@ impl Default for SolverConfig {
             magnet_weight: MAGNET_WEIGHT,
             magnet_rate: MAGNET_RATE,
             average_rate: AVERAGE_RATE,
+            magnet_floor: 0.0,
         }
     }
 }
@@ -397,6 +408,7 @@ impl SolverConfig {
         for (name, rate, example) in [
             ("magnet_rate", self.magnet_rate, MAGNET_RATE),
             ("average_rate", self.average_rate, AVERAGE_RATE),
+            ("magnet_floor", self.magnet_floor, 0.05),
         ] {
             if !(0.0..=1.0).contains(&rate) {
                 return Err(anyhow!(

@@ -191,11 +191,14 @@ pub fn patrol(
                 let learner_seed = derive_seed(seed ^ LEARNER_STREAM, (side * k_pairs + k) as u64);
                 let mut magnet = match &averages {
                     None => None,
-                    Some(m) => Some(Magnet::new(
-                        &problem.layouts[side],
-                        std::slice::from_ref(&m.magnets[side]),
-                        cfg.magnet_weight,
-                    )?),
+                    Some(m) => Some(
+                        Magnet::new(
+                            &problem.layouts[side],
+                            std::slice::from_ref(&m.magnets[side]),
+                            cfg.magnet_weight,
+                        )?
+                        .with_floor(cfg.magnet_floor),
+                    ),
                 };
                 let stats = learner.train_against_on(
                     remote.as_ref(),
