@@ -81,7 +81,8 @@ fn matrix_the_proximal_variant_reaches_the_ne_where_algorithm_1_stalls() {
 /// A 3×3 game whose NE is nearly pure: row 1 with 0.83 against column 3 with 0.99. From seed
 /// 1, the row's row-1 probability and the column's column-2 probability fall close to 0 early.
 /// Without a floor the magnet, close behind the policies, holds them there; with
-/// `magnet_floor` = 0.05 they come back. ε = 1% of the payoff range 1.882.
+/// `magnet_floor` = 0.05 (annealed to 0 over the run) they come back. ε = 1% of the payoff
+/// range 1.882.
 const NEARLY_PURE: &str =
     "matrix(payoff=[[0.934,0.897,0.762],[0.199,0.099,0.767],[-0.948,0.057,0.261]])";
 

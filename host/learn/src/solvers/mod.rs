@@ -200,9 +200,11 @@ pub struct SolverConfig {
     )]
     pub average_rate: f64,
     /// `patrol-proximal`: δ, the share of the uniform distribution mixed into a categorical
-    /// magnet, `(1 − δ)·μ + δ/n`. With δ = 0 an action whose probability fell to about 0
-    /// stays there: the magnet, close behind the policy, pulls it back down as hard as a
-    /// better payoff pushes it up. Not written when 0 (the default).
+    /// magnet, `(1 − δ_t)·μ + δ_t/n`, with `δ_t` annealed linearly from δ to 0 over the run.
+    /// With δ = 0 an action whose probability fell to about 0 stays there: the magnet,
+    /// close behind the policy, pulls it back down as hard as a better payoff pushes it up.
+    /// Annealed, because a floor left on biases the end point (a dominated action keeps
+    /// some probability). Not written when 0 (the default).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub magnet_floor: f64,
 }

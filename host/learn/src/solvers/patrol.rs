@@ -197,7 +197,9 @@ pub fn patrol(
                             std::slice::from_ref(&m.magnets[side]),
                             cfg.magnet_weight,
                         )?
-                        .with_floor(cfg.magnet_floor),
+                        // Annealed to 0 over the run, as the learning rate: the floor lets
+                        // an action come back while the policies move, and is gone at the end.
+                        .with_floor(cfg.magnet_floor * (1.0 - t as f64 / cfg.iterations as f64)),
                     ),
                 };
                 let stats = learner.train_against_on(
