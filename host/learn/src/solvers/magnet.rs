@@ -15,7 +15,9 @@
 //! categorical head its gradient with respect to the logits is `α (π − μ)`; for a Gaussian
 //! head the term is `α/2 · ‖m − m̄‖²` on the means (unit variance, so that the pull does not
 //! depend on the learner's current spread). A magnet of several policies is their mixture
-//! (categorical) or the mean of their means (Gaussian).
+//! (categorical) or the mean of their means (Gaussian). A categorical magnet may have a
+//! floor ([`super::SolverConfig::magnet_floor`], [`Magnet::with_floor`]): δ of the uniform
+//! distribution mixed in, so that an action whose probability fell near 0 can come back.
 
 use anyhow::{Result, anyhow};
 use patrol_runtime::{Head, Layout};
