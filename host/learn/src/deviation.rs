@@ -29,7 +29,7 @@
 //!   gradient. Rows whose episode ended have no next observation and count 0.
 //!
 //! `Ĥ` and `π̂_v` are candle networks (one hidden tanh layer), refitted on every batch with
-//! Adam ([`VarAdam`]: candle-nn's `AdamW` arithmetic without weight decay, with its moments
+//! Adam (`VarAdam`: candle-nn's `AdamW` arithmetic without weight decay, with its moments
 //! readable, so that [`Deviation::state`] can checkpoint the surrogate); the gradient of the surrogate flows through both into the attacker's
 //! action by candle's autograd. With `w = 0` the term adds nothing and the models are not
 //! consulted: the attack is then the PPO attack bit for bit, from the same seed.

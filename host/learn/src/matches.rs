@@ -454,7 +454,7 @@ pub fn play_range(
 }
 
 /// [`play_factories`] between two guests on `remote`'s workers: items of whole chunks of
-/// about [`MATCH_ITEM`] episodes, and `fold` sees every result in episode order, so what it
+/// about `MATCH_ITEM` episodes, and `fold` sees every result in episode order, so what it
 /// computes is what the local run computes.
 pub fn play_remote(
     remote: &RemoteMatch,
