@@ -162,6 +162,8 @@ pub fn patrol(
     let mut pops = current(&learners);
     let mut train_game = super::TrainGame::new(game, cfg)?;
     for t in log.len() - 1..cfg.iterations {
+        // How far through the run: the shaping and the magnet's floor anneal with it.
+        let progress_frac = t as f64 / cfg.iterations as f64;
         let mut opponents = Vec::with_capacity(k_pairs);
         let mut returns = [0.0f64; 2];
         for k in 0..k_pairs {
@@ -179,7 +181,7 @@ pub fn patrol(
                     )
                 };
                 let learner = &mut learners[side][k];
-                let (g, shaping) = train_game.at(game, t as f64 / cfg.iterations as f64)?;
+                let (g, shaping) = train_game.at(game, progress_frac)?;
                 let remote = problem.workers.map(|workers| RemoteRollouts {
                     workers,
                     shaping,
@@ -199,7 +201,7 @@ pub fn patrol(
                         )?
                         // Annealed to 0 over the run, as the learning rate: the floor lets
                         // an action come back while the policies move, and is gone at the end.
-                        .with_floor(cfg.magnet_floor * (1.0 - t as f64 / cfg.iterations as f64)),
+                        .with_floor(cfg.magnet_floor * (1.0 - progress_frac)),
                     ),
                 };
                 let stats = learner.train_against_on(
