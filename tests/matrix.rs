@@ -101,6 +101,41 @@ fn matrix_a_magnet_floor_lets_an_abandoned_action_come_back() {
     assert!(with <= eps, "with magnet_floor 0.05: {with} > {eps}");
 }
 
+/// The benchmark's settings (`solvers::matrix::benchmark_config`) with the magnet's floor.
+const BENCH_FLOOR: &str = r#"{"magnet_floor": 0.05, "iterations": 200, "inner_iterations": 5,
+  "eval_episodes": 1024,
+  "ppo": {"envs": 8, "steps_per_env": 128, "learning_rate": 0.003, "anneal_lr": true,
+          "num_minibatches": 4, "update_epochs": 4}}"#;
+
+#[test]
+fn matrix_an_advantage_std_floor_keeps_a_nearly_indifferent_player_from_racing_off() {
+    // From seed 0 at the benchmark's budget: the column plays column 3 with 0.99, so the
+    // row's returns differ by about 0.005 between its two support rows. Normalised by their
+    // tiny std, that noise moves the row at full speed; a floor of 0.2 under the std keeps
+    // it near its 0.83 / 0.17 mix.
+    let floored = BENCH_FLOOR.replacen(
+        r#""update_epochs": 4}"#,
+        r#""update_epochs": 4, "adv_std_floor": 0.2}"#,
+        1,
+    );
+    assert_ne!(floored, BENCH_FLOOR);
+    let runs = [
+        ("own-std", "patrol-proximal", BENCH_FLOOR),
+        ("std-floor", "patrol-proximal", floored.as_str()),
+    ];
+    let [(without, _, eps), (with, _, _)] = train_all(NEARLY_PURE, "0", &runs)[..] else {
+        unreachable!()
+    };
+    assert!(
+        without > 3.0 * eps,
+        "with the minibatch's own std: {without}"
+    );
+    assert!(
+        with <= 0.5 * eps,
+        "with adv_std_floor 0.2: {with} > {eps}/2"
+    );
+}
+
 #[test]
 fn matrix_the_experiment_resumes_and_refuses_like_the_toy_experiment() {
     let dir = tempdir();

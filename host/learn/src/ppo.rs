@@ -63,6 +63,14 @@ pub struct PpoConfig {
     pub update_epochs: usize,
     /// Per-minibatch advantage normalisation (on).
     pub norm_adv: bool,
+    /// With `norm_adv`, the least standard deviation the advantages are divided by (0:
+    /// CleanRL's, the minibatch's own). When the opponent plays nearly one action, a
+    /// player's returns are nearly deterministic and their std tiny; dividing by it blows
+    /// up payoff differences of a few thousandths into full-size steps, and a nearly
+    /// indifferent player races off at full speed. A floor caps that amplification at
+    /// `1/floor`. In reward units. Not written when 0 (the default).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub adv_std_floor: f64,
     /// The surrogate clip (0.2).
     pub clip_coef: f64,
     /// The clipped value loss (on).
@@ -81,6 +89,10 @@ pub struct PpoConfig {
     pub threads: Option<usize>,
 }
 
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
+}
+
 impl Default for PpoConfig {
     fn default() -> Self {
         PpoConfig {
@@ -94,6 +106,7 @@ impl Default for PpoConfig {
             num_minibatches: 32,
             update_epochs: 10,
             norm_adv: true,
+            adv_std_floor: 0.0,
             clip_coef: 0.2,
             clip_vloss: true,
             ent_coef: 0.0,
@@ -134,6 +147,7 @@ impl PpoConfig {
         c.unit("gae_lambda", self.gae_lambda);
         c.positive("clip_coef", self.clip_coef);
         c.non_negative("ent_coef", self.ent_coef);
+        c.non_negative("adv_std_floor", self.adv_std_floor);
         c.non_negative("vf_coef", self.vf_coef);
         c.positive_or_inf("max_grad_norm", self.max_grad_norm);
         c.positive("adam_eps", self.adam_eps);
@@ -918,6 +932,8 @@ pub struct UpdateSettings {
     pub epochs: usize,
     pub num_minibatches: usize,
     pub norm_adv: bool,
+    /// [`PpoConfig::adv_std_floor`].
+    pub adv_std_floor: f32,
     pub max_grad_norm: f64,
     pub target_kl: Option<f64>,
     pub lr: f64,
@@ -965,7 +981,7 @@ pub fn run_epochs(
         for chunk in buf.perm.chunks(mb_size) {
             gather(data, chunk, &mut buf.mb);
             if s.norm_adv && chunk.len() > 1 {
-                normalise_advantages(&mut buf.mb.advantages);
+                normalise_advantages(&mut buf.mb.advantages, s.adv_std_floor);
             }
             let sums = loss_and_grad_of(
                 actor,
@@ -1029,8 +1045,9 @@ fn gather(d: &Prepared, idx: &[usize], mb: &mut Minibatch) {
     }
 }
 
-/// `(a - mean) / (std + 1e-8)` with the unbiased std, as `torch.Tensor.std`.
-pub fn normalise_advantages(a: &mut [f32]) {
+/// `(a - mean) / (max(std, std_floor) + 1e-8)` with the unbiased std, as
+/// `torch.Tensor.std` (CleanRL's with `std_floor` 0).
+pub fn normalise_advantages(a: &mut [f32], std_floor: f32) {
     let n = a.len() as f64;
     let mean = a.iter().map(|&x| f64::from(x)).sum::<f64>() / n;
     let var = a
@@ -1038,7 +1055,10 @@ pub fn normalise_advantages(a: &mut [f32]) {
         .map(|&x| (f64::from(x) - mean).powi(2))
         .sum::<f64>()
         / (n - 1.0).max(1.0);
-    let (m, s) = (mean as f32, (var.sqrt() + 1e-8) as f32);
+    let (m, s) = (
+        mean as f32,
+        (var.sqrt().max(f64::from(std_floor)) + 1e-8) as f32,
+    );
     a.iter_mut().for_each(|x| *x = (*x - m) / s);
 }
 
@@ -1049,6 +1069,30 @@ mod tests {
     use candle_core::{DType, Device};
     use patrol_runtime::{Activation, Head, Layout};
     use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn an_advantage_std_floor_caps_the_amplification_of_nearly_equal_advantages() {
+        // A nearly deterministic return: differences of a few thousandths.
+        let raw = [0.762f32, 0.767, 0.762, 0.767];
+        let mut own = raw;
+        normalise_advantages(&mut own, 0.0);
+        let spread = own[1] - own[0];
+        assert!(spread > 1.0, "CleanRL's: blown up to {spread}");
+        let mut floored = raw;
+        normalise_advantages(&mut floored, 0.05);
+        let spread = floored[1] - floored[0];
+        assert!(
+            (spread - 0.1).abs() < 1e-3,
+            "capped at 1/0.05 x 0.005: {spread}"
+        );
+        assert!(floored.iter().sum::<f32>().abs() < 1e-5, "still centred");
+        // Where the std is above the floor, nothing changes.
+        let wide = [-1.0f32, 0.5, 1.0, -0.5];
+        let (mut a, mut b) = (wide, wide);
+        normalise_advantages(&mut a, 0.0);
+        normalise_advantages(&mut b, 0.05);
+        assert_eq!(a, b);
+    }
 
     #[test]
     fn configs_out_of_range_are_refused_field_by_field() {
