@@ -89,7 +89,8 @@ pub struct PpoConfig {
     pub threads: Option<usize>,
 }
 
-fn is_zero(x: &f64) -> bool {
+/// For `skip_serializing_if`: settings whose default is 0 are not written then.
+pub(crate) fn is_zero(x: &f64) -> bool {
     *x == 0.0
 }
 

@@ -205,12 +205,8 @@ pub struct SolverConfig {
     /// close behind the policy, pulls it back down as hard as a better payoff pushes it up.
     /// Annealed, because a floor left on biases the end point (a dominated action keeps
     /// some probability). Not written when 0 (the default).
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default, skip_serializing_if = "crate::ppo::is_zero")]
     pub magnet_floor: f64,
-}
-
-fn is_zero(x: &f64) -> bool {
-    *x == 0.0
 }
 
 /// [`SolverConfig::average_rate`]'s default.
