@@ -169,23 +169,59 @@ fn differences(old: &Value, new: &Value) -> String {
     let diff: Vec<String> = keys
         .into_iter()
         .filter(|k| o.get(*k) != n.get(*k))
-        .map(|k| {
-            let show = |v: Option<&Value>| {
-                let s = v.map_or("absent".to_string(), Value::to_string);
-                if s.len() > 40 {
-                    "(other settings)".to_string()
-                } else {
-                    s
-                }
-            };
-            format!("{k}: {} then, {} now", show(o.get(k)), show(n.get(k)))
-        })
+        .map(|k| first_difference(k.clone(), o.get(k), n.get(k)))
         .collect();
     if diff.is_empty() {
         return format!("its {RUN_FILE} differs");
     }
     diff.join(", ")
 }
+
+/// The first place where two recorded values differ, walking into arrays and objects (at most
+/// [`DIFF_DEPTH`] levels, so a hand-edited file cannot make this deep), as
+/// `victims[0].dir: "a" then, "b" now`. Long values are cut in the middle.
+fn first_difference(mut at: String, mut old: Option<&Value>, mut new: Option<&Value>) -> String {
+    for _ in 0..DIFF_DEPTH {
+        let next = match (old, new) {
+            (Some(Value::Array(o)), Some(Value::Array(n))) if o.len() == n.len() => o
+                .iter()
+                .zip(n)
+                .position(|(a, b)| a != b)
+                .map(|i| (format!("{at}[{i}]"), o.get(i), n.get(i))),
+            (Some(Value::Object(o)), Some(Value::Object(n))) => {
+                let mut keys: Vec<&String> = o.keys().chain(n.keys()).collect();
+                keys.sort();
+                keys.dedup();
+                keys.into_iter()
+                    .find(|k| o.get(*k) != n.get(*k))
+                    .map(|k| (format!("{at}.{k}"), o.get(k), n.get(k)))
+            }
+            _ => None,
+        };
+        match next {
+            Some((a, o, n)) => (at, old, new) = (a, o, n),
+            None => break,
+        }
+    }
+    let show = |v: Option<&Value>| {
+        let s = v.map_or("absent".to_string(), Value::to_string);
+        let chars: Vec<char> = s.chars().collect();
+        if chars.len() > DIFF_WIDTH {
+            let half = DIFF_WIDTH / 2;
+            let head: String = chars[..half].iter().collect();
+            let tail: String = chars[chars.len() - half..].iter().collect();
+            format!("{head}…{tail}")
+        } else {
+            s
+        }
+    };
+    format!("{at}: {} then, {} now", show(old), show(new))
+}
+
+/// How deep [`first_difference`] walks into a recorded argument.
+const DIFF_DEPTH: usize = 8;
+/// How many characters of a differing value the error shows.
+const DIFF_WIDTH: usize = 120;
 
 #[cfg(test)]
 mod tests {
@@ -218,6 +254,12 @@ mod tests {
         assert!(
             e.contains("seed: 1 then, 2 now") && e.contains("--force"),
             "{e}"
+        );
+        let old = json!({"args": {"victims": [{"dir": "a/b", "m": 1}, {"dir": "c"}]}});
+        let new = json!({"args": {"victims": [{"dir": "a/b", "m": 1}, {"dir": "/x/c"}]}});
+        assert_eq!(
+            differences(&old, &new),
+            r#"victims[1].dir: "c" then, "/x/c" now"#
         );
         std::fs::write(dir.join("done"), "").unwrap();
         let e = open(&args, false).unwrap_err().to_string();
