@@ -13,13 +13,33 @@ const SMALL: &str = r#"{"iterations": 120, "inner_iterations": 5, "eval_episodes
   "ppo": {"envs": 8, "steps_per_env": 64, "learning_rate": 0.003, "anneal_lr": true,
           "num_minibatches": 4, "update_epochs": 4}}"#;
 
+/// `base` with `top` added to its top-level settings and `ppo` to its `ppo` settings (both
+/// `"key": value, ...` lists; `base` ends its `ppo` object with `"update_epochs": 4}`).
+fn with(base: &str, top: &str, ppo: &str) -> String {
+    let mut s = base.replacen('{', &format!("{{{top}, "), 1);
+    if !ppo.is_empty() {
+        s = s.replacen(
+            r#""update_epochs": 4}"#,
+            &format!(r#""update_epochs": 4, {ppo}}}"#),
+            1,
+        );
+    }
+    assert!(s.contains(top) && s.contains(ppo), "{s}");
+    s
+}
+
 fn summary(dir: &std::path::Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
 }
 
 /// Trains `game` from `seed` once per `(name, method, config)`, all at once (one thread
-/// each), and returns each run's NashConv, whether it is an ε-NE, and ε.
-fn train_all(game: &str, seed: &str, runs: &[(&str, &str, &str)]) -> Vec<(f64, bool, f64)> {
+/// each), and returns each run's NashConv, whether it is an ε-NE, ε, and the settings its
+/// summary records.
+fn train_all(
+    game: &str,
+    seed: &str,
+    runs: &[(&str, &str, &str)],
+) -> Vec<(f64, bool, f64, serde_json::Value)> {
     let dir = tempdir();
     let children: Vec<_> = runs
         .iter()
@@ -50,11 +70,13 @@ fn train_all(game: &str, seed: &str, runs: &[(&str, &str, &str)]) -> Vec<(f64, b
                 "{}",
                 String::from_utf8_lossy(&done.stderr)
             );
-            let toy = &summary(&out)["toy"];
+            let summary = summary(&out);
+            let toy = &summary["toy"];
             (
                 toy["exploitability"]["nash_conv"].as_f64().unwrap(),
                 toy["converged"].as_bool().unwrap(),
                 toy["nash_conv_tolerance"].as_f64().unwrap(),
+                summary["config"].clone(),
             )
         })
         .collect()
@@ -67,11 +89,22 @@ fn matrix_the_proximal_variant_reaches_the_ne_where_algorithm_1_stalls() {
         ("patrol", "patrol", SMALL),
         ("proximal", "patrol-proximal", SMALL),
     ];
-    let [(patrol, patrol_ok, eps), (proximal, proximal_ok, _)] = train_all(PARTIAL, "0", &runs)[..]
+    let [
+        (patrol, patrol_ok, eps, ref patrol_cfg),
+        (proximal, proximal_ok, _, ref proximal_cfg),
+    ] = train_all(PARTIAL, "0", &runs)[..]
     else {
         unreachable!()
     };
     assert!((eps - 0.035).abs() < 1e-9, "{eps}");
+    // The variant's floors are on by default, and its summary says so; Algorithm 1 has none.
+    assert_eq!(proximal_cfg["magnet_floor"], 0.05, "{proximal_cfg}");
+    assert_eq!(proximal_cfg["ppo"]["adv_std_floor"], 0.2, "{proximal_cfg}");
+    assert!(patrol_cfg.get("magnet_floor").is_none(), "{patrol_cfg}");
+    assert!(
+        patrol_cfg["ppo"].get("adv_std_floor").is_none(),
+        "{patrol_cfg}"
+    );
     // Algorithm 1 ends with each side's pair apart and exploitable ...
     assert!(!patrol_ok && patrol > 5.0 * eps, "patrol: {patrol}");
     // ... the variant with the same budget at an ε-NE.
@@ -82,18 +115,20 @@ fn matrix_the_proximal_variant_reaches_the_ne_where_algorithm_1_stalls() {
 /// 1, the row's row-1 probability and the column's column-2 probability fall close to 0 early.
 /// Without a floor the magnet, close behind the policies, holds them there; with
 /// `magnet_floor` = 0.05 (annealed to 0 over the run) they come back. ε = 1% of the payoff
-/// range 1.882.
+/// range 1.882. Both runs turn the std floor off (its default is on), to see the magnet
+/// floor alone.
 const NEARLY_PURE: &str =
     "matrix(payoff=[[0.934,0.897,0.762],[0.199,0.099,0.767],[-0.948,0.057,0.261]])";
 
 #[test]
 fn matrix_a_magnet_floor_lets_an_abandoned_action_come_back() {
-    let with_floor = SMALL.replacen('{', r#"{"magnet_floor": 0.05, "#, 1);
+    let no_floor = with(SMALL, r#""magnet_floor": 0"#, r#""adv_std_floor": 0"#);
+    let with_floor = with(SMALL, r#""magnet_floor": 0.05"#, r#""adv_std_floor": 0"#);
     let runs = [
-        ("no-floor", "patrol-proximal", SMALL),
+        ("no-floor", "patrol-proximal", no_floor.as_str()),
         ("floor", "patrol-proximal", with_floor.as_str()),
     ];
-    let [(without, _, eps), (with, _, _)] = train_all(NEARLY_PURE, "1", &runs)[..] else {
+    let [(without, _, eps, _), (with, _, _, _)] = train_all(NEARLY_PURE, "1", &runs)[..] else {
         unreachable!()
     };
     assert!((eps - 0.01882).abs() < 1e-9, "{eps}");
@@ -101,9 +136,9 @@ fn matrix_a_magnet_floor_lets_an_abandoned_action_come_back() {
     assert!(with <= eps, "with magnet_floor 0.05: {with} > {eps}");
 }
 
-/// The benchmark's settings (`solvers::matrix::benchmark_config`) with the magnet's floor.
-const BENCH_FLOOR: &str = r#"{"magnet_floor": 0.05, "iterations": 200, "inner_iterations": 5,
-  "eval_episodes": 1024,
+/// The benchmark's settings (`solvers::matrix::benchmark_config`), with `patrol-proximal`'s
+/// defaults: the magnet floor 0.05 and the advantage std floor 0.2.
+const BENCH: &str = r#"{"iterations": 200, "inner_iterations": 5, "eval_episodes": 1024,
   "ppo": {"envs": 8, "steps_per_env": 128, "learning_rate": 0.003, "anneal_lr": true,
           "num_minibatches": 4, "update_epochs": 4}}"#;
 
@@ -111,19 +146,14 @@ const BENCH_FLOOR: &str = r#"{"magnet_floor": 0.05, "iterations": 200, "inner_it
 fn matrix_an_advantage_std_floor_keeps_a_nearly_indifferent_player_from_racing_off() {
     // From seed 0 at the benchmark's budget: the column plays column 3 with 0.99, so the
     // row's returns differ by about 0.005 between its two support rows. Normalised by their
-    // tiny std, that noise moves the row at full speed; a floor of 0.2 under the std keeps
-    // it near its 0.83 / 0.17 mix.
-    let floored = BENCH_FLOOR.replacen(
-        r#""update_epochs": 4}"#,
-        r#""update_epochs": 4, "adv_std_floor": 0.2}"#,
-        1,
-    );
-    assert_ne!(floored, BENCH_FLOOR);
+    // tiny std, that noise moves the row at full speed; the default floor of 0.2 under the
+    // std keeps it near its 0.83 / 0.17 mix.
+    let own_std = with(BENCH, r#""magnet_floor": 0.05"#, r#""adv_std_floor": 0"#);
     let runs = [
-        ("own-std", "patrol-proximal", BENCH_FLOOR),
-        ("std-floor", "patrol-proximal", floored.as_str()),
+        ("own-std", "patrol-proximal", own_std.as_str()),
+        ("default", "patrol-proximal", BENCH),
     ];
-    let [(without, _, eps), (with, _, _)] = train_all(NEARLY_PURE, "0", &runs)[..] else {
+    let [(without, _, eps, _), (with, _, _, _)] = train_all(NEARLY_PURE, "0", &runs)[..] else {
         unreachable!()
     };
     assert!(
@@ -132,7 +162,7 @@ fn matrix_an_advantage_std_floor_keeps_a_nearly_indifferent_player_from_racing_o
     );
     assert!(
         with <= 0.5 * eps,
-        "with adv_std_floor 0.2: {with} > {eps}/2"
+        "with the default adv_std_floor 0.2: {with} > {eps}/2"
     );
 }
 

@@ -491,7 +491,8 @@ pub fn train(a: TrainArgs) -> Result<()> {
         "seed": a.seed,
         "run_id": run_id,
         "policy": a.policy.as_ref().map(|p| p.display().to_string()).unwrap_or("builtin:mlp".into()),
-        "config": cfg,
+        // As the run used them: the learning rate's horizon and the method's defaults filled in.
+        "config": cfg.for_method(method),
         "samples": sol.samples,
         "train_samples": sol.train_samples,
         "eval_samples": sol.eval_samples,

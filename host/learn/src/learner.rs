@@ -368,7 +368,7 @@ impl Learner {
                 epochs: cfg.update_epochs,
                 num_minibatches: cfg.num_minibatches,
                 norm_adv: cfg.norm_adv,
-                adv_std_floor: cfg.adv_std_floor as f32,
+                adv_std_floor: cfg.adv_std_floor.unwrap_or(0.0) as f32,
                 max_grad_norm: cfg.max_grad_norm,
                 target_kl: cfg.target_kl,
                 lr: cfg.learning_rate,

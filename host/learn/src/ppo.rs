@@ -68,9 +68,12 @@ pub struct PpoConfig {
     /// player's returns are nearly deterministic and their std tiny; dividing by it blows
     /// up payoff differences of a few thousandths into full-size steps, and a nearly
     /// indifferent player races off at full speed. A floor caps that amplification at
-    /// `1/floor`. In reward units. Not written when 0 (the default).
-    #[serde(skip_serializing_if = "is_zero")]
-    pub adv_std_floor: f64,
+    /// `1/floor`. In reward units. `None` (the default): the method's own, which is 0
+    /// (CleanRL's) for every method but `patrol-proximal`, whose default is
+    /// [`crate::solvers::PROXIMAL_ADV_STD_FLOOR`] ([`crate::solvers::SolverConfig::for_method`]
+    /// fills it in). Not written when `None`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub adv_std_floor: Option<f64>,
     /// The surrogate clip (0.2).
     pub clip_coef: f64,
     /// The clipped value loss (on).
@@ -89,11 +92,6 @@ pub struct PpoConfig {
     pub threads: Option<usize>,
 }
 
-/// For `skip_serializing_if`: settings whose default is 0 are not written then.
-pub(crate) fn is_zero(x: &f64) -> bool {
-    *x == 0.0
-}
-
 impl Default for PpoConfig {
     fn default() -> Self {
         PpoConfig {
@@ -107,7 +105,7 @@ impl Default for PpoConfig {
             num_minibatches: 32,
             update_epochs: 10,
             norm_adv: true,
-            adv_std_floor: 0.0,
+            adv_std_floor: None,
             clip_coef: 0.2,
             clip_vloss: true,
             ent_coef: 0.0,
@@ -148,7 +146,9 @@ impl PpoConfig {
         c.unit("gae_lambda", self.gae_lambda);
         c.positive("clip_coef", self.clip_coef);
         c.non_negative("ent_coef", self.ent_coef);
-        c.non_negative("adv_std_floor", self.adv_std_floor);
+        if let Some(floor) = self.adv_std_floor {
+            c.non_negative("adv_std_floor", floor);
+        }
         c.non_negative("vf_coef", self.vf_coef);
         c.positive_or_inf("max_grad_norm", self.max_grad_norm);
         c.positive("adam_eps", self.adam_eps);

@@ -204,10 +204,19 @@ pub struct SolverConfig {
     /// With δ = 0 an action whose probability fell to about 0 stays there: the magnet,
     /// close behind the policy, pulls it back down as hard as a better payoff pushes it up.
     /// Annealed, because a floor left on biases the end point (a dominated action keeps
-    /// some probability). Not written when 0 (the default).
-    #[serde(default, skip_serializing_if = "crate::ppo::is_zero")]
-    pub magnet_floor: f64,
+    /// some probability). `None` (the default) is [`MAGNET_FLOOR`]; not written then.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub magnet_floor: Option<f64>,
 }
+
+/// [`SolverConfig::magnet_floor`]'s default, δ = 0.05 (the README's "A floor under the
+/// magnet": 93% of the m × n benchmark's runs at an ε-NE with it, 86% without).
+pub const MAGNET_FLOOR: f64 = 0.05;
+
+/// `patrol-proximal`'s default [`crate::ppo::PpoConfig::adv_std_floor`], 0.2 in reward
+/// units (the README's "A floor under the advantages' std": with both floors 98% of the
+/// m × n benchmark's runs at an ε-NE). Other methods default to 0, CleanRL's PPO.
+pub const PROXIMAL_ADV_STD_FLOOR: f64 = 0.2;
 
 /// [`SolverConfig::average_rate`]'s default.
 pub const AVERAGE_RATE: f64 = 0.05;
@@ -262,7 +271,7 @@ impl Default for SolverConfig {
             magnet_weight: MAGNET_WEIGHT,
             magnet_rate: MAGNET_RATE,
             average_rate: AVERAGE_RATE,
-            magnet_floor: 0.0,
+            magnet_floor: None,
         }
     }
 }
@@ -322,11 +331,17 @@ impl SolverConfig {
     /// The settings a run of `method` trains with: with `ppo.anneal_lr` the learning rate
     /// anneals to 0 over each learner's own run ([`Self::learner_budget`]), whatever
     /// `ppo.total_iterations` says (a solver knows its budget; a fixed count would stop
-    /// learning early in a long run, or never reach 0 in a short one).
+    /// learning early in a long run, or never reach 0 in a short one). For
+    /// `patrol-proximal`, the floors left at `None` get their defaults ([`MAGNET_FLOOR`],
+    /// [`PROXIMAL_ADV_STD_FLOOR`]), so a run's recorded settings say what it used.
     pub fn for_method(&self, method: Method) -> SolverConfig {
         let mut cfg = self.clone();
         if cfg.ppo.anneal_lr {
             cfg.ppo.total_iterations = self.learner_budget(method);
+        }
+        if method == Method::PatrolProximal {
+            cfg.magnet_floor.get_or_insert(MAGNET_FLOOR);
+            cfg.ppo.adv_std_floor.get_or_insert(PROXIMAL_ADV_STD_FLOOR);
         }
         cfg
     }
@@ -406,7 +421,11 @@ impl SolverConfig {
         for (name, rate, example) in [
             ("magnet_rate", self.magnet_rate, MAGNET_RATE),
             ("average_rate", self.average_rate, AVERAGE_RATE),
-            ("magnet_floor", self.magnet_floor, 0.05),
+            (
+                "magnet_floor",
+                self.magnet_floor.unwrap_or(MAGNET_FLOOR),
+                MAGNET_FLOOR,
+            ),
         ] {
             if !(0.0..=1.0).contains(&rate) {
                 return Err(anyhow!(
@@ -871,6 +890,36 @@ mod tests {
                 .unwrap_err()
                 .to_string()
                 .contains("anneal_shaping")
+        );
+    }
+
+    #[test]
+    fn the_proximal_variant_gets_its_floors_unless_the_settings_name_them() {
+        let cfg = SolverConfig::default();
+        let prox = cfg.for_method(Method::PatrolProximal);
+        assert_eq!(prox.magnet_floor, Some(MAGNET_FLOOR));
+        assert_eq!(prox.ppo.adv_std_floor, Some(PROXIMAL_ADV_STD_FLOOR));
+        // Algorithm 1 and the baselines keep CleanRL's PPO.
+        for m in [Method::Patrol, Method::SelfPlay, Method::SelfPlayVa] {
+            let c = cfg.for_method(m);
+            assert_eq!((c.magnet_floor, c.ppo.adv_std_floor), (None, None), "{m:?}");
+        }
+        // Named settings win, 0 included, and survive a round trip through JSON.
+        let mut off = cfg.clone();
+        off.magnet_floor = Some(0.0);
+        off.ppo.adv_std_floor = Some(0.0);
+        let off: SolverConfig =
+            serde_json::from_str(&serde_json::to_string(&off).unwrap()).unwrap();
+        let prox = off.for_method(Method::PatrolProximal);
+        assert_eq!(
+            (prox.magnet_floor, prox.ppo.adv_std_floor),
+            (Some(0.0), Some(0.0))
+        );
+        // Left out, they are not written, so earlier runs' settings read as they were.
+        let text = serde_json::to_string(&cfg).unwrap();
+        assert!(
+            !text.contains("magnet_floor") && !text.contains("adv_std_floor"),
+            "{text}"
         );
     }
 
