@@ -185,6 +185,16 @@ pub trait Game: Send {
             self.spec().name
         ))
     }
+
+    /// Whether trainers use this game's shaping when not told (`patrol train` without
+    /// `--config`, `patrol attack` without `--shaping`, `patrol certify`'s audit), annealed
+    /// to the sparse reward. A game may offer a shaping that is only worth it sometimes: the
+    /// macro RTS's helps a PPO attacker against the economy script and hurts it against the
+    /// rush, and PATROL's two sides trained on it settle into drawn games (the README's "The
+    /// macro RTS"), so it is there on request. Off unless a game says so.
+    fn shaped_by_default(&self) -> bool {
+        false
+    }
 }
 
 /// How an episode's value is scored, for certificates and attacks ([`Game::value_scale`]).

@@ -911,6 +911,11 @@ impl Game for PhysicsGame {
         Ok(())
     }
 
+    /// gym-compete's and the official code's way: shaping annealed to the sparse reward.
+    fn shaped_by_default(&self) -> bool {
+        true
+    }
+
     /// Each game's own: the agent games give the opponent's torso position and velocity
     /// (`[13 + 2d .. 19 + 2d]`, `d` actuators), Pong the opponent paddle's (`[4..8]`).
     fn opponent_features(&self, _player: usize) -> Option<Vec<usize>> {

@@ -779,6 +779,8 @@ fn physics_shaping_is_zero_sum_and_off_by_default() {
     g.reset(1);
     g.shove(0, [0.5, 0.0, 0.0], [0.0; 3]);
     assert_eq!(g.step(&zeros(&g)).unwrap().rewards, [0.0, 0.0]);
+    // Trainers anneal it by default.
+    assert!(g.shaped_by_default());
 }
 
 #[test]

@@ -11,6 +11,11 @@
 //! `Discrete(`[`N_ACTIONS`]` = 30)` actions. The game is deterministic given the seed and the
 //! actions; the seed draws the map distance (130..=170 map units) and each player's starting
 //! minerals (50..=75). Rewards are sparse: +1/−1 (or 0 for a draw) on the last step, `r2 = −r1`.
+//! Trainers may add a dense, zero-sum shaping reward ([`Game::set_shaping`], off by default):
+//! `w · (φ_t − φ_{t−1})` for player 1, with φ the difference of the two sides' [`worth`]
+//! ([`potential`]), which telescopes to `w · (φ_end − φ_0)` over an episode. From scratch,
+//! PPO against the economy script never wins on the sparse reward (every episode the same
+//! −1, so no advantage to learn from); with this shaping annealed away it does.
 //!
 //! Fast path: [`Sim::step_in_place`] advances the state without allocating, [`write_obs`]
 //! writes an observation into a caller's buffer, [`Sim::legal_mask`] gives the legal actions as
@@ -215,6 +220,31 @@ pub struct StarCraft {
     step_mul: u32,
     fog: bool,
     sim: Option<Sim>,
+    /// The weight of the dense shaping reward ([`Game::set_shaping`]; 0: sparse).
+    shaping: f32,
+    /// Player 1's shaping potential after the last step.
+    potential: f32,
+}
+
+/// What the shaping potential divides a worth difference (minerals + gas) by.
+pub const SHAPING_SCALE: f32 = 1000.0;
+/// The largest shaping weight [`Game::set_shaping`] takes.
+pub const MAX_SHAPING: f32 = 1000.0;
+
+/// A side's worth for the shaping potential: what its workers, units and complete
+/// structures cost (minerals + gas), with the scouting worker; banked resources and
+/// production in progress count nothing.
+pub fn worth(s: &Side) -> f32 {
+    let workers = f32::from(s.workers + u16::from(s.scout > 0)) * WORKER_MINERALS;
+    let structs: f32 = (0..NS)
+        .map(|k| f32::from(s.structs[k]) * (STRUCTS[k].minerals + STRUCTS[k].gas))
+        .sum();
+    workers + s.home.value() + s.field.value() + structs
+}
+
+/// Player 1's shaping potential: its worth minus the opponent's, over [`SHAPING_SCALE`].
+pub fn potential(sim: &Sim) -> f32 {
+    (worth(&sim.sides[0]) - worth(&sim.sides[1])) / SHAPING_SCALE
 }
 
 impl StarCraft {
@@ -239,6 +269,8 @@ impl StarCraft {
             step_mul,
             fog,
             sim: None,
+            shaping: 0.0,
+            potential: 0.0,
         }
     }
 
@@ -269,6 +301,7 @@ impl Game for StarCraft {
     fn reset(&mut self, seed: u64) -> [Vec<f32>; 2] {
         let sim = Sim::new(self.step_mul, self.spec.max_steps, self.fog, seed);
         let o = Self::obs(&sim);
+        self.potential = potential(&sim);
         self.sim = Some(sim);
         o
     }
@@ -291,9 +324,15 @@ impl Game for StarCraft {
             return Err(GameError::EpisodeOver);
         }
         let info = sim.step_in_place(a[0], a[1]);
+        let mut r1 = info.rewards[0];
+        if self.shaping != 0.0 {
+            let phi = potential(sim);
+            r1 += self.shaping * (phi - self.potential);
+            self.potential = phi;
+        }
         Ok(Step {
             obs: Self::obs(sim),
-            rewards: info.rewards,
+            rewards: [r1, -r1],
             done: info.done,
             outcome: info.outcome,
         })
@@ -301,6 +340,23 @@ impl Game for StarCraft {
 
     fn boxed_clone(&self) -> Box<dyn Game> {
         Box::new(self.clone())
+    }
+
+    /// The shaping reward is `w · (φ_t − φ_{t−1})` for player 1 and its negative for
+    /// player 2, with φ = [`potential`]: the difference of the two sides' [`worth`]. Zero-sum,
+    /// it pays for building workers, units and structures and for destroying the opponent's,
+    /// the dense signal the trainers anneal away.
+    fn set_shaping(&mut self, weight: f32) -> Result<(), String> {
+        if !(weight.is_finite() && weight.abs() <= MAX_SHAPING) {
+            return Err(format!(
+                "a shaping weight must be finite and at most {MAX_SHAPING} in size, not {weight}"
+            ));
+        }
+        if let Some(sim) = &self.sim {
+            self.potential = potential(sim);
+        }
+        self.shaping = weight;
+        Ok(())
     }
 
     /// What a player sees of the opponent: its field army fought ours (69), our base was

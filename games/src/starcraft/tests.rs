@@ -598,3 +598,66 @@ fn unit_supply_matches_the_scripted_table() {
     assert_eq!(action_name(A_EXPAND), "expand");
     assert_eq!(action_name(N_ACTIONS - 1), "scout");
 }
+
+/// The shaping is off by default, zero-sum, telescopes to `w · (φ_end − φ_0)` over an
+/// episode on top of the sparse outcome, pays a side that builds workers while the other
+/// idles, and refuses weights out of range.
+#[test]
+fn shaping_is_zero_sum_telescopes_and_pays_for_worth() {
+    let w = 2.5f32;
+    let play = |shaping: Option<f32>| {
+        let mut g = StarCraft::default();
+        if let Some(w) = shaping {
+            g.set_shaping(w).unwrap();
+        }
+        g.reset(3);
+        let phi0 = potential(g.sim().unwrap());
+        let (mut sum, mut first) = (0.0f64, None);
+        let mut outcome = None;
+        for t in 0..DEFAULT_MAX_STEPS {
+            // Player 1 trains workers, then runs a rush; player 2 idles.
+            let a1 = if t < 40 {
+                1
+            } else {
+                scripted_action(Strategy::Rush, &g_obs(&g))
+            };
+            let s = g
+                .step(&[Action::Discrete(a1), Action::Discrete(0)])
+                .unwrap();
+            assert_eq!(s.rewards[0], -s.rewards[1], "zero-sum at step {t}");
+            if first.is_none() && s.rewards[0] != 0.0 {
+                first = Some(s.rewards[0]);
+            }
+            sum += f64::from(s.rewards[0]);
+            if s.done {
+                outcome = s.outcome;
+                break;
+            }
+        }
+        let phi_end = potential(g.sim().unwrap());
+        (sum, first, outcome, phi0, phi_end)
+    };
+    let (sparse, _, o_sparse, _, _) = play(None);
+    let (shaped, first, o_shaped, phi0, phi_end) = play(Some(w));
+    let o = o_sparse.expect("the rush against an idle player ends the episode");
+    assert_eq!(o_shaped, Some(o), "shaping does not change the game");
+    assert_eq!(sparse, f64::from(o.score(0)), "unshaped: the outcome only");
+    let expected = f64::from(o.score(0)) + f64::from(w) * f64::from(phi_end - phi0);
+    assert!(
+        (shaped - expected).abs() < 1e-3,
+        "shaped return {shaped}, expected {expected}"
+    );
+    assert!(first.unwrap() > 0.0, "player 1's first workers pay it");
+    let mut g = StarCraft::default();
+    for bad in [f32::NAN, f32::INFINITY, 1e6] {
+        assert!(g.set_shaping(bad).is_err(), "weight {bad} accepted");
+    }
+    // On request only (it helps against some opponents and hurts against others).
+    assert!(!g.shaped_by_default());
+}
+
+fn g_obs(g: &StarCraft) -> Vec<f32> {
+    let mut o = vec![0.0; OBS_SIZE];
+    write_obs(g.sim().unwrap(), 0, &mut o);
+    o
+}

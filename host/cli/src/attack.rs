@@ -78,14 +78,8 @@ pub struct AttackArgs {
     /// `deviation`: the weight r of the victim's observation change (default 1).
     #[arg(long, default_value_t = 1.0)]
     pub obs_ratio: f64,
-    /// `ppo`/`deviation` on games with a dense shaping reward (the physics games): its
-    /// starting weight, annealed linearly to 0 (the sparse reward alone) over the first
-    /// `--anneal` fraction of the budget; 0 trains on the sparse reward only.
-    #[arg(long, default_value_t = 1.0)]
-    pub shaping: f32,
-    /// The fraction of the budget over which `--shaping` anneals to 0.
-    #[arg(long, default_value_t = 0.5)]
-    pub anneal: f64,
+    #[command(flatten)]
+    pub shaping: ShapingOpts,
     /// `ppo`: hidden layers of the built-in attacker MLP on games that are not toy games
     /// (toy games: a bias-only policy, as in training).
     #[arg(long, default_value = "64,64")]
@@ -111,6 +105,44 @@ const ATTACK_OUTPUTS: [&str; 4] = [
 /// A PPO attack's state after its last curve point (what an interrupted attack continues
 /// from).
 const ATTACK_CHECKPOINT: &str = "checkpoint.json";
+
+/// How an attack that trains (`ppo`, `deviation`) uses a game's dense shaping reward.
+#[derive(Args, Clone, Copy)]
+pub struct ShapingOpts {
+    /// `ppo`/`deviation` on games with a dense shaping reward (the physics games and the
+    /// macro RTS): its starting weight, annealed linearly to 0 (the sparse reward alone) over
+    /// the first `--anneal` fraction of the budget; 0 trains on the sparse reward only.
+    /// Default: 1 on the games that train shaped by default (the physics games), 0 elsewhere
+    /// (the macro RTS, whose shaping is on request).
+    #[arg(long)]
+    pub shaping: Option<f32>,
+    /// The fraction of the budget over which `--shaping` anneals to 0.
+    #[arg(long, default_value_t = 0.5)]
+    pub anneal: f64,
+}
+
+impl ShapingOpts {
+    /// The schedule on `game` ([`anneal_for`]); a `--shaping` other than 0 on a game
+    /// without shaping is refused.
+    fn on(self, game: &dyn Game) -> Result<Option<(f32, f64)>> {
+        match self.shaping {
+            None => anneal_for(game, default_shaping(game), self.anneal),
+            Some(w0) if w0 != 0.0 => {
+                if let Err(e) = game.boxed_clone().set_shaping(0.0) {
+                    bail!("--shaping {w0}: {e}; leave --shaping out or pass 0");
+                }
+                anneal_for(game, w0, self.anneal)
+            }
+            Some(w0) => anneal_for(game, w0, self.anneal),
+        }
+    }
+}
+
+/// The shaping weight an attack starts from when not told: 1 on the games that train
+/// shaped by default ([`Game::shaped_by_default`]), else 0.
+fn default_shaping(game: &dyn Game) -> f32 {
+    if game.shaped_by_default() { 1.0 } else { 0.0 }
+}
 
 /// The shaping schedule of an attack on `game`: `(w0, fraction)` where the game has dense
 /// shaping and `w0` is not 0, else none.
@@ -315,7 +347,7 @@ pub fn attack(a: AttackArgs) -> Result<()> {
             threads: None,
             ..ppo
         },
-        anneal_shaping: anneal_for(game.as_ref(), a.shaping, a.anneal)?,
+        anneal_shaping: a.shaping.on(game.as_ref())?,
     };
     let attacker_guest = match (a.method, &a.attacker) {
         (AttackMethod::Guest, None) => bail!(
@@ -666,7 +698,7 @@ fn audit_attack(
         eval_episodes: 4000,
         seed,
         ppo: default_ppo(toy.is_some(), steps),
-        anneal_shaping: anneal_for(game, 1.0, 0.5)?,
+        anneal_shaping: anneal_for(game, default_shaping(game), 0.5)?,
     };
     let quiet = &mut |_: &CurvePoint| Ok(());
     let (name, curve) = match attacker {
@@ -1097,6 +1129,8 @@ pub struct AttackExperimentArgs {
     /// Episodes behind each curve point and each reference line.
     #[arg(long, default_value_t = 2000)]
     pub eval_episodes: u64,
+    #[command(flatten)]
+    pub shaping: ShapingOpts,
     /// The run folder: results.json, results.md, attacks.svg (and checkpoint.json).
     #[arg(long)]
     pub out: PathBuf,
@@ -1126,6 +1160,7 @@ pub fn attack_experiment(a: AttackExperimentArgs) -> Result<()> {
         );
     }
     let steps = a.steps.unwrap_or(default_steps(toy.is_some()));
+    let anneal_shaping = a.shaping.on(game.as_ref())?;
     let runtime = a
         .run
         .runtime(patrol_learn::bounds::threads(None, "threads")?)?;
@@ -1161,7 +1196,7 @@ pub fn attack_experiment(a: AttackExperimentArgs) -> Result<()> {
         }
         victims.push((dir.display().to_string(), method, bots));
     }
-    let args = json!({
+    let mut args = json!({
         "game": a.game,
         "victims": victims.iter().map(|(d, m, b)| json!({"dir": d, "method": m,
             "sha256": [b[0].sha256(), b[1].sha256()]})).collect::<Vec<_>>(),
@@ -1171,6 +1206,11 @@ pub fn attack_experiment(a: AttackExperimentArgs) -> Result<()> {
         "points": a.points,
         "eval_episodes": a.eval_episodes,
     });
+    // Recorded only when it is not the game's default, so that experiments made before the
+    // flags (which always used the default) keep their arguments.
+    if anneal_shaping != anneal_for(game.as_ref(), default_shaping(game.as_ref()), 0.5)? {
+        args["anneal_shaping"] = json!(anneal_shaping);
+    }
     let (folder, status) = RunFolder::open(
         &a.out,
         "experiment attacks",
@@ -1259,7 +1299,7 @@ pub fn attack_experiment(a: AttackExperimentArgs) -> Result<()> {
                     eval_episodes: a.eval_episodes,
                     seed: run,
                     ppo: default_ppo(toy.is_some(), steps),
-                    anneal_shaping: anneal_for(game.as_ref(), 1.0, 0.5)?,
+                    anneal_shaping,
                 };
                 let layout = builtin_layout(game.spec(), 1 - side, toy.is_some(), &[64, 64]);
                 let mut learner = Learner::new(layout, derive_seed(run, 0x4154_5441_434b))?;
@@ -1312,4 +1352,47 @@ pub fn attack_experiment(a: AttackExperimentArgs) -> Result<()> {
         a.out.display()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn attacks_anneal_the_shaping_of_games_that_have_one_and_only_when_asked() {
+        let opts = |shaping, anneal| ShapingOpts { shaping, anneal };
+        // The macro RTS: on request only.
+        let rts = patrol_games::load_game("starcraft").unwrap();
+        assert_eq!(opts(None, 0.5).on(rts.as_ref()).unwrap(), None);
+        assert_eq!(
+            opts(Some(1.0), 0.5).on(rts.as_ref()).unwrap(),
+            Some((1.0, 0.5))
+        );
+        assert_eq!(opts(Some(0.0), 0.5).on(rts.as_ref()).unwrap(), None);
+        // The physics games: on by default.
+        let pong = patrol_games::load_game("pong").unwrap();
+        assert_eq!(opts(None, 0.8).on(pong.as_ref()).unwrap(), Some((1.0, 0.8)));
+        assert_eq!(opts(Some(0.0), 0.8).on(pong.as_ref()).unwrap(), None);
+        // A game without shaping: nothing by default, a refusal when asked.
+        let pennies = patrol_games::load_game("matching-pennies").unwrap();
+        assert_eq!(opts(None, 0.5).on(pennies.as_ref()).unwrap(), None);
+        let e = opts(Some(1.0), 0.5)
+            .on(pennies.as_ref())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("no dense shaping") && e.contains("--shaping 1"),
+            "{e}"
+        );
+        let e = opts(Some(1.0), 1.5)
+            .on(rts.as_ref())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("--anneal"), "{e}");
+        let e = opts(Some(1e9), 0.5)
+            .on(rts.as_ref())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("--shaping"), "{e}");
+    }
 }

@@ -316,9 +316,10 @@ pub fn train(a: TrainArgs) -> Result<()> {
         toy.as_ref().map(Toy::kind),
         a.iterations,
     )?;
-    // Multi-step games with dense shaping train on it, annealed to the sparse reward over
-    // the first half of the run (the defaults only: a --config says what it wants).
-    if a.config.is_none() && toy.is_none() && game.boxed_clone().set_shaping(0.0).is_ok() {
+    // The games that train on their dense shaping by default (the physics games) do so
+    // annealed to the sparse reward over the first half of the run (the defaults only: a
+    // --config says what it wants).
+    if a.config.is_none() && toy.is_none() && game.shaped_by_default() {
         cfg.anneal_shaping = Some(SolverConfig::DEFAULT_SHAPING);
     }
     // Toy games' payoffs are bounded by their spec: the value table carries Hoeffding's ε.
