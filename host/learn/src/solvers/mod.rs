@@ -4,7 +4,7 @@
 //! | [`Method`] | what it trains each round |
 //! |---|---|
 //! | `patrol` | K pairs; each `π1_k` against its strongest opponent among all `π2_j` (by the value table), each `π2_k` likewise; `l` PPO iterations; then the table is refitted |
-//! | `patrol-proximal` | beyond the paper: Algorithm 1 with a magnet, each learner's PPO loss also pulls it towards a slow average of its side's policies ([`magnet`], [`SolverConfig::magnet_weight`], [`SolverConfig::magnet_rate`], optionally [`SolverConfig::magnet_floor`] and, for nearly indifferent players, [`crate::ppo::PpoConfig::adv_std_floor`]) |
+//! | `patrol-proximal` | beyond the paper: Algorithm 1 with a magnet, each learner's PPO loss also pulls it towards a slow average of its side's policies ([`magnet`], [`SolverConfig::magnet_weight`], [`SolverConfig::magnet_rate`], and by default two floors: [`SolverConfig::magnet_floor`] and, for nearly indifferent players, [`crate::ppo::PpoConfig::adv_std_floor`]) |
 //! | `self-play` | the paper's standard self-play: each side against a uniformly drawn past policy of the other (its start included) |
 //! | `self-play-latest` | each side against the other's latest policy |
 //! | `self-play-va` | against the strongest of the recent past snapshots, by estimated value (the paper: "instead of randomly selecting a previous policy as the opponent, we choose the strongest") |
