@@ -22,6 +22,7 @@ use patrol_learn::output::{RunFolder, RunStatus, check_new_file, write_atomic};
 use patrol_learn::player::builtin_layout;
 use patrol_learn::ppo::PpoConfig;
 use patrol_learn::seed::derive_seed;
+use patrol_learn::solvers::SolverConfig;
 use patrol_runtime::certificate::{AuditEntry, Certificate, public_key_of};
 use patrol_runtime::{BotInfo, Guest, Limits, Runtime};
 use serde_json::json;
@@ -117,7 +118,7 @@ pub struct ShapingOpts {
     #[arg(long)]
     pub shaping: Option<f32>,
     /// The fraction of the budget over which `--shaping` anneals to 0.
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = SolverConfig::DEFAULT_SHAPING.1)]
     pub anneal: f64,
 }
 
@@ -125,23 +126,33 @@ impl ShapingOpts {
     /// The schedule on `game` ([`anneal_for`]); a `--shaping` other than 0 on a game
     /// without shaping is refused.
     fn on(self, game: &dyn Game) -> Result<Option<(f32, f64)>> {
-        match self.shaping {
-            None => anneal_for(game, default_shaping(game), self.anneal),
-            Some(w0) if w0 != 0.0 => {
-                if let Err(e) = game.boxed_clone().set_shaping(0.0) {
-                    bail!("--shaping {w0}: {e}; leave --shaping out or pass 0");
-                }
-                anneal_for(game, w0, self.anneal)
-            }
-            Some(w0) => anneal_for(game, w0, self.anneal),
+        if let Some(w0) = self.shaping.filter(|&w| w != 0.0)
+            && let Err(e) = game.boxed_clone().set_shaping(0.0)
+        {
+            bail!("--shaping {w0}: {e}; leave --shaping out or pass 0");
         }
+        anneal_for(
+            game,
+            self.shaping.unwrap_or(default_shaping(game)),
+            self.anneal,
+        )
     }
 }
 
-/// The shaping weight an attack starts from when not told: 1 on the games that train
-/// shaped by default ([`Game::shaped_by_default`]), else 0.
+/// The shaping weight an attack starts from when not told: `patrol train`'s
+/// ([`SolverConfig::DEFAULT_SHAPING`]) on the games that train shaped by default
+/// ([`Game::shaped_by_default`]), else 0.
 fn default_shaping(game: &dyn Game) -> f32 {
-    if game.shaped_by_default() { 1.0 } else { 0.0 }
+    if game.shaped_by_default() {
+        SolverConfig::DEFAULT_SHAPING.0
+    } else {
+        0.0
+    }
+}
+
+/// The schedule of an attack on `game` given no `--shaping` or `--anneal`.
+fn default_schedule(game: &dyn Game) -> Result<Option<(f32, f64)>> {
+    anneal_for(game, default_shaping(game), SolverConfig::DEFAULT_SHAPING.1)
 }
 
 /// The shaping schedule of an attack on `game`: `(w0, fraction)` where the game has dense
@@ -698,7 +709,7 @@ fn audit_attack(
         eval_episodes: 4000,
         seed,
         ppo: default_ppo(toy.is_some(), steps),
-        anneal_shaping: anneal_for(game, default_shaping(game), 0.5)?,
+        anneal_shaping: default_schedule(game)?,
     };
     let quiet = &mut |_: &CurvePoint| Ok(());
     let (name, curve) = match attacker {
@@ -1208,7 +1219,7 @@ pub fn attack_experiment(a: AttackExperimentArgs) -> Result<()> {
     });
     // Recorded only when it is not the game's default, so that experiments made before the
     // flags (which always used the default) keep their arguments.
-    if anneal_shaping != anneal_for(game.as_ref(), default_shaping(game.as_ref()), 0.5)? {
+    if anneal_shaping != default_schedule(game.as_ref())? {
         args["anneal_shaping"] = json!(anneal_shaping);
     }
     let (folder, status) = RunFolder::open(

@@ -163,12 +163,7 @@ fn differences(old: &Value, new: &Value) -> String {
     if old.get("command") != new.get("command") {
         return format!("it was made by `patrol {}`", old["command"]);
     }
-    let mut keys: Vec<&String> = o.keys().chain(n.keys()).collect();
-    keys.sort();
-    keys.dedup();
-    let diff: Vec<String> = keys
-        .into_iter()
-        .filter(|k| o.get(*k) != n.get(*k))
+    let diff: Vec<String> = differing_keys(o, n)
         .map(|k| first_difference(k.clone(), o.get(k), n.get(k)))
         .collect();
     if diff.is_empty() {
@@ -188,14 +183,9 @@ fn first_difference(mut at: String, mut old: Option<&Value>, mut new: Option<&Va
                 .zip(n)
                 .position(|(a, b)| a != b)
                 .map(|i| (format!("{at}[{i}]"), o.get(i), n.get(i))),
-            (Some(Value::Object(o)), Some(Value::Object(n))) => {
-                let mut keys: Vec<&String> = o.keys().chain(n.keys()).collect();
-                keys.sort();
-                keys.dedup();
-                keys.into_iter()
-                    .find(|k| o.get(*k) != n.get(*k))
-                    .map(|k| (format!("{at}.{k}"), o.get(k), n.get(k)))
-            }
+            (Some(Value::Object(o)), Some(Value::Object(n))) => differing_keys(o, n)
+                .next()
+                .map(|k| (format!("{at}.{k}"), o.get(k), n.get(k))),
             _ => None,
         };
         match next {
@@ -216,6 +206,17 @@ fn first_difference(mut at: String, mut old: Option<&Value>, mut new: Option<&Va
         }
     };
     format!("{at}: {} then, {} now", show(old), show(new))
+}
+
+/// The keys of either object whose values differ (absent on one side counts), sorted.
+fn differing_keys<'a>(
+    o: &'a serde_json::Map<String, Value>,
+    n: &'a serde_json::Map<String, Value>,
+) -> impl Iterator<Item = &'a String> {
+    let mut keys: Vec<&String> = o.keys().chain(n.keys()).collect();
+    keys.sort();
+    keys.dedup();
+    keys.into_iter().filter(|k| o.get(*k) != n.get(*k))
 }
 
 /// How deep [`first_difference`] walks into a recorded argument.

@@ -340,10 +340,15 @@ impl SolverConfig {
             cfg.ppo.total_iterations = self.learner_budget(method);
         }
         if method == Method::PatrolProximal {
-            cfg.magnet_floor.get_or_insert(MAGNET_FLOOR);
+            cfg.magnet_floor = Some(self.magnet_floor());
             cfg.ppo.adv_std_floor.get_or_insert(PROXIMAL_ADV_STD_FLOOR);
         }
         cfg
+    }
+
+    /// δ, [`Self::magnet_floor`] or its default [`MAGNET_FLOOR`].
+    pub fn magnet_floor(&self) -> f64 {
+        self.magnet_floor.unwrap_or(MAGNET_FLOOR)
     }
 
     /// Refuses settings no solver can run with.
@@ -421,11 +426,7 @@ impl SolverConfig {
         for (name, rate, example) in [
             ("magnet_rate", self.magnet_rate, MAGNET_RATE),
             ("average_rate", self.average_rate, AVERAGE_RATE),
-            (
-                "magnet_floor",
-                self.magnet_floor.unwrap_or(MAGNET_FLOOR),
-                MAGNET_FLOOR,
-            ),
+            ("magnet_floor", self.magnet_floor(), MAGNET_FLOOR),
         ] {
             if !(0.0..=1.0).contains(&rate) {
                 return Err(anyhow!(

@@ -201,9 +201,7 @@ pub fn patrol(
                         )?
                         // Annealed to 0 over the run, as the learning rate: the floor lets
                         // an action come back while the policies move, and is gone at the end.
-                        .with_floor(
-                            cfg.magnet_floor.unwrap_or(super::MAGNET_FLOOR) * (1.0 - progress_frac),
-                        ),
+                        .with_floor(cfg.magnet_floor() * (1.0 - progress_frac)),
                     ),
                 };
                 let stats = learner.train_against_on(
