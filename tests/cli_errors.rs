@@ -249,7 +249,7 @@ fn thread_counts_beyond_the_maximum_are_refused_up_front() {
 fn out_of_range_solver_settings_are_refused_before_anything_is_allocated() {
     let dir = crate::util::tempdir();
     let out = dir.path().join("run");
-    let cases: [(&str, &[u8], &str); 9] = [
+    let cases: [(&str, &[u8], &str); 11] = [
         (
             "t.json",
             br#"{"ppo": {"threads": 10000}}"#,
@@ -271,6 +271,16 @@ fn out_of_range_solver_settings_are_refused_before_anything_is_allocated() {
             "ppo.envs × ppo.steps_per_env",
         ),
         ("k.json", br#"{"pairs": 1000000000000}"#, "pairs (K)"),
+        (
+            "a.json",
+            br#"{"anchors": ["builtin:nope"]}"#,
+            "the anchor `builtin:nope` in the settings",
+        ),
+        (
+            "a2.json",
+            br#"{"anchors": ["builtin:starcraft-rush"]}"#,
+            "the anchor `builtin:starcraft-rush` cannot play player 1 of this game",
+        ),
         ("p.json", br#"{"confidence_p": 1.5}"#, "confidence_p is 1.5"),
         ("p0.json", br#"{"confidence_p": 0}"#, "confidence_p is 0"),
         ("r.json", br#"{"reward_range": -2}"#, "reward_range is -2"),
@@ -294,6 +304,25 @@ fn out_of_range_solver_settings_are_refused_before_anything_is_allocated() {
         assert!(e.contains(want), "{name}: {want} missing from: {e}");
         assert!(!out.exists(), "nothing is written for a refused config");
     }
+    // Anchors are PATROL's: a baseline refuses them before writing anything.
+    let p = crate::util::write(
+        dir.path(),
+        "a3.json",
+        br#"{"anchors": ["builtin:constant"]}"#,
+    );
+    let e = fails(&[
+        "train",
+        "--game",
+        "matching-pennies",
+        "--method",
+        "self-play",
+        "--config",
+        p.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(e.contains("self-play has none"), "{e}");
+    assert!(!out.exists(), "nothing is written for a refused config");
     // Iterations and budgets at u64::MAX: a clean refusal, not a panic.
     let e = fails(&[
         "train",

@@ -63,6 +63,60 @@ fn solvers_train_writes_bots_curve_and_summary() {
 }
 
 #[test]
+fn solvers_train_with_anchors_puts_them_in_the_table_and_the_run_id() {
+    let dir = tempdir();
+    let cfg = QUICK.replacen('{', r#"{"anchors": ["builtin:constant"], "#, 1);
+    let cfg = write(dir.path(), "cfg.json", cfg.as_bytes());
+    let out = dir.path().join("run");
+    let args = |out: &std::path::Path| {
+        [
+            "train",
+            "--game",
+            "matching-pennies",
+            "--seed",
+            "1",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--iterations",
+            "3",
+            "--out",
+            out.to_str().unwrap(),
+        ]
+        .map(String::from)
+    };
+    let a = args(&out);
+    ok(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    // K = 2 learners and the anchor in every table of the curve.
+    let curve = std::fs::read_to_string(out.join("curve.jsonl")).unwrap();
+    for line in curve.lines() {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap();
+        let values = v["values"].as_array().unwrap();
+        assert_eq!(values.len(), 3, "{line}");
+        assert!(values.iter().all(|r| r.as_array().unwrap().len() == 3));
+    }
+    // The anchor's content is part of what the run depends on.
+    let run: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+    let hashes = run["args"]["anchors_sha256"].as_array().unwrap();
+    assert_eq!(hashes.len(), 1);
+    assert_eq!(hashes[0].as_str().unwrap().len(), 64);
+    assert_eq!(run["args"]["config"]["anchors"][0], "builtin:constant");
+    // The bots play the game like any others.
+    ok(&[
+        "match",
+        "--json",
+        "--game",
+        "matching-pennies",
+        "--p1",
+        out.join("p1.wasm").to_str().unwrap(),
+        "--p2",
+        "builtin:constant",
+        "--episodes",
+        "10",
+    ]);
+}
+
+#[test]
 fn solvers_train_a_user_supplied_trainable_guest() {
     let dir = tempdir();
     let cfg = write(dir.path(), "cfg.json", QUICK.as_bytes());

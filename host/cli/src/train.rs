@@ -8,12 +8,13 @@ use std::time::Instant;
 use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
+use patrol_games::Game;
 use patrol_games::toy::{Toy, ToyKind, load_toy, paper_toy_games};
 use patrol_learn::Learner;
 use patrol_learn::bounds::MAX_RUNS;
 use patrol_learn::certify::TrainingRecord;
 use patrol_learn::init::{ACTOR_OUTPUT_GAIN, init_params};
-use patrol_learn::matches::instantiate_for;
+use patrol_learn::matches::{fitted, instantiate_for};
 use patrol_learn::output::{RunFolder, RunStatus, read_saved, write_atomic};
 use patrol_learn::seed::derive_seed;
 use patrol_learn::solvers::toy::{
@@ -24,10 +25,12 @@ use patrol_learn::solvers::{
     solve_resumable,
 };
 use patrol_runtime::certificate::TrainingGap;
-use patrol_runtime::{BotInfo, Layout, Limits, Mode, Runtime};
+use patrol_runtime::{BotInfo, Guest, Layout, Limits, Mode, Runtime};
 use serde_json::json;
 
-use crate::commands::{builtin_bytes, make_bot, parse_threads, read_fields_file, runtime_for};
+use crate::commands::{
+    builtin_bytes, load_guest, make_bot, parse_threads, read_fields_file, runtime_for,
+};
 
 #[derive(Args)]
 pub struct TrainArgs {
@@ -288,6 +291,26 @@ fn save_bot(
     Ok(guest.sha256().to_string())
 }
 
+/// The settings' `anchors`, loaded in order, each checked to play either seat of the game.
+fn load_anchors(runtime: &Runtime, game: &dyn Game, sources: &[String]) -> Result<Vec<Guest>> {
+    sources
+        .iter()
+        .map(|source| {
+            let guest = load_guest(runtime, source, Limits::default())
+                .with_context(|| format!("the anchor `{source}` in the settings"))?;
+            for seat in 0..2 {
+                fitted(&guest, game.spec(), seat).with_context(|| {
+                    format!(
+                        "the anchor `{source}` cannot play player {} of this game",
+                        seat + 1
+                    )
+                })?;
+            }
+            Ok(guest)
+        })
+        .collect()
+}
+
 /// A training run's id: the sha256 of its recorded arguments (what its results depend on),
 /// the first 128 bits in hex. The same command gives the same id.
 pub fn run_id(args: &serde_json::Value) -> String {
@@ -347,6 +370,17 @@ pub fn train(a: TrainArgs) -> Result<()> {
     if a.obs_normalization {
         args["obs_normalization"] = json!(true);
     }
+    if !cfg.anchors.is_empty() && !method.is_patrol() {
+        bail!(
+            "`anchors` in the settings are fixed opponents of PATROL's populations; {method} \
+             has none: remove them or train patrol or patrol-proximal"
+        );
+    }
+    let anchors = load_anchors(&runtime, game.as_ref(), &cfg.anchors)?;
+    if !anchors.is_empty() {
+        // A bot file given as an anchor that changes is another run.
+        args["anchors_sha256"] = json!(anchors.iter().map(|g| g.sha256()).collect::<Vec<_>>());
+    }
     let (folder, status) =
         RunFolder::open(&a.out, "train", &args, TRAIN_DONE, &TRAIN_OUTPUTS, a.force)?;
     let coordinator = a.nats.coordinator_for(&a.game)?;
@@ -358,6 +392,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
             remote: c,
             game: &a.game,
         }),
+        anchors: &anchors,
     };
     let checkpoint_path = folder.path("checkpoint.json");
     let curve_path = folder.path("curve.jsonl");

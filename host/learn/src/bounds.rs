@@ -28,6 +28,10 @@ pub const MAX_BATCH_ROWS: usize = 1 << 21;
 /// of `M` episodes each, and every pair holds two learners with their Adam states.
 pub const MAX_PAIRS: usize = 256;
 
+/// Fixed opponents (`anchors`) a PATROL run may add to its populations (64). Each is a
+/// sandboxed guest played against every learner of the other side at each refit.
+pub const MAX_ANCHORS: usize = 64;
+
 /// Iterations `I` of one run (10^9). Each iteration is at least one PPO update, so a run this
 /// long would take years; the bound keeps the budgets `I · K · l` far from overflowing.
 pub const MAX_ITERATIONS: usize = 1_000_000_000;

@@ -37,7 +37,7 @@ use patrol_runtime::Layout;
 use serde::{Deserialize, Serialize};
 
 use crate::a2c::A2cConfig;
-use crate::bounds::{MAX_ITERATIONS, MAX_PAIRS};
+use crate::bounds::{MAX_ANCHORS, MAX_ITERATIONS, MAX_PAIRS};
 use crate::checkpoint::{Checkpoint, RngState};
 use crate::learner::Learner;
 use crate::ppo::PpoConfig;
@@ -207,6 +207,13 @@ pub struct SolverConfig {
     /// some probability). `None` (the default) is [`MAGNET_FLOOR`]; not written then.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub magnet_floor: Option<f64>,
+    /// PATROL and `patrol-proximal` (beyond the paper): fixed opponents, as guest sources
+    /// (`builtin:NAME` or a bot file), that join both sides' populations as members that never
+    /// train. Each learner's strongest opponent is chosen among the other side's K learners
+    /// and these, by the same value table ([`solvers::patrol`](patrol) has the details).
+    /// Empty (the default): Algorithm 1 as the paper has it; not written then.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub anchors: Vec<String>,
 }
 
 /// [`SolverConfig::magnet_floor`]'s default, δ = 0.05 (the README's "A floor under the
@@ -272,6 +279,7 @@ impl Default for SolverConfig {
             magnet_rate: MAGNET_RATE,
             average_rate: AVERAGE_RATE,
             magnet_floor: None,
+            anchors: Vec::new(),
         }
     }
 }
@@ -377,6 +385,12 @@ impl SolverConfig {
                 self.iterations
             ));
         }
+        if self.anchors.len() > MAX_ANCHORS {
+            return Err(anyhow!(
+                "anchors lists {} opponents, more than the maximum of {MAX_ANCHORS}",
+                self.anchors.len()
+            ));
+        }
         crate::bounds::episodes(self.eval_episodes, "eval_episodes (M)")?;
         let budget = (self.iterations as u64)
             .checked_mul(self.pairs as u64)
@@ -453,6 +467,9 @@ pub struct Problem<'a> {
     /// Evaluate values (PATROL's table, self-play-VA's search) on these workers instead of
     /// here; the results are the same.
     pub workers: Option<Workers<'a>>,
+    /// PATROL's fixed opponents ([`SolverConfig::anchors`], loaded in that order); they play
+    /// here, on this machine, also when `workers` are given.
+    pub anchors: &'a [patrol_runtime::Guest],
 }
 
 /// Workers that play evaluation episodes, and the game's registry description for them (a
@@ -613,6 +630,20 @@ pub fn solve_resumable(
     // The game crosses into the pool behind a lock (a game is `Send`, not `Sync`).
     let game = std::sync::Mutex::new(problem.game.boxed_clone());
     let (layouts, starts, workers) = (&problem.layouts, &problem.starts, problem.workers);
+    let anchors = problem.anchors;
+    if anchors.len() != cfg.anchors.len() {
+        return Err(anyhow!(
+            "the settings name {} anchors but {} were loaded",
+            cfg.anchors.len(),
+            anchors.len()
+        ));
+    }
+    if !anchors.is_empty() && !method.is_patrol() {
+        return Err(anyhow!(
+            "anchors are fixed opponents of PATROL's populations; {method} has none: remove \
+             `anchors` from the settings or train patrol or patrol-proximal"
+        ));
+    }
     let mut run = || {
         let game = game.lock().expect("no panics while holding the game");
         let problem = &Problem {
@@ -620,6 +651,7 @@ pub fn solve_resumable(
             layouts: layouts.clone(),
             starts: starts.clone(),
             workers,
+            anchors,
         };
         match method {
             m if m.is_patrol() => patrol::patrol(m, problem, cfg, seed, progress, checkpoints),

@@ -12,23 +12,36 @@
 //! 4. after `I` iterations the last table has played every `π1_j` against every `π2_j`; the
 //!    output is the strongest policy of each side ([`super::FinalPick`]).
 //!
+//! **Anchors** ([`SolverConfig::anchors`], beyond the paper, for either method): fixed
+//! opponents, sandboxed guests such as scripted strategies, that join both sides'
+//! populations and never train. The table then has `K + F` rows and columns: the K learners
+//! first, then the F anchors (an anchor as player 1 in the rows, as player 2 in the
+//! columns). Step 2.1 chooses among all of them, so a learner whose strongest opponent is an
+//! anchor trains against that guest; step 2.3 re-estimates pair k's cells against the
+//! anchors with the same episode seeds as the learners' cells (the anchors' cells among
+//! themselves are estimated once, at the start). The log's maximin, minimax and gap are the
+//! extended table's; step 4 picks among the learners only, each scored against every
+//! opponent in the table. The anchors play on this machine, also when the learners' cells go
+//! to workers.
+//!
 //! `patrol-proximal` ([`Method::PatrolProximal`], beyond the paper) is the same loop with
 //! one change in step 2.2: each learner's PPO loss also pulls it towards its side's magnet
 //! ([`super::magnet`]), a slow average of the side's policies: it starts as their mean and
 //! after every iteration moves a step `β` ([`SolverConfig::magnet_rate`]) towards their
 //! current mean.
 
-use anyhow::{Result, anyhow};
+use anyhow::{Context, Result, anyhow};
 
 use super::magnet::{Averages, Magnet};
-use super::population::estimate_table;
+use super::population::{estimate_players, estimate_table};
 use super::{
     Checkpoints, IterationLog, Meter, Method, Populations, Problem, Progress, RunState, SaveState,
     Solution, SolverConfig, config_text, table_bits,
 };
 use crate::learner::Learner;
+use crate::matches::fitted;
 use crate::player::Player;
-use crate::rollout::{NativePolicy, OpponentSpec, Params, RemoteRollouts};
+use crate::rollout::{NativePolicy, OpponentSpec, Params, PlayerFactory, RemoteRollouts};
 use crate::seed::derive_seed;
 
 /// Seed streams of a run.
@@ -71,9 +84,28 @@ pub fn patrol(
     };
     // The table's episode seeds: refit `r` (0 before training, then one per pair update).
     let eval_seed = |r: usize| derive_seed(seed ^ EVAL_STREAM, r as u64);
-    let refit = |pops: &Populations, r: usize, meter: &mut Meter| {
+    let anchors = problem.anchors;
+    let spec = game.spec().clone();
+    // An anchor's player in seat `seat` (0 or 1), and a learner's.
+    let anchor = |a: usize, seat: usize| fitted(&anchors[a], &spec, seat);
+    let layouts = &problem.layouts;
+    let native = |seat: usize, params: &[f32]| -> Result<Box<dyn Player>> {
+        Ok(Box::new(NativePolicy::new(
+            "learner",
+            &layouts[seat],
+            params,
+        )?))
+    };
+    // The table after refit `r`: the learners' K × K cells estimated afresh; with anchors,
+    // `prev`'s anchor cells kept but those of learner pair `changed` (all of them, and the
+    // anchors' cells among themselves, without `prev`).
+    let refit = |pops: &Populations,
+                 r: usize,
+                 meter: &mut Meter,
+                 prev: Option<&super::ValueTable>,
+                 changed: usize| {
         let started = std::time::Instant::now();
-        let (table, steps) = estimate_table(
+        let (mut table, steps) = estimate_table(
             game,
             problem.workers.as_ref(),
             &problem.layouts,
@@ -85,6 +117,41 @@ pub fn patrol(
             eval_seed(r),
         )?;
         meter.eval += steps;
+        if !anchors.is_empty() {
+            let (n, f) = (pops[0].len(), anchors.len());
+            let mut values = match prev {
+                Some(p) => p.values.clone(),
+                None => vec![vec![0.0; n + f]; n + f],
+            };
+            for (row, fresh) in values.iter_mut().zip(&table.values) {
+                row[..n].copy_from_slice(fresh);
+            }
+            let episodes = (cfg.eval_episodes, eval_seed(r));
+            let mut cell = |x: &PlayerFactory, y: &PlayerFactory| {
+                let (v, steps) = estimate_players(game, x, y, episodes.0, episodes.1)
+                    .context("an anchor's evaluation episodes")?;
+                meter.eval += steps;
+                Ok::<_, anyhow::Error>(v)
+            };
+            let learners = match prev {
+                Some(_) => changed..changed + 1,
+                None => 0..n,
+            };
+            for k in learners {
+                for a in 0..f {
+                    values[k][n + a] = cell(&|| native(0, &pops[0][k]), &|| anchor(a, 1))?;
+                    values[n + a][k] = cell(&|| anchor(a, 0), &|| native(1, &pops[1][k]))?;
+                }
+            }
+            if prev.is_none() {
+                for a in 0..f {
+                    for b in 0..f {
+                        values[n + a][n + b] = cell(&|| anchor(a, 0), &|| anchor(b, 1))?;
+                    }
+                }
+            }
+            table.values = values;
+        }
         meter.eval_seconds += started.elapsed().as_secs_f64();
         Ok::<_, anyhow::Error>(table)
     };
@@ -140,11 +207,19 @@ pub fn patrol(
                 true => Some(Averages::from_history(&state, &current(&learners))?),
                 false => None,
             };
-            (state.restore_table(cfg)?, averages, state.log)
+            let table = state.restore_table(cfg)?;
+            if table.rows() != k_pairs + anchors.len() {
+                return Err(anyhow!(
+                    "the checkpoint's table has {} rows, not K + anchors = {}",
+                    table.rows(),
+                    k_pairs + anchors.len()
+                ));
+            }
+            (table, averages, state.log)
         }
         None => {
             let pops = current(&learners);
-            let table = refit(&pops, 0, &mut meter)?;
+            let table = refit(&pops, 0, &mut meter, None, 0)?;
             let averages = proximal.then(|| Averages::start(&pops));
             let log = vec![table_log(&meter, 0, &table)];
             progress(&log[0], &pops);
@@ -173,23 +248,28 @@ pub fn patrol(
             opponents.push([j_star, i_star]);
             // (2) l PPO iterations of each side against a frozen copy of it.
             for (side, opp) in [(0usize, j_star), (1, i_star)] {
-                let (layout, params) = (&problem.layouts[1 - side], &pops[1 - side][opp]);
-                let factory = || {
-                    Ok(
-                        Box::new(NativePolicy::new("strongest opponent", layout, params)?)
-                            as Box<dyn Player>,
-                    )
+                let seat = 1 - side;
+                let layout = &problem.layouts[seat];
+                // Indices from K on are the anchors (module docs).
+                let fixed = opp.checked_sub(k_pairs);
+                let factory: Box<PlayerFactory> = match fixed {
+                    Some(a) => Box::new(move || anchor(a, seat)),
+                    None => Box::new(|| native(seat, &pops[seat][opp])),
                 };
                 let learner = &mut learners[side][k];
                 let (g, shaping) = train_game.at(game, progress_frac)?;
-                let remote = problem.workers.map(|workers| RemoteRollouts {
-                    workers,
-                    shaping,
-                    opponent: OpponentSpec::Native {
-                        layout: layout.clone(),
-                        params: Params(params.clone()),
-                    },
-                });
+                // An anchor is a guest here: its opponent's rollouts stay on this machine.
+                let remote = match fixed {
+                    Some(_) => None,
+                    None => problem.workers.map(|workers| RemoteRollouts {
+                        workers,
+                        shaping,
+                        opponent: OpponentSpec::Native {
+                            layout: layout.clone(),
+                            params: Params(pops[seat][opp].clone()),
+                        },
+                    }),
+                };
                 let learner_seed = derive_seed(seed ^ LEARNER_STREAM, (side * k_pairs + k) as u64);
                 let mut magnet = match &averages {
                     None => None,
@@ -208,7 +288,7 @@ pub fn patrol(
                     remote.as_ref(),
                     g,
                     side,
-                    &factory,
+                    &*factory,
                     cfg.inner_iterations,
                     &cfg.ppo,
                     learner_seed,
@@ -224,7 +304,7 @@ pub fn patrol(
             for (pop, side) in pops.iter_mut().zip(&learners) {
                 pop[k] = side[k].params();
             }
-            table = refit(&pops, 1 + t * k_pairs + k, &mut meter)?;
+            table = refit(&pops, 1 + t * k_pairs + k, &mut meter, Some(&table), k)?;
         }
         let entry = IterationLog {
             opponents,
@@ -249,12 +329,13 @@ pub fn patrol(
     // patrol-proximal outputs each side's averaged policy instead, with a last table that
     // plays it too (so the final gap covers what is output).
     let picked = match &averages {
-        None => table.pick(cfg.final_pick),
+        None => table.pick_among(cfg.final_pick, k_pairs, k_pairs),
         Some(a) => {
             for (pop, out) in pops.iter_mut().zip(&a.outputs) {
                 pop.push(out.clone());
             }
-            table = refit(&pops, 1 + cfg.iterations * k_pairs, &mut meter)?;
+            // K + 1 learners now: every anchor cell afresh.
+            table = refit(&pops, 1 + cfg.iterations * k_pairs, &mut meter, None, 0)?;
             [k_pairs, k_pairs]
         }
     };

@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 
 use super::Workers;
 use crate::player::Player;
-use crate::rollout::NativePolicy;
+use crate::rollout::{NativePolicy, PlayerFactory};
 use crate::value::{EvalWork, NativeSide, PairEvaluator, hoeffding_epsilon};
 use crate::work::Backend;
 
@@ -106,22 +106,37 @@ impl ValueTable {
 
     /// The policy of each side to output: `[row, column]`.
     pub fn pick(&self, how: FinalPick) -> [usize; 2] {
-        match how {
+        self.pick_among(how, self.rows(), self.cols())
+    }
+
+    /// [`Self::pick`] among the first `rows` rows and `cols` columns only (PATROL's learners,
+    /// when the table's last rows and columns are fixed anchors), each scored against every
+    /// opponent in the table.
+    pub fn pick_among(&self, how: FinalPick, rows: usize, cols: usize) -> [usize; 2] {
+        let (rows, cols) = (rows.min(self.rows()), cols.min(self.cols()));
+        let column = |j: usize| self.values.iter().map(move |r| r[j]);
+        let (row_scores, col_scores): (Vec<f64>, Vec<f64>) = match how {
             FinalPick::BestMean => {
-                let n = self.cols().max(1) as f64;
-                let rows: Vec<f64> = self
-                    .values
-                    .iter()
-                    .map(|r| r.iter().sum::<f64>() / n)
-                    .collect();
-                let m = self.rows().max(1) as f64;
-                let cols: Vec<f64> = (0..self.cols())
-                    .map(|j| self.values.iter().map(|r| r[j]).sum::<f64>() / m)
-                    .collect();
-                [argbest(&rows, true), argbest(&cols, false)]
+                let (n, m) = (self.cols().max(1) as f64, self.rows().max(1) as f64);
+                (
+                    self.values[..rows]
+                        .iter()
+                        .map(|r| r.iter().sum::<f64>() / n)
+                        .collect(),
+                    (0..cols).map(|j| column(j).sum::<f64>() / m).collect(),
+                )
             }
-            FinalPick::BestWorstCase => [self.maximin().0, self.minimax().0],
-        }
+            FinalPick::BestWorstCase => (
+                self.values[..rows]
+                    .iter()
+                    .map(|r| r.iter().cloned().fold(f64::INFINITY, f64::min))
+                    .collect(),
+                (0..cols)
+                    .map(|j| column(j).fold(f64::NEG_INFINITY, f64::max))
+                    .collect(),
+            ),
+        };
+        [argbest(&row_scores, true), argbest(&col_scores, false)]
     }
 }
 
@@ -170,6 +185,25 @@ pub fn estimate_pair(
 /// One side of a pair to evaluate: its layout and parameters.
 type Side<'a> = (&'a Layout, &'a [f32]);
 
+/// [`estimate_pair`] of any two players (a fixed anchor guest, for one), here: player 1's
+/// mean return over `episodes` episodes in the same chunks, and the steps played.
+pub fn estimate_players(
+    game: &dyn Game,
+    p1: &PlayerFactory,
+    p2: &PlayerFactory,
+    episodes: u64,
+    seed: u64,
+) -> Result<(f64, u64)> {
+    let evaluator = PairEvaluator {
+        episodes,
+        chunk: EVAL_CHUNK,
+        ..PairEvaluator::default()
+    };
+    evaluator
+        .mean_return(game, p1, p2, seed)
+        .context("evaluation episodes")
+}
+
 /// [`estimate_pair`] of every pair in `cells`; on workers, all cells' chunks at once.
 pub fn estimate_pairs(
     game: &dyn Game,
@@ -188,14 +222,7 @@ pub fn estimate_pairs(
                 let y = || -> Result<Box<dyn Player>> {
                     Ok(Box::new(NativePolicy::new("player 2", p2.0, p2.1)?))
                 };
-                let evaluator = PairEvaluator {
-                    episodes,
-                    chunk: EVAL_CHUNK,
-                    ..PairEvaluator::default()
-                };
-                evaluator
-                    .mean_return(game, &x, &y, seed)
-                    .context("evaluation episodes")
+                estimate_players(game, &x, &y, episodes, seed)
             })
             .collect();
     };
@@ -315,6 +342,25 @@ mod tests {
         assert_eq!(t.pick(FinalPick::BestWorstCase), [0, 2]);
         // Row means 0.0667 / -0.0333; column means -0.1, 0.1, 0.05: the lowest is column 0.
         assert_eq!(t.pick(FinalPick::BestMean), [0, 0]);
+    }
+
+    #[test]
+    fn the_output_is_picked_among_the_learners_scored_against_the_anchors_too() {
+        // Two learners per side, then one anchor (row 2 as player 1, column 2 as player 2).
+        let t = ValueTable::from_values(vec![
+            vec![0.5, 0.5, -0.9],
+            vec![0.2, 0.2, 0.1],
+            vec![0.9, -0.8, 0.0],
+        ]);
+        // Against the learners alone row 0 is best (0.5 > 0.2, `sub` below); the anchor's
+        // column drags its mean to 0.033 < row 1's 0.167. Column 2, the anchor, has the
+        // lowest mean (-0.267) and worst case (0.1), but is never output.
+        assert_eq!(t.pick_among(FinalPick::BestMean, 2, 2), [1, 1]);
+        assert_eq!(t.pick_among(FinalPick::BestWorstCase, 2, 2), [1, 1]);
+        assert_eq!(t.pick(FinalPick::BestMean), [1, 2]);
+        assert_eq!(t.pick(FinalPick::BestWorstCase), [1, 2]);
+        let sub = ValueTable::from_values(vec![vec![0.5, 0.5], vec![0.2, 0.2]]);
+        assert_eq!(sub.pick(FinalPick::BestMean), [0, 0]);
     }
 
     #[test]

@@ -360,6 +360,7 @@ pub fn run_toy(
         layouts: [toy_layout(&spec, 0), toy_layout(&spec, 1)],
         starts: toy_starts(&toy, cfg.pairs, seed, start)?,
         workers: None,
+        anchors: &[],
     };
     let sol = solve(method, &problem, cfg, seed, progress)?;
     let policies = [
@@ -1045,6 +1046,7 @@ mod tests {
             layouts: [toy_layout(&spec, 0), toy_layout(&spec, 1)],
             starts: toy_starts(&toy, cfg.pairs, 5, ToyStart::Official).unwrap(),
             workers: None,
+            anchors: &[],
         };
         for m in Method::ALL {
             let mut states: Vec<RunState> = Vec::new();
@@ -1088,6 +1090,98 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("another run"), "{e}");
+    }
+
+    #[test]
+    fn patrol_chooses_among_learners_and_anchors_and_resumes_with_them() {
+        use crate::solvers::{Checkpoints, RunState, ValueTable, solve_resumable};
+        use patrol_runtime::{Limits, Runtime, RuntimeConfig};
+        let rt = Runtime::new(RuntimeConfig::default()).unwrap();
+        let bytes = patrol_guests::by_name("constant").unwrap();
+        let anchors = [rt
+            .load_bytes("builtin:constant", bytes, Limits::default())
+            .unwrap()];
+        let toy = load_toy("matching-pennies").unwrap();
+        let g = toy.clone().into_game();
+        let spec = g.spec().clone();
+        let cfg = SolverConfig {
+            pairs: 2,
+            inner_iterations: 1,
+            anchors: vec!["builtin:constant".into()],
+            ..quick(4, 1e-2)
+        };
+        let problem = Problem {
+            game: g.as_ref(),
+            layouts: [toy_layout(&spec, 0), toy_layout(&spec, 1)],
+            starts: toy_starts(&toy, cfg.pairs, 5, ToyStart::Spread).unwrap(),
+            workers: None,
+            anchors: &anchors,
+        };
+        let mut states: Vec<RunState> = Vec::new();
+        let mut keep = |s: &RunState| {
+            states.push(serde_json::from_str(&serde_json::to_string(s)?)?);
+            Ok(())
+        };
+        let mut ck = Checkpoints {
+            from: None,
+            save: Some(&mut keep),
+        };
+        let m = Method::Patrol;
+        let straight = solve_resumable(m, &problem, &cfg, 5, &mut |_, _| {}, &mut ck).unwrap();
+        // K + 1 rows and columns, the anchor last; the anchor against itself (action 0 both)
+        // is estimated once and is a pure outcome.
+        let tables: Vec<ValueTable> = straight
+            .log
+            .iter()
+            .map(|e| ValueTable::from_values(e.values.clone().unwrap()))
+            .collect();
+        let corner = tables[0].values[2][2];
+        assert_eq!(corner.abs(), 1.0);
+        for t in &tables {
+            assert_eq!((t.rows(), t.cols()), (3, 3));
+            assert_eq!(t.values[2][2], corner);
+        }
+        // Pair 0 chooses by the table the last iteration ended with, anchor included.
+        let mut chose_the_anchor = false;
+        for (t, entry) in straight.log.iter().enumerate().skip(1) {
+            let before = &tables[t - 1];
+            let want = [
+                before.strongest_opponent_of_p1(0),
+                before.strongest_opponent_of_p2(0),
+            ];
+            assert_eq!(entry.opponents[0], want, "iteration {t}");
+            chose_the_anchor |= entry.opponents.iter().flatten().any(|&o| o == 2);
+        }
+        assert!(chose_the_anchor, "{:?}", straight.log);
+        // The output is a learner, never the anchor.
+        assert!(straight.picked.unwrap().iter().all(|&i| i < 2));
+        for state in states {
+            let at = state.iteration;
+            let mut ck = Checkpoints {
+                from: Some(state),
+                save: None,
+            };
+            let resumed = solve_resumable(m, &problem, &cfg, 5, &mut |_, _| {}, &mut ck).unwrap();
+            assert_eq!(resumed.policies, straight.policies, "resumed at {at}");
+            assert_eq!(resumed.final_table, straight.final_table, "resumed at {at}");
+        }
+        // Anchors are PATROL's: a baseline refuses them, and the settings must name them.
+        let e = solve_resumable(Method::SelfPlay, &problem, &cfg, 5, &mut |_, _| {}, &mut {
+            Checkpoints::default()
+        })
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("remove `anchors`"), "{e}");
+        let unnamed = SolverConfig {
+            anchors: Vec::new(),
+            ..cfg.clone()
+        };
+        let e = solve_resumable(m, &problem, &unnamed, 5, &mut |_, _| {}, &mut {
+            Checkpoints::default()
+        })
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("name 0 anchors but 1 were loaded"), "{e}");
     }
 
     #[test]
@@ -1280,6 +1374,7 @@ mod tests {
             layouts: [toy_layout(&spec, 0), toy_layout(&spec, 1)],
             starts: toy_starts(&toy, cfg.pairs, 5, ToyStart::Official).unwrap(),
             workers: None,
+            anchors: &[],
         };
         let states = saved_states(Method::SelfPlay, &problem, &cfg, 5);
         // A checkpoint from before formats were recorded (then `self-play` was the latest).
