@@ -1,21 +1,26 @@
 //! A StarCraft-style macro game: Zerg versus Zerg on a small two-base map, played through
 //! discrete macro actions (in the spirit of TStarBots), registered as `starcraft`.
 //!
-//! `starcraft(max_steps=840, step_mul=32, fog=true)`:
+//! `starcraft(max_steps=840, step_mul=32, fog=true, shaping=army)`:
 //! - `step_mul`: game loops per step; 22.4 loops make one game second (SC2's "faster"
 //!   speed), so the default step is ~1.43 game seconds;
 //! - `max_steps`: the episode limit (840 steps of 32 loops = 20 game minutes), a draw;
-//! - `fog`: fog of war (default on); off, each player sees the whole opponent at all times.
+//! - `fog`: fog of war (default on); off, each player sees the whole opponent at all times;
+//! - `shaping`: what the optional dense shaping pays for ([`ShapingKind`]): `army` (the
+//!   default) or `worth`. It changes nothing unless a trainer turns the shaping on.
 //!
 //! Both players have the same spec: an observation of [`OBS_SIZE`] = 137 floats and
 //! `Discrete(`[`N_ACTIONS`]` = 30)` actions. The game is deterministic given the seed and the
 //! actions; the seed draws the map distance (130..=170 map units) and each player's starting
 //! minerals (50..=75). Rewards are sparse: +1/−1 (or 0 for a draw) on the last step, `r2 = −r1`.
 //! Trainers may add a dense, zero-sum shaping reward ([`Game::set_shaping`], off by default):
-//! `w · (φ_t − φ_{t−1})` for player 1, with φ the difference of the two sides' [`worth`]
-//! ([`potential`]), which telescopes to `w · (φ_end − φ_0)` over an episode. From scratch,
-//! PPO against the economy script never wins on the sparse reward (every episode the same
-//! −1, so no advantage to learn from); with this shaping annealed away it does.
+//! `w · (φ_t − φ_{t−1})` for player 1, with φ the difference of the two sides' [`army`] (or
+//! [`worth`], see [`potential`]), which telescopes to `w · (φ_end − φ_0)` over an episode.
+//! From scratch, PPO against the economy script never wins on the sparse reward (every
+//! episode the same −1, so no advantage to learn from); with either shaping annealed away it
+//! does. The worth shaping also pays for workers and buildings, and a learner trained on it
+//! loses every game to the rush script; the army shaping does not (README, "The macro RTS's
+//! shaping").
 //!
 //! Fast path: [`Sim::step_in_place`] advances the state without allocating, [`write_obs`]
 //! writes an observation into a caller's buffer, [`Sim::legal_mask`] gives the legal actions as
@@ -224,6 +229,31 @@ pub struct StarCraft {
     shaping: f32,
     /// Player 1's shaping potential after the last step.
     potential: f32,
+    /// What the shaping potential counts.
+    kind: ShapingKind,
+}
+
+/// What the macro RTS's shaping potential counts, per side (player 1's potential is its
+/// count minus the opponent's, over [`SHAPING_SCALE`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ShapingKind {
+    /// [`army`]: the army at cost and the static defences; workers and other structures
+    /// count nothing. The default.
+    #[default]
+    Army,
+    /// [`worth`]: workers, units and complete structures at cost (the first shaping; kept so
+    /// its results can be reproduced).
+    Worth,
+}
+
+impl ShapingKind {
+    /// The name in a game description (`shaping=army`).
+    pub fn name(self) -> &'static str {
+        match self {
+            ShapingKind::Army => "army",
+            ShapingKind::Worth => "worth",
+        }
+    }
 }
 
 /// What the shaping potential divides a worth difference (minerals + gas) by.
@@ -242,9 +272,22 @@ pub fn worth(s: &Side) -> f32 {
     workers + s.home.value() + s.field.value() + structs
 }
 
-/// Player 1's shaping potential: its worth minus the opponent's, over [`SHAPING_SCALE`].
-pub fn potential(sim: &Sim) -> f32 {
-    (worth(&sim.sides[0]) - worth(&sim.sides[1])) / SHAPING_SCALE
+/// A side's army for the shaping potential: its units at home and in the field and its
+/// static defences (spine and spore crawlers), at cost (minerals + gas). Building it defends
+/// against a rush and attacks an economy; destroying the opponent's pays too.
+pub fn army(s: &Side) -> f32 {
+    let statics = |k: usize| f32::from(s.structs[k]) * (STRUCTS[k].minerals + STRUCTS[k].gas);
+    s.home.value() + s.field.value() + statics(SPINE_CRAWLER) + statics(SPORE_CRAWLER)
+}
+
+/// Player 1's shaping potential of kind `kind`: its [`army`] (or [`worth`]) minus the
+/// opponent's, over [`SHAPING_SCALE`].
+pub fn potential(sim: &Sim, kind: ShapingKind) -> f32 {
+    let count = match kind {
+        ShapingKind::Army => army,
+        ShapingKind::Worth => worth,
+    };
+    (count(&sim.sides[0]) - count(&sim.sides[1])) / SHAPING_SCALE
 }
 
 impl StarCraft {
@@ -271,7 +314,23 @@ impl StarCraft {
             sim: None,
             shaping: 0.0,
             potential: 0.0,
+            kind: ShapingKind::default(),
         }
+    }
+
+    /// The same game with the shaping potential of kind `kind`; its description names it
+    /// when it is not the default.
+    pub fn with_shaping_kind(mut self, kind: ShapingKind) -> Self {
+        self.kind = kind;
+        let base = format!(
+            "starcraft(max_steps={}, step_mul={}, fog={}",
+            self.spec.max_steps, self.step_mul, self.fog
+        );
+        self.spec.name = match kind {
+            ShapingKind::Army => format!("{base})"),
+            other => format!("{base}, shaping={})", other.name()),
+        };
+        self
     }
 
     /// The state, once reset.
@@ -301,7 +360,7 @@ impl Game for StarCraft {
     fn reset(&mut self, seed: u64) -> [Vec<f32>; 2] {
         let sim = Sim::new(self.step_mul, self.spec.max_steps, self.fog, seed);
         let o = Self::obs(&sim);
-        self.potential = potential(&sim);
+        self.potential = potential(&sim, self.kind);
         self.sim = Some(sim);
         o
     }
@@ -326,7 +385,7 @@ impl Game for StarCraft {
         let info = sim.step_in_place(a[0], a[1]);
         let mut r1 = info.rewards[0];
         if self.shaping != 0.0 {
-            let phi = potential(sim);
+            let phi = potential(sim, self.kind);
             r1 += self.shaping * (phi - self.potential);
             self.potential = phi;
         }
@@ -343,9 +402,9 @@ impl Game for StarCraft {
     }
 
     /// The shaping reward is `w · (φ_t − φ_{t−1})` for player 1 and its negative for
-    /// player 2, with φ = [`potential`]: the difference of the two sides' [`worth`]. Zero-sum,
-    /// it pays for building workers, units and structures and for destroying the opponent's,
-    /// the dense signal the trainers anneal away.
+    /// player 2, with φ = [`potential`]: the difference of the two sides' [`army`] (or
+    /// [`worth`], by the game's `shaping` parameter). Zero-sum, it pays for building an army
+    /// and for destroying the opponent's, the dense signal the trainers anneal away.
     fn set_shaping(&mut self, weight: f32) -> Result<(), String> {
         if !(weight.is_finite() && weight.abs() <= MAX_SHAPING) {
             return Err(format!(
@@ -353,7 +412,7 @@ impl Game for StarCraft {
             ));
         }
         if let Some(sim) = &self.sim {
-            self.potential = potential(sim);
+            self.potential = potential(sim, self.kind);
         }
         self.shaping = weight;
         Ok(())
@@ -532,10 +591,10 @@ pub fn play_scripted(
     }
 }
 
-const PARAMS: &str = "max_steps=840 (steps per episode), step_mul=32 (game loops per step, 22.4 loops = 1 game second), fog=true (fog of war)";
+const PARAMS: &str = "max_steps=840 (steps per episode), step_mul=32 (game loops per step, 22.4 loops = 1 game second), fog=true (fog of war), shaping=army (what the optional dense shaping pays for: army or worth)";
 
 fn load(p: &Params) -> Result<Box<dyn Game>, GameError> {
-    p.only(&["max_steps", "step_mul", "fog"])?;
+    p.only(&["max_steps", "step_mul", "fog", "shaping"])?;
     let max_steps = p.u32_in(
         "max_steps",
         DEFAULT_MAX_STEPS,
@@ -544,7 +603,16 @@ fn load(p: &Params) -> Result<Box<dyn Game>, GameError> {
     )?;
     let step_mul = p.u32_in("step_mul", DEFAULT_STEP_MUL, 1, MAX_STEP_MUL)?;
     let fog = p.bool_or("fog", true)?;
-    Ok(Box::new(StarCraft::new(max_steps, step_mul, fog)))
+    let kind = match p.get("shaping").map(str::trim) {
+        None | Some("army") => ShapingKind::Army,
+        Some("worth") => ShapingKind::Worth,
+        Some(other) => {
+            return Err(p.error(format!("parameter `shaping={other}` is not army or worth")));
+        }
+    };
+    Ok(Box::new(
+        StarCraft::new(max_steps, step_mul, fog).with_shaping_kind(kind),
+    ))
 }
 
 /// The registry entries of this family of games.

@@ -600,18 +600,18 @@ fn unit_supply_matches_the_scripted_table() {
 }
 
 /// The shaping is off by default, zero-sum, telescopes to `w · (φ_end − φ_0)` over an
-/// episode on top of the sparse outcome, pays a side that builds workers while the other
-/// idles, and refuses weights out of range.
+/// episode on top of the sparse outcome, pays what its kind counts (workers for `worth`, the
+/// rush's army for both), and refuses weights out of range.
 #[test]
-fn shaping_is_zero_sum_telescopes_and_pays_for_worth() {
+fn shaping_is_zero_sum_telescopes_and_pays_for_what_it_counts() {
     let w = 2.5f32;
-    let play = |shaping: Option<f32>| {
-        let mut g = StarCraft::default();
+    let play = |kind: ShapingKind, shaping: Option<f32>| {
+        let mut g = StarCraft::default().with_shaping_kind(kind);
         if let Some(w) = shaping {
             g.set_shaping(w).unwrap();
         }
         g.reset(3);
-        let phi0 = potential(g.sim().unwrap());
+        let phi0 = potential(g.sim().unwrap(), kind);
         let (mut sum, mut first) = (0.0f64, None);
         let mut outcome = None;
         for t in 0..DEFAULT_MAX_STEPS {
@@ -626,7 +626,7 @@ fn shaping_is_zero_sum_telescopes_and_pays_for_worth() {
                 .unwrap();
             assert_eq!(s.rewards[0], -s.rewards[1], "zero-sum at step {t}");
             if first.is_none() && s.rewards[0] != 0.0 {
-                first = Some(s.rewards[0]);
+                first = Some((t, s.rewards[0]));
             }
             sum += f64::from(s.rewards[0]);
             if s.done {
@@ -634,26 +634,53 @@ fn shaping_is_zero_sum_telescopes_and_pays_for_worth() {
                 break;
             }
         }
-        let phi_end = potential(g.sim().unwrap());
+        let phi_end = potential(g.sim().unwrap(), kind);
         (sum, first, outcome, phi0, phi_end)
     };
-    let (sparse, _, o_sparse, _, _) = play(None);
-    let (shaped, first, o_shaped, phi0, phi_end) = play(Some(w));
-    let o = o_sparse.expect("the rush against an idle player ends the episode");
-    assert_eq!(o_shaped, Some(o), "shaping does not change the game");
-    assert_eq!(sparse, f64::from(o.score(0)), "unshaped: the outcome only");
-    let expected = f64::from(o.score(0)) + f64::from(w) * f64::from(phi_end - phi0);
-    assert!(
-        (shaped - expected).abs() < 1e-3,
-        "shaped return {shaped}, expected {expected}"
-    );
-    assert!(first.unwrap() > 0.0, "player 1's first workers pay it");
+    for kind in [ShapingKind::Army, ShapingKind::Worth] {
+        let (sparse, _, o_sparse, _, _) = play(kind, None);
+        let (shaped, first, o_shaped, phi0, phi_end) = play(kind, Some(w));
+        let o = o_sparse.expect("the rush against an idle player ends the episode");
+        assert_eq!(
+            o_shaped,
+            Some(o),
+            "{kind:?}: shaping does not change the game"
+        );
+        assert_eq!(sparse, f64::from(o.score(0)), "unshaped: the outcome only");
+        let expected = f64::from(o.score(0)) + f64::from(w) * f64::from(phi_end - phi0);
+        assert!(
+            (shaped - expected).abs() < 1e-3,
+            "{kind:?}: shaped return {shaped}, expected {expected}"
+        );
+        let (t, r) = first.unwrap();
+        assert!(r > 0.0, "{kind:?}: player 1's first reward {r}");
+        match kind {
+            // Workers are worth something: the first ones pay at once.
+            ShapingKind::Worth => assert!(t < 40, "first paid at step {t}"),
+            // Workers count nothing in an army: only the rush's zerglings pay.
+            ShapingKind::Army => assert!(t >= 40, "first paid at step {t}"),
+        }
+    }
     let mut g = StarCraft::default();
     for bad in [f32::NAN, f32::INFINITY, 1e6] {
         assert!(g.set_shaping(bad).is_err(), "weight {bad} accepted");
     }
     // On request only (it helps against some opponents and hurts against others).
     assert!(!g.shaped_by_default());
+    // The kind is a parameter of the description, named only when not the default.
+    let army = crate::load_game("starcraft(shaping=army)").unwrap();
+    assert_eq!(army.spec().name, StarCraft::default().spec().name);
+    let worth = crate::load_game("starcraft(shaping=worth)").unwrap();
+    assert!(
+        worth.spec().name.ends_with(", shaping=worth)"),
+        "{}",
+        worth.spec().name
+    );
+    let e = crate::load_game("starcraft(shaping=gold)")
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("`shaping=gold` is not army or worth"), "{e}");
 }
 
 fn g_obs(g: &StarCraft) -> Vec<f32> {
