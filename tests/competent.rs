@@ -6,7 +6,14 @@ use crate::util::ok;
 
 /// Plays `p1` against `p2` on `game`; player `seat`'s win rate and its lower bound.
 fn win_rate(game: &str, p1: &str, p2: &str, seat: usize, episodes: &str) -> (f64, f64) {
-    let out: serde_json::Value = serde_json::from_str(&ok(&[
+    let out = play(game, p1, p2, episodes);
+    let w = &out["players"][seat]["win_rate"];
+    (w["value"].as_f64().unwrap(), w["low"].as_f64().unwrap())
+}
+
+/// `patrol match --json` of `p1` against `p2` on `game`, seed 7.
+fn play(game: &str, p1: &str, p2: &str, episodes: &str) -> serde_json::Value {
+    serde_json::from_str(&ok(&[
         "match",
         "--game",
         game,
@@ -20,20 +27,21 @@ fn win_rate(game: &str, p1: &str, p2: &str, seat: usize, episodes: &str) -> (f64
         "7",
         "--json",
     ]))
-    .unwrap();
-    let w = &out["players"][seat]["win_rate"];
-    (w["value"].as_f64().unwrap(), w["low"].as_f64().unwrap())
+    .unwrap()
+}
+
+/// The bot of `seat` (1 or 2) in `docs/bots/DIR`.
+fn bot(dir: &str, seat: u8) -> String {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/bots");
+    root.join(dir)
+        .join(format!("p{seat}.wasm"))
+        .to_str()
+        .unwrap()
+        .to_string()
 }
 
 fn check_bar(game: &str, dir: &str, episodes: &str) {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/bots");
-    let bot = |seat: u8| {
-        root.join(dir)
-            .join(format!("p{seat}.wasm"))
-            .to_str()
-            .unwrap()
-            .to_string()
-    };
+    let bot = |seat: u8| bot(dir, seat);
     for opp in ["builtin:constant", "builtin:uniform"] {
         let (w, low) = win_rate(game, &bot(1), opp, 0, episodes);
         assert!(low >= 0.7, "{game} player 1 against {opp}: {w} (low {low})");
@@ -52,4 +60,26 @@ fn competent_starcraft_bots_beat_the_zero_action_and_uniform_guests() {
     // The macro RTS's bar also asks them to beat the rush, economy and tech scripts, which
     // these bots do not all do yet (see the README): only the part they meet is held here.
     check_bar("starcraft", "starcraft", "150");
+}
+
+#[test]
+fn competent_anchored_starcraft_player_1_also_beats_each_script() {
+    // PATROL with the three scripts as anchors and the army shaping (README, "The macro
+    // RTS with anchors"): its player 1 beats the zero-action and uniform guests (lower bound
+    // 0.7) and wins more episodes than it loses against each of the rush, economy and tech
+    // scripts. Its player 2 does not yet: it draws (README).
+    let p1 = bot("starcraft-anchored", 1);
+    for opp in ["builtin:constant", "builtin:uniform"] {
+        let (w, low) = win_rate("starcraft", &p1, opp, 0, "150");
+        assert!(low >= 0.7, "player 1 against {opp}: {w} (low {low})");
+    }
+    for script in ["rush", "economy", "tech"] {
+        let script = format!("builtin:starcraft-{script}");
+        let me = &play("starcraft", &p1, &script, "150")["players"][0];
+        let (wins, losses) = (me["wins"].as_u64().unwrap(), me["losses"].as_u64().unwrap());
+        assert!(
+            wins > losses,
+            "player 1 against {script}: {wins} wins, {losses} losses"
+        );
+    }
 }
