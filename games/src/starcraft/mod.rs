@@ -305,7 +305,7 @@ impl StarCraft {
         };
         StarCraft {
             spec: GameSpec {
-                name: format!("starcraft(max_steps={max_steps}, step_mul={step_mul}, fog={fog})"),
+                name: String::new(),
                 players: [player.clone(), player],
                 max_steps,
             },
@@ -316,20 +316,26 @@ impl StarCraft {
             potential: 0.0,
             kind: ShapingKind::default(),
         }
+        .named()
     }
 
     /// The same game with the shaping potential of kind `kind`; its description names it
     /// when it is not the default.
     pub fn with_shaping_kind(mut self, kind: ShapingKind) -> Self {
         self.kind = kind;
-        let base = format!(
-            "starcraft(max_steps={}, step_mul={}, fog={}",
+        self.named()
+    }
+
+    /// The game with its registry description as its name.
+    fn named(mut self) -> Self {
+        let kind = match self.kind {
+            ShapingKind::Army => String::new(),
+            other => format!(", shaping={}", other.name()),
+        };
+        self.spec.name = format!(
+            "starcraft(max_steps={}, step_mul={}, fog={}{kind})",
             self.spec.max_steps, self.step_mul, self.fog
         );
-        self.spec.name = match kind {
-            ShapingKind::Army => format!("{base})"),
-            other => format!("{base}, shaping={})", other.name()),
-        };
         self
     }
 

@@ -370,12 +370,8 @@ pub fn train(a: TrainArgs) -> Result<()> {
     if a.obs_normalization {
         args["obs_normalization"] = json!(true);
     }
-    if !cfg.anchors.is_empty() && !method.is_patrol() {
-        bail!(
-            "`anchors` in the settings are fixed opponents of PATROL's populations; {method} \
-             has none: remove them or train patrol or patrol-proximal"
-        );
-    }
+    // Before anything is written.
+    cfg.check_method(method)?;
     let anchors = load_anchors(&runtime, game.as_ref(), &cfg.anchors)?;
     if !anchors.is_empty() {
         // A bot file given as an anchor that changes is another run.

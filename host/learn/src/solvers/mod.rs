@@ -354,6 +354,17 @@ impl SolverConfig {
         cfg
     }
 
+    /// Refuses settings that `method` cannot use: anchors outside PATROL.
+    pub fn check_method(&self, method: Method) -> Result<()> {
+        if !self.anchors.is_empty() && !method.is_patrol() {
+            return Err(anyhow!(
+                "anchors are fixed opponents of PATROL's populations; {method} has none: \
+                 remove `anchors` from the settings or train patrol or patrol-proximal"
+            ));
+        }
+        Ok(())
+    }
+
     /// δ, [`Self::magnet_floor`] or its default [`MAGNET_FLOOR`].
     pub fn magnet_floor(&self) -> f64 {
         self.magnet_floor.unwrap_or(MAGNET_FLOOR)
@@ -638,12 +649,7 @@ pub fn solve_resumable(
             anchors.len()
         ));
     }
-    if !anchors.is_empty() && !method.is_patrol() {
-        return Err(anyhow!(
-            "anchors are fixed opponents of PATROL's populations; {method} has none: remove \
-             `anchors` from the settings or train patrol or patrol-proximal"
-        ));
-    }
+    cfg.check_method(method)?;
     let mut run = || {
         let game = game.lock().expect("no panics while holding the game");
         let problem = &Problem {

@@ -126,9 +126,9 @@ pub fn patrol(
             for (row, fresh) in values.iter_mut().zip(&table.values) {
                 row[..n].copy_from_slice(fresh);
             }
-            let episodes = (cfg.eval_episodes, eval_seed(r));
+            let seed = eval_seed(r);
             let mut cell = |x: &PlayerFactory, y: &PlayerFactory| {
-                let (v, steps) = estimate_players(game, x, y, episodes.0, episodes.1)
+                let (v, steps) = estimate_players(game, x, y, cfg.eval_episodes, seed)
                     .context("an anchor's evaluation episodes")?;
                 meter.eval += steps;
                 Ok::<_, anyhow::Error>(v)
