@@ -323,6 +323,37 @@ fn out_of_range_solver_settings_are_refused_before_anything_is_allocated() {
     ]);
     assert!(e.contains("self-play has none"), "{e}");
     assert!(!out.exists(), "nothing is written for a refused config");
+    // The cross-seat pick: plain PATROL's, on a game whose two seats are alike.
+    let p = crate::util::write(dir.path(), "x.json", br#"{"cross_seat_pick": true}"#);
+    for (game, method, want) in [
+        (
+            "matrix(payoff=[[4,1,3],[0,3,2]])",
+            "patrol",
+            "needs a symmetric game",
+        ),
+        (
+            "matching-pennies",
+            "patrol-proximal",
+            "remove `cross_seat_pick`",
+        ),
+    ] {
+        let e = fails(&[
+            "train",
+            "--game",
+            game,
+            "--method",
+            method,
+            "--config",
+            p.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(
+            e.contains(want),
+            "{game}, {method}: {want} missing from: {e}"
+        );
+        assert!(!out.exists(), "nothing is written for a refused config");
+    }
     // Iterations and budgets at u64::MAX: a clean refusal, not a panic.
     let e = fails(&[
         "train",

@@ -372,6 +372,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
     }
     // Before anything is written.
     cfg.check_method(method)?;
+    cfg.check_cross_seat(game.spec(), &src.layouts)?;
     let anchors = load_anchors(&runtime, game.as_ref(), &cfg.anchors)?;
     if !anchors.is_empty() {
         // A bot file given as an anchor that changes is another run.
@@ -533,6 +534,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
         "seconds": sol.seconds,
         "eval_seconds": sol.eval_seconds,
         "picked": sol.picked,
+        "cross_seat": sol.cross_seat,
         "final_table": sol.final_table,
         "final_log": sol.log.last(),
         "bots": bots,

@@ -32,7 +32,7 @@ pub mod toy;
 use std::time::Instant;
 
 use anyhow::{Result, anyhow};
-use patrol_games::Game;
+use patrol_games::{Game, GameSpec};
 use patrol_runtime::Layout;
 use serde::{Deserialize, Serialize};
 
@@ -214,6 +214,16 @@ pub struct SolverConfig {
     /// Empty (the default): Algorithm 1 as the paper has it; not written then.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub anchors: Vec<String>,
+    /// PATROL (beyond the paper), for symmetric games, whose two seats have one spec and the
+    /// learners one layout: each seat's output is picked among both sides' learners. After
+    /// the last iteration every learner also plays the other seat, against every opponent of
+    /// that seat in the final table (the other side's learners and the anchors, with the
+    /// last table's episode seeds), and each seat's pick ([`Self::final_pick`]) ranks all 2K
+    /// by those values. A learner of one side that plays the other seat better than that
+    /// seat's own learners is output there. Training is unchanged. `false` (the default):
+    /// each seat's output is one of its own learners, as in Algorithm 1; not written then.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub cross_seat_pick: bool,
 }
 
 /// [`SolverConfig::magnet_floor`]'s default, δ = 0.05 (the README's "A floor under the
@@ -280,6 +290,7 @@ impl Default for SolverConfig {
             average_rate: AVERAGE_RATE,
             magnet_floor: None,
             anchors: Vec::new(),
+            cross_seat_pick: false,
         }
     }
 }
@@ -354,12 +365,45 @@ impl SolverConfig {
         cfg
     }
 
-    /// Refuses settings that `method` cannot use: anchors outside PATROL.
+    /// Refuses settings that `method` cannot use: anchors outside PATROL, the cross-seat
+    /// pick outside plain PATROL.
     pub fn check_method(&self, method: Method) -> Result<()> {
         if !self.anchors.is_empty() && !method.is_patrol() {
             return Err(anyhow!(
                 "anchors are fixed opponents of PATROL's populations; {method} has none: \
                  remove `anchors` from the settings or train patrol or patrol-proximal"
+            ));
+        }
+        if self.cross_seat_pick && method != Method::Patrol {
+            return Err(anyhow!(
+                "cross_seat_pick chooses each seat's output among PATROL's learners; {method} \
+                 outputs {}: remove `cross_seat_pick` from the settings or train patrol",
+                match method {
+                    Method::PatrolProximal => "each side's averaged policy",
+                    _ => "one policy per side",
+                }
+            ));
+        }
+        Ok(())
+    }
+
+    /// Refuses [`Self::cross_seat_pick`] on a game whose seats differ or with learners of
+    /// two layouts: a learner can then not play the other seat.
+    pub fn check_cross_seat(&self, spec: &GameSpec, layouts: &[Layout; 2]) -> Result<()> {
+        if !self.cross_seat_pick {
+            return Ok(());
+        }
+        if spec.players[0] != spec.players[1] {
+            return Err(anyhow!(
+                "cross_seat_pick needs a symmetric game, but the two seats of this one differ \
+                 (observations or actions): remove `cross_seat_pick` from the settings"
+            ));
+        }
+        if layouts[0] != layouts[1] {
+            return Err(anyhow!(
+                "cross_seat_pick plays each side's learners in the other seat, but the two \
+                 sides' networks differ: give both sides one policy, or remove \
+                 `cross_seat_pick` from the settings"
             ));
         }
         Ok(())
@@ -564,6 +608,20 @@ fn nan_pair<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<[f64; 2]>, 
     Ok(v.map(|p| p.map(|x| x.unwrap_or(f64::NAN))))
 }
 
+/// [`SolverConfig::cross_seat_pick`]'s evidence: player 1's values, as in the final table.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CrossSeat {
+    /// `as_player1[j][c]`: player 2's learner `j` in seat 1 against the final table's
+    /// column `c` (player 2's learners, then the anchors).
+    pub as_player1: Vec<Vec<f64>>,
+    /// `as_player2[i][r]`: the final table's row `r` (player 1's learners, then the
+    /// anchors) against player 1's learner `i` in seat 2.
+    pub as_player2: Vec<Vec<f64>>,
+    /// For each seat, the side (0: player 1's learners, 1: player 2's) whose learner
+    /// [`Solution::picked`] indexes.
+    pub sides: [usize; 2],
+}
+
 /// The current policies of both sides (`[side][k]`), passed to progress callbacks.
 pub type Populations = [Vec<Vec<f32>>; 2];
 
@@ -577,12 +635,17 @@ pub struct Solution {
     pub seed: u64,
     /// The output policy of each side (its flat parameters).
     pub policies: [Vec<f32>; 2],
-    /// PATROL: which of the K policies of each side was output.
+    /// PATROL: which of the K policies of each side was output (with
+    /// [`Self::cross_seat`], of the side it names for each seat).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub picked: Option<[usize; 2]>,
     /// PATROL: the final table (every `π1_j` against every `π2_j`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub final_table: Option<ValueTable>,
+    /// PATROL with [`SolverConfig::cross_seat_pick`]: the learners' values in the other
+    /// seat, and which side's learner each seat outputs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cross_seat: Option<CrossSeat>,
     pub samples: u64,
     pub train_samples: u64,
     pub eval_samples: u64,

@@ -35,8 +35,8 @@ use anyhow::{Context, Result, anyhow};
 use super::magnet::{Averages, Magnet};
 use super::population::{estimate_players, estimate_table};
 use super::{
-    Checkpoints, IterationLog, Meter, Method, Populations, Problem, Progress, RunState, SaveState,
-    Solution, SolverConfig, config_text, table_bits,
+    Checkpoints, CrossSeat, IterationLog, Meter, Method, Populations, Problem, Progress, RunState,
+    SaveState, Solution, SolverConfig, config_text, table_bits,
 };
 use crate::learner::Learner;
 use crate::matches::fitted;
@@ -64,6 +64,7 @@ pub fn patrol(
     let k_pairs = cfg.pairs;
     problem.check(k_pairs)?;
     let game = problem.game;
+    cfg.check_cross_seat(game.spec(), &problem.layouts)?;
     let mut meter = Meter::new();
     let mut learners: [Vec<Learner>; 2] = [Vec::new(), Vec::new()];
     #[allow(clippy::needless_range_loop)] // side and k also derive the seed
@@ -328,7 +329,32 @@ pub fn patrol(
     // (4) the last table played every π1_j against every π2_j: output the strongest.
     // patrol-proximal outputs each side's averaged policy instead, with a last table that
     // plays it too (so the final gap covers what is output).
+    let mut cross_seat = None;
     let picked = match &averages {
+        None if cfg.cross_seat_pick => {
+            let c = cross_seat_pick(&table, k_pairs, cfg, &mut |seat, candidate, opponent| {
+                // The last refit's episode seeds, so the new cells compare with the table's.
+                let seed = eval_seed(cfg.iterations * k_pairs);
+                // `candidate` (a learner of the other side) plays `seat`; `opponent` indexes
+                // the other seat's table entries: learners of side `1 - seat`, then anchors.
+                let me = || native(seat, &pops[1 - seat][candidate]);
+                let other = 1 - seat;
+                let them = || match opponent.checked_sub(k_pairs) {
+                    Some(a) => anchor(a, other),
+                    None => native(other, &pops[other][opponent]),
+                };
+                let (v, steps) = match seat {
+                    0 => estimate_players(game, &me, &them, cfg.eval_episodes, seed),
+                    _ => estimate_players(game, &them, &me, cfg.eval_episodes, seed),
+                }
+                .context("the cross-seat pick's evaluation episodes")?;
+                meter.eval += steps;
+                Ok(v)
+            })?;
+            let picked = c.1;
+            cross_seat = Some(c.0);
+            picked
+        }
         None => table.pick_among(cfg.final_pick, k_pairs, k_pairs),
         Some(a) => {
             for (pop, out) in pops.iter_mut().zip(&a.outputs) {
@@ -339,12 +365,14 @@ pub fn patrol(
             [k_pairs, k_pairs]
         }
     };
+    let from = cross_seat.as_ref().map_or([0, 1], |c: &CrossSeat| c.sides);
     Ok(Solution {
         method,
         seed,
-        policies: [pops[0][picked[0]].clone(), pops[1][picked[1]].clone()],
+        policies: [0, 1].map(|seat| pops[from[seat]][picked[seat]].clone()),
         picked: Some(picked),
         final_table: Some(table),
+        cross_seat,
         samples: meter.train + meter.eval,
         train_samples: meter.train,
         eval_samples: meter.eval,
@@ -354,4 +382,53 @@ pub fn patrol(
         eval_seconds: meter.eval_seconds,
         log,
     })
+}
+
+/// Player 1's value of a learner of side `1 - seat` playing `seat` (0 or 1) against the
+/// other seat's table entry `opponent` (its learners, then the anchors).
+pub(super) type CrossCell<'a> = dyn FnMut(usize, usize, usize) -> Result<f64> + 'a;
+
+/// [`SolverConfig::cross_seat_pick`]: every learner in the other seat against every
+/// opponent of that seat in `table` (the values from `cell`), then each seat's pick among
+/// its own K learners and the other side's K, each scored against the same opponents.
+/// Ties go to the seat's own learners. Returns the evidence and the picked indices.
+pub(super) fn cross_seat_pick(
+    table: &super::ValueTable,
+    k_pairs: usize,
+    cfg: &SolverConfig,
+    cell: &mut CrossCell,
+) -> Result<(CrossSeat, [usize; 2])> {
+    let (rows, cols) = (table.rows(), table.cols());
+    // The other side's learners in `seat`, against that seat's `opponents` table entries.
+    let mut each = |seat: usize, opponents: usize| -> Result<Vec<Vec<f64>>> {
+        (0..k_pairs)
+            .map(|cand| (0..opponents).map(|opp| cell(seat, cand, opp)).collect())
+            .collect()
+    };
+    let as_player1 = each(0, cols)?;
+    let as_player2 = each(1, rows)?;
+    // Seat 1's candidates are rows: its own K learners, then the other side's K (each
+    // against every column); seat 2's likewise columns, against every row.
+    let mut by_rows = table.values[..k_pairs].to_vec();
+    by_rows.extend(as_player1.iter().cloned());
+    let mut by_cols: Vec<Vec<f64>> = table.values.iter().map(|r| r[..k_pairs].to_vec()).collect();
+    for (r, row) in by_cols.iter_mut().enumerate() {
+        row.extend(as_player2.iter().map(|col| col[r]));
+    }
+    let p1 = super::ValueTable::from_values(by_rows).pick(cfg.final_pick)[0];
+    let p2 = super::ValueTable::from_values(by_cols).pick(cfg.final_pick)[1];
+    let split = |p: usize, own: usize| match p.checked_sub(k_pairs) {
+        Some(other) => (1 - own, other),
+        None => (own, p),
+    };
+    let (s1, i1) = split(p1, 0);
+    let (s2, i2) = split(p2, 1);
+    Ok((
+        CrossSeat {
+            as_player1,
+            as_player2,
+            sides: [s1, s2],
+        },
+        [i1, i2],
+    ))
 }

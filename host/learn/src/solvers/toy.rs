@@ -1030,7 +1030,7 @@ mod tests {
 
     #[test]
     fn a_run_resumed_from_any_iteration_equals_the_uninterrupted_run() {
-        use crate::solvers::{Checkpoints, RunState, solve_resumable};
+        use crate::solvers::{Checkpoints, solve_resumable};
         let toy = load_toy("euclid-3s").unwrap();
         let g = toy.clone().into_game();
         let spec = g.spec().clone();
@@ -1049,17 +1049,7 @@ mod tests {
             anchors: &[],
         };
         for m in Method::ALL {
-            let mut states: Vec<RunState> = Vec::new();
-            let mut keep = |s: &RunState| {
-                // Through JSON, as a checkpoint file holds it.
-                states.push(serde_json::from_str(&serde_json::to_string(s)?)?);
-                Ok(())
-            };
-            let mut ck = Checkpoints {
-                from: None,
-                save: Some(&mut keep),
-            };
-            let straight = solve_resumable(m, &problem, &cfg, 5, &mut |_, _| {}, &mut ck).unwrap();
+            let (straight, states) = run_saving(m, &problem, &cfg, 5);
             assert_eq!(states.len(), cfg.iterations + 1, "{m}");
             for state in states {
                 let at = state.iteration;
@@ -1081,7 +1071,7 @@ mod tests {
             }
         }
         // Another seed's checkpoint is refused.
-        let mut states = saved_states(Method::SelfPlay, &problem, &cfg, 5);
+        let mut states = run_saving(Method::SelfPlay, &problem, &cfg, 5).1;
         let mut ck = Checkpoints {
             from: states.pop(),
             save: None,
@@ -1094,7 +1084,7 @@ mod tests {
 
     #[test]
     fn patrol_chooses_among_learners_and_anchors_and_resumes_with_them() {
-        use crate::solvers::{Checkpoints, RunState, ValueTable, solve_resumable};
+        use crate::solvers::{Checkpoints, ValueTable, solve_resumable};
         use patrol_runtime::{Limits, Runtime, RuntimeConfig};
         let rt = Runtime::new(RuntimeConfig::default()).unwrap();
         let bytes = patrol_guests::by_name("constant").unwrap();
@@ -1117,17 +1107,8 @@ mod tests {
             workers: None,
             anchors: &anchors,
         };
-        let mut states: Vec<RunState> = Vec::new();
-        let mut keep = |s: &RunState| {
-            states.push(serde_json::from_str(&serde_json::to_string(s)?)?);
-            Ok(())
-        };
-        let mut ck = Checkpoints {
-            from: None,
-            save: Some(&mut keep),
-        };
         let m = Method::Patrol;
-        let straight = solve_resumable(m, &problem, &cfg, 5, &mut |_, _| {}, &mut ck).unwrap();
+        let (straight, states) = run_saving(m, &problem, &cfg, 5);
         // K + 1 rows and columns, the anchor last; the anchor against itself (action 0 both)
         // is estimated once and is a pure outcome.
         let tables: Vec<ValueTable> = straight
@@ -1182,6 +1163,123 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("name 0 anchors but 1 were loaded"), "{e}");
+    }
+
+    #[test]
+    fn the_cross_seat_pick_outputs_the_learner_that_plays_each_seat_best() {
+        use crate::solvers::patrol::cross_seat_pick;
+        use crate::solvers::{Checkpoints, ValueTable, solve_resumable};
+        // By hand: K = 2 and one anchor. Player 1's learner 1 is the best of its own side
+        // (mean 0.5), but player 2's learner 1 in seat 1 scores 0.9 against everything: it
+        // is output there. In seat 2, player 1's learners score exactly as player 2's
+        // learner 0 does: ties go to the seat's own learners.
+        let table = ValueTable::from_values(vec![
+            vec![0.0, 0.2, 0.0],
+            vec![0.5, 0.5, 0.5],
+            vec![0.0, -0.2, 0.0],
+        ]);
+        let cfg = SolverConfig::default();
+        let mut calls = Vec::new();
+        let (evidence, picked) = cross_seat_pick(&table, 2, &cfg, &mut |seat, cand, opp| {
+            calls.push((seat, cand, opp));
+            Ok(match seat {
+                0 if cand == 1 => 0.9,
+                0 => -1.0,
+                _ => table.values[opp][0],
+            })
+        })
+        .unwrap();
+        assert_eq!((evidence.sides, picked), ([1, 1], [1, 0]));
+        assert_eq!(evidence.as_player1, vec![vec![-1.0; 3], vec![0.9; 3]]);
+        assert_eq!(evidence.as_player2[1], vec![0.0, 0.5, 0.0]);
+        assert_eq!(
+            calls.len(),
+            2 * 2 * 3,
+            "every learner against every opponent"
+        );
+        // Worse from the other seat than the own learners: each seat keeps its own pick.
+        let (evidence, picked) =
+            cross_seat_pick(&table, 2, &cfg, &mut |seat, _, _| Ok([-1.0, 1.0][seat])).unwrap();
+        assert_eq!(
+            (evidence.sides, picked),
+            ([0, 1], table.pick(cfg.final_pick))
+        );
+
+        // A run: training is unchanged, and each seat outputs the learner the pick names.
+        let toy = load_toy("rock-paper-scissors").unwrap();
+        let g = toy.clone().into_game();
+        let spec = g.spec().clone();
+        let plain = SolverConfig {
+            pairs: 2,
+            inner_iterations: 1,
+            ..quick(3, 1e-2)
+        };
+        let cfg = SolverConfig {
+            cross_seat_pick: true,
+            ..plain.clone()
+        };
+        let problem = Problem {
+            game: g.as_ref(),
+            layouts: [toy_layout(&spec, 0), toy_layout(&spec, 1)],
+            starts: toy_starts(&toy, cfg.pairs, 5, ToyStart::Spread).unwrap(),
+            workers: None,
+            anchors: &[],
+        };
+        let m = Method::Patrol;
+        let (sol, mut states) = run_saving(m, &problem, &cfg, 5);
+        let base = solve_resumable(m, &problem, &plain, 5, &mut |_, _| {}, &mut {
+            Checkpoints::default()
+        })
+        .unwrap();
+        assert_eq!(sol.final_table, base.final_table);
+        assert!(base.cross_seat.is_none());
+        let c = sol.cross_seat.clone().unwrap();
+        assert_eq!((c.as_player1.len(), c.as_player1[0].len()), (2, 2));
+        assert_eq!((c.as_player2.len(), c.as_player2[0].len()), (2, 2));
+        let table = sol.final_table.clone().unwrap();
+        let (_, again) = cross_seat_pick(&table, 2, &cfg, &mut |seat, cand, opp| {
+            Ok([&c.as_player1, &c.as_player2][seat][cand][opp])
+        })
+        .unwrap();
+        assert_eq!(sol.picked, Some(again));
+        let last = states.last().unwrap().restore_learners().unwrap();
+        for seat in 0..2 {
+            let from = &last[c.sides[seat]][sol.picked.unwrap()[seat]];
+            assert_eq!(sol.policies[seat], from.params(), "seat {}", seat + 1);
+        }
+        // The same output from the last checkpoint.
+        let mut ck = Checkpoints {
+            from: states.pop(),
+            save: None,
+        };
+        let resumed = solve_resumable(m, &problem, &cfg, 5, &mut |_, _| {}, &mut ck).unwrap();
+        assert_eq!(resumed.policies, sol.policies);
+        assert_eq!(resumed.cross_seat, sol.cross_seat);
+        // Refused: another method, and a game whose seats differ.
+        for other in [Method::PatrolProximal, Method::SelfPlay] {
+            let e = solve_resumable(other, &problem, &cfg, 5, &mut |_, _| {}, &mut {
+                Checkpoints::default()
+            })
+            .unwrap_err()
+            .to_string();
+            assert!(e.contains("remove `cross_seat_pick`"), "{other}: {e}");
+        }
+        let uneven = load_toy("matrix(payoff=[[4,1,3],[0,3,2]])").unwrap();
+        let ug = uneven.clone().into_game();
+        let us = ug.spec().clone();
+        let problem = Problem {
+            game: ug.as_ref(),
+            layouts: [toy_layout(&us, 0), toy_layout(&us, 1)],
+            starts: toy_starts(&uneven, cfg.pairs, 5, ToyStart::Spread).unwrap(),
+            workers: None,
+            anchors: &[],
+        };
+        let e = solve_resumable(m, &problem, &cfg, 5, &mut |_, _| {}, &mut {
+            Checkpoints::default()
+        })
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("needs a symmetric game"), "{e}");
     }
 
     #[test]
@@ -1342,24 +1440,27 @@ mod tests {
     }
 
     /// Every state a run of `method` saves, in order.
-    fn saved_states(
+    /// A run of `method` and the state it saved after every iteration, each through JSON
+    /// as a checkpoint file holds it.
+    fn run_saving(
         method: Method,
         problem: &Problem,
         cfg: &SolverConfig,
         seed: u64,
-    ) -> Vec<crate::solvers::RunState> {
+    ) -> (Solution, Vec<crate::solvers::RunState>) {
         let mut states = Vec::new();
         let mut keep = |s: &crate::solvers::RunState| {
-            states.push(s.clone());
+            states.push(serde_json::from_str(&serde_json::to_string(s)?)?);
             Ok(())
         };
         let mut ck = crate::solvers::Checkpoints {
             from: None,
             save: Some(&mut keep),
         };
-        crate::solvers::solve_resumable(method, problem, cfg, seed, &mut |_, _| {}, &mut ck)
-            .unwrap();
-        states
+        let sol =
+            crate::solvers::solve_resumable(method, problem, cfg, seed, &mut |_, _| {}, &mut ck)
+                .unwrap();
+        (sol, states)
     }
 
     #[test]
@@ -1376,7 +1477,7 @@ mod tests {
             workers: None,
             anchors: &[],
         };
-        let states = saved_states(Method::SelfPlay, &problem, &cfg, 5);
+        let states = run_saving(Method::SelfPlay, &problem, &cfg, 5).1;
         // A checkpoint from before formats were recorded (then `self-play` was the latest).
         let mut old = serde_json::to_value(&states[0]).unwrap();
         old.as_object_mut().unwrap().remove("format");
