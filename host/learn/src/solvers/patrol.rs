@@ -332,27 +332,29 @@ pub fn patrol(
     let mut cross_seat = None;
     let picked = match &averages {
         None if cfg.cross_seat_pick => {
-            let c = cross_seat_pick(&table, k_pairs, cfg, &mut |seat, candidate, opponent| {
-                // The last refit's episode seeds, so the new cells compare with the table's.
-                let seed = eval_seed(cfg.iterations * k_pairs);
-                // `candidate` (a learner of the other side) plays `seat`; `opponent` indexes
-                // the other seat's table entries: learners of side `1 - seat`, then anchors.
-                let me = || native(seat, &pops[1 - seat][candidate]);
-                let other = 1 - seat;
-                let them = || match opponent.checked_sub(k_pairs) {
-                    Some(a) => anchor(a, other),
-                    None => native(other, &pops[other][opponent]),
-                };
-                let (v, steps) = match seat {
-                    0 => estimate_players(game, &me, &them, cfg.eval_episodes, seed),
-                    _ => estimate_players(game, &them, &me, cfg.eval_episodes, seed),
-                }
-                .context("the cross-seat pick's evaluation episodes")?;
-                meter.eval += steps;
-                Ok(v)
-            })?;
-            let picked = c.1;
-            cross_seat = Some(c.0);
+            let started = std::time::Instant::now();
+            let (evidence, picked) =
+                cross_seat_pick(&table, k_pairs, cfg, &mut |seat, candidate, opponent| {
+                    // The last refit's episode seeds, so the new cells compare with the table's.
+                    let seed = eval_seed(cfg.iterations * k_pairs);
+                    // `candidate` (a learner of the other side) plays `seat`; `opponent` indexes
+                    // the other seat's table entries: learners of side `1 - seat`, then anchors.
+                    let me = || native(seat, &pops[1 - seat][candidate]);
+                    let other = 1 - seat;
+                    let them = || match opponent.checked_sub(k_pairs) {
+                        Some(a) => anchor(a, other),
+                        None => native(other, &pops[other][opponent]),
+                    };
+                    let (v, steps) = match seat {
+                        0 => estimate_players(game, &me, &them, cfg.eval_episodes, seed),
+                        _ => estimate_players(game, &them, &me, cfg.eval_episodes, seed),
+                    }
+                    .context("the cross-seat pick's evaluation episodes")?;
+                    meter.eval += steps;
+                    Ok(v)
+                })?;
+            meter.eval_seconds += started.elapsed().as_secs_f64();
+            cross_seat = Some(evidence);
             picked
         }
         None => table.pick_among(cfg.final_pick, k_pairs, k_pairs),
