@@ -534,7 +534,6 @@ pub fn train(a: TrainArgs) -> Result<()> {
         "seconds": sol.seconds,
         "eval_seconds": sol.eval_seconds,
         "picked": sol.picked,
-        "cross_seat": sol.cross_seat,
         "final_table": sol.final_table,
         "final_log": sol.log.last(),
         "bots": bots,

@@ -533,7 +533,6 @@ impl<'a> Run<'a> {
             policies,
             picked: None,
             final_table: None,
-            cross_seat: None,
             samples: meter.train + meter.eval,
             train_samples: meter.train,
             eval_samples: meter.eval,

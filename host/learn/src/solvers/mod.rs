@@ -216,12 +216,10 @@ pub struct SolverConfig {
     pub anchors: Vec<String>,
     /// PATROL (beyond the paper), for symmetric games, whose two seats have one spec and the
     /// learners one layout: each seat's output is picked among both sides' learners. After
-    /// the last iteration every learner also plays the other seat, against every opponent of
-    /// that seat in the final table (the other side's learners and the anchors, with the
-    /// last table's episode seeds), and each seat's pick ([`Self::final_pick`]) ranks all 2K
-    /// by those values. A learner of one side that plays the other seat better than that
-    /// seat's own learners is output there. Training is unchanged. `false` (the default):
-    /// each seat's output is one of its own learners, as in Algorithm 1; not written then.
+    /// the last iteration the final table is extended so that every learner plays both
+    /// seats (module [`patrol`](mod@patrol)), and each seat's pick ([`Self::final_pick`])
+    /// ranks all 2K learners in it. Training is unchanged. `false` (the default): each
+    /// seat's output is one of its own learners, as in Algorithm 1; not written then.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub cross_seat_pick: bool,
 }
@@ -608,20 +606,6 @@ fn nan_pair<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<[f64; 2]>, 
     Ok(v.map(|p| p.map(|x| x.unwrap_or(f64::NAN))))
 }
 
-/// [`SolverConfig::cross_seat_pick`]'s evidence: player 1's values, as in the final table.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct CrossSeat {
-    /// `as_player1[j][c]`: player 2's learner `j` in seat 1 against the final table's
-    /// column `c` (player 2's learners, then the anchors).
-    pub as_player1: Vec<Vec<f64>>,
-    /// `as_player2[i][r]`: the final table's row `r` (player 1's learners, then the
-    /// anchors) against player 1's learner `i` in seat 2.
-    pub as_player2: Vec<Vec<f64>>,
-    /// For each seat, the side (0: player 1's learners, 1: player 2's) whose learner
-    /// [`Solution::picked`] indexes.
-    pub sides: [usize; 2],
-}
-
 /// The current policies of both sides (`[side][k]`), passed to progress callbacks.
 pub type Populations = [Vec<Vec<f32>>; 2];
 
@@ -635,17 +619,16 @@ pub struct Solution {
     pub seed: u64,
     /// The output policy of each side (its flat parameters).
     pub policies: [Vec<f32>; 2],
-    /// PATROL: which of the K policies of each side was output (with
-    /// [`Self::cross_seat`], of the side it names for each seat).
+    /// PATROL: which of the K policies of each side was output, as indices into
+    /// [`Self::final_table`]'s rows and columns. With [`SolverConfig::cross_seat_pick`],
+    /// indices from K to 2K are the other side's learners playing that seat.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub picked: Option<[usize; 2]>,
-    /// PATROL: the final table (every `π1_j` against every `π2_j`).
+    /// PATROL: the final table (every `π1_j` against every `π2_j`; with
+    /// [`SolverConfig::cross_seat_pick`], every learner in either seat, see
+    /// [`patrol`](mod@patrol)).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub final_table: Option<ValueTable>,
-    /// PATROL with [`SolverConfig::cross_seat_pick`]: the learners' values in the other
-    /// seat, and which side's learner each seat outputs.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub cross_seat: Option<CrossSeat>,
     pub samples: u64,
     pub train_samples: u64,
     pub eval_samples: u64,

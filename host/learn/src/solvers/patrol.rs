@@ -24,6 +24,15 @@
 //! opponent in the table. The anchors play on this machine, also when the learners' cells go
 //! to workers.
 //!
+//! **The cross-seat pick** ([`SolverConfig::cross_seat_pick`], beyond the paper, plain
+//! PATROL on symmetric games): step 4 first extends the last table so that every learner
+//! plays both seats. Each seat's entries become its own K learners, then the other side's K
+//! learners playing this seat, then the anchors: `2K + F` rows and columns. The new cells
+//! are estimated with the last refit's episode seeds, on this machine. Each seat outputs the
+//! best of its first 2K entries against all of the other seat's, so a learner that plays the
+//! other seat better than that seat's own learners is output there. The solution's table and
+//! `picked` are the extended ones, and so is the gap a certificate reads.
+//!
 //! `patrol-proximal` ([`Method::PatrolProximal`], beyond the paper) is the same loop with
 //! one change in step 2.2: each learner's PPO loss also pulls it towards its side's magnet
 //! ([`super::magnet`]), a slow average of the side's policies: it starts as their mean and
@@ -35,7 +44,7 @@ use anyhow::{Context, Result, anyhow};
 use super::magnet::{Averages, Magnet};
 use super::population::{estimate_players, estimate_table};
 use super::{
-    Checkpoints, CrossSeat, IterationLog, Meter, Method, Populations, Problem, Progress, RunState,
+    Checkpoints, FinalPick, IterationLog, Meter, Method, Populations, Problem, Progress, RunState,
     SaveState, Solution, SolverConfig, config_text, table_bits,
 };
 use crate::learner::Learner;
@@ -329,32 +338,29 @@ pub fn patrol(
     // (4) the last table played every π1_j against every π2_j: output the strongest.
     // patrol-proximal outputs each side's averaged policy instead, with a last table that
     // plays it too (so the final gap covers what is output).
-    let mut cross_seat = None;
     let picked = match &averages {
         None if cfg.cross_seat_pick => {
             let started = std::time::Instant::now();
-            let (evidence, picked) =
-                cross_seat_pick(&table, k_pairs, cfg, &mut |seat, candidate, opponent| {
-                    // The last refit's episode seeds, so the new cells compare with the table's.
-                    let seed = eval_seed(cfg.iterations * k_pairs);
-                    // `candidate` (a learner of the other side) plays `seat`; `opponent` indexes
-                    // the other seat's table entries: learners of side `1 - seat`, then anchors.
-                    let me = || native(seat, &pops[1 - seat][candidate]);
-                    let other = 1 - seat;
-                    let them = || match opponent.checked_sub(k_pairs) {
-                        Some(a) => anchor(a, other),
-                        None => native(other, &pops[other][opponent]),
-                    };
-                    let (v, steps) = match seat {
-                        0 => estimate_players(game, &me, &them, cfg.eval_episodes, seed),
-                        _ => estimate_players(game, &them, &me, cfg.eval_episodes, seed),
-                    }
-                    .context("the cross-seat pick's evaluation episodes")?;
-                    meter.eval += steps;
-                    Ok(v)
-                })?;
+            // The last refit's episode seeds, so the new cells compare with the table's.
+            let seed = eval_seed(cfg.iterations * k_pairs);
+            let entry = |seat: usize, e: usize| match e.checked_sub(2 * k_pairs) {
+                Some(a) => anchor(a, seat),
+                None => native(seat, &pops[(seat + e / k_pairs) % 2][e % k_pairs]),
+            };
+            let (full, picked) = cross_seat_table(&table, k_pairs, cfg.final_pick, &mut |r, c| {
+                let (v, steps) = estimate_players(
+                    game,
+                    &|| entry(0, r),
+                    &|| entry(1, c),
+                    cfg.eval_episodes,
+                    seed,
+                )
+                .context("the cross-seat pick's evaluation episodes")?;
+                meter.eval += steps;
+                Ok(v)
+            })?;
             meter.eval_seconds += started.elapsed().as_secs_f64();
-            cross_seat = Some(evidence);
+            table = full;
             picked
         }
         None => table.pick_among(cfg.final_pick, k_pairs, k_pairs),
@@ -367,14 +373,17 @@ pub fn patrol(
             [k_pairs, k_pairs]
         }
     };
-    let from = cross_seat.as_ref().map_or([0, 1], |c: &CrossSeat| c.sides);
+    // With the cross-seat pick, entries from K to 2K are the other side's learners.
+    let output = |seat: usize| match cfg.cross_seat_pick {
+        true => &pops[(seat + picked[seat] / k_pairs) % 2][picked[seat] % k_pairs],
+        false => &pops[seat][picked[seat]],
+    };
     Ok(Solution {
         method,
         seed,
-        policies: [0, 1].map(|seat| pops[from[seat]][picked[seat]].clone()),
+        policies: [0, 1].map(|seat| output(seat).clone()),
         picked: Some(picked),
         final_table: Some(table),
-        cross_seat,
         samples: meter.train + meter.eval,
         train_samples: meter.train,
         eval_samples: meter.eval,
@@ -386,51 +395,42 @@ pub fn patrol(
     })
 }
 
-/// Player 1's value of a learner of side `1 - seat` playing `seat` (0 or 1) against the
-/// other seat's table entry `opponent` (its learners, then the anchors).
-pub(super) type CrossCell<'a> = dyn FnMut(usize, usize, usize) -> Result<f64> + 'a;
+/// Player 1's value of row entry `r` in seat 1 against column entry `c` in seat 2, of
+/// [`cross_seat_table`]'s table.
+pub(super) type CrossCell<'a> = dyn FnMut(usize, usize) -> Result<f64> + 'a;
 
-/// [`SolverConfig::cross_seat_pick`]: every learner in the other seat against every
-/// opponent of that seat in `table` (the values from `cell`), then each seat's pick among
-/// its own K learners and the other side's K, each scored against the same opponents.
-/// Ties go to the seat's own learners. Returns the evidence and the picked indices.
-pub(super) fn cross_seat_pick(
+/// [`SolverConfig::cross_seat_pick`]: `table` extended so that every learner plays both
+/// seats. Each seat's entries are its own K learners, then the other side's K learners
+/// playing this seat, then the anchors. The cells `table` holds are copied; `cell` gives the
+/// others (those with a row or column from K to 2K). Returns the extended table and each
+/// seat's pick among its 2K learners, each scored against every entry of the other seat
+/// ([`super::ValueTable::pick_among`]); ties go to the seat's own learners.
+pub(super) fn cross_seat_table(
     table: &super::ValueTable,
     k_pairs: usize,
-    cfg: &SolverConfig,
+    how: FinalPick,
     cell: &mut CrossCell,
-) -> Result<(CrossSeat, [usize; 2])> {
-    let (rows, cols) = (table.rows(), table.cols());
-    // The other side's learners in `seat`, against that seat's `opponents` table entries.
-    let mut each = |seat: usize, opponents: usize| -> Result<Vec<Vec<f64>>> {
-        (0..k_pairs)
-            .map(|cand| (0..opponents).map(|opp| cell(seat, cand, opp)).collect())
-            .collect()
+) -> Result<(super::ValueTable, [usize; 2])> {
+    let n = table.rows() + k_pairs;
+    // An entry's index in `table`, if it has one: the own learners and the anchors.
+    let old = |e: usize| match e {
+        e if e < k_pairs => Some(e),
+        e if e < 2 * k_pairs => None,
+        e => Some(e - k_pairs),
     };
-    let as_player1 = each(0, cols)?;
-    let as_player2 = each(1, rows)?;
-    // Seat 1's candidates are rows: its own K learners, then the other side's K (each
-    // against every column); seat 2's likewise columns, against every row.
-    let mut by_rows = table.values[..k_pairs].to_vec();
-    by_rows.extend(as_player1.iter().cloned());
-    let mut by_cols: Vec<Vec<f64>> = table.values.iter().map(|r| r[..k_pairs].to_vec()).collect();
-    for (r, row) in by_cols.iter_mut().enumerate() {
-        row.extend(as_player2.iter().map(|col| col[r]));
+    let mut values = vec![vec![0.0; n]; n];
+    for (r, row) in values.iter_mut().enumerate() {
+        for (c, v) in row.iter_mut().enumerate() {
+            *v = match (old(r), old(c)) {
+                (Some(i), Some(j)) => table.values[i][j],
+                _ => cell(r, c)?,
+            };
+        }
     }
-    let p1 = super::ValueTable::from_values(by_rows).pick(cfg.final_pick)[0];
-    let p2 = super::ValueTable::from_values(by_cols).pick(cfg.final_pick)[1];
-    let split = |p: usize, own: usize| match p.checked_sub(k_pairs) {
-        Some(other) => (1 - own, other),
-        None => (own, p),
+    let full = super::ValueTable {
+        values,
+        ..table.clone()
     };
-    let (s1, i1) = split(p1, 0);
-    let (s2, i2) = split(p2, 1);
-    Ok((
-        CrossSeat {
-            as_player1,
-            as_player2,
-            sides: [s1, s2],
-        },
-        [i1, i2],
-    ))
+    let picked = full.pick_among(how, 2 * k_pairs, 2 * k_pairs);
+    Ok((full, picked))
 }

@@ -1167,43 +1167,52 @@ mod tests {
 
     #[test]
     fn the_cross_seat_pick_outputs_the_learner_that_plays_each_seat_best() {
-        use crate::solvers::patrol::cross_seat_pick;
-        use crate::solvers::{Checkpoints, ValueTable, solve_resumable};
-        // By hand: K = 2 and one anchor. Player 1's learner 1 is the best of its own side
-        // (mean 0.5), but player 2's learner 1 in seat 1 scores 0.9 against everything: it
-        // is output there. In seat 2, player 1's learners score exactly as player 2's
-        // learner 0 does: ties go to the seat's own learners.
+        use crate::solvers::patrol::cross_seat_table;
+        use crate::solvers::{Checkpoints, FinalPick, ValueTable, solve_resumable};
+        // By hand: K = 2 and one anchor, so the extended table is 5 × 5: each seat's own
+        // learners (0, 1), the other side's learners in that seat (2, 3), the anchor (4).
         let table = ValueTable::from_values(vec![
-            vec![0.0, 0.2, 0.0],
+            vec![0.0, 0.25, 0.0],
             vec![0.5, 0.5, 0.5],
-            vec![0.0, -0.2, 0.0],
+            vec![0.0, -0.25, 0.0],
         ]);
-        let cfg = SolverConfig::default();
-        let mut calls = Vec::new();
-        let (evidence, picked) = cross_seat_pick(&table, 2, &cfg, &mut |seat, cand, opp| {
-            calls.push((seat, cand, opp));
-            Ok(match seat {
-                0 if cand == 1 => 0.9,
-                0 => -1.0,
-                _ => table.values[opp][0],
+        let mut asked = Vec::new();
+        // Player 2's learner 1 in seat 1 (row 3) wins 0.75 against everything; player 1's
+        // learners in seat 2 (columns 2, 3) score as player 2's learner 0 (column 0).
+        let mut cell = |r: usize, c: usize| {
+            asked.push((r, c));
+            Ok(match (r, c) {
+                (3, _) => 0.75,
+                (2, _) => -1.0,
+                (r, _) => [0.0, 0.5, 0.0, 0.0, 0.0][r],
+            })
+        };
+        let (full, picked) = cross_seat_table(&table, 2, FinalPick::BestMean, &mut cell).unwrap();
+        // Seat 1 outputs row 3, player 2's learner 1; seat 2 keeps its own learner 0 (ties
+        // go to the seat's own learners).
+        assert_eq!(picked, [3, 0]);
+        assert_eq!(full.values[1], vec![0.5, 0.5, 0.5, 0.5, 0.5]);
+        assert_eq!(full.values[4], vec![0.0, -0.25, 0.0, 0.0, 0.0]);
+        assert_eq!(full.values[3], vec![0.75; 5]);
+        // Only the cells the table lacks are played: rows or columns 2 and 3.
+        assert_eq!(asked.len(), 25 - 9);
+        assert!(
+            asked
+                .iter()
+                .all(|&(r, c)| (2..4).contains(&r) || (2..4).contains(&c))
+        );
+        // Worse from the other seat than the own learners: each seat keeps its own pick.
+        let (_, picked) = cross_seat_table(&table, 2, FinalPick::BestMean, &mut |r, c| {
+            Ok(if (2..4).contains(&r) {
+                -1.0
+            } else if (2..4).contains(&c) {
+                1.0
+            } else {
+                0.0
             })
         })
         .unwrap();
-        assert_eq!((evidence.sides, picked), ([1, 1], [1, 0]));
-        assert_eq!(evidence.as_player1, vec![vec![-1.0; 3], vec![0.9; 3]]);
-        assert_eq!(evidence.as_player2[1], vec![0.0, 0.5, 0.0]);
-        assert_eq!(
-            calls.len(),
-            2 * 2 * 3,
-            "every learner against every opponent"
-        );
-        // Worse from the other seat than the own learners: each seat keeps its own pick.
-        let (evidence, picked) =
-            cross_seat_pick(&table, 2, &cfg, &mut |seat, _, _| Ok([-1.0, 1.0][seat])).unwrap();
-        assert_eq!(
-            (evidence.sides, picked),
-            ([0, 1], table.pick(cfg.final_pick))
-        );
+        assert_eq!(picked, table.pick_among(FinalPick::BestMean, 2, 2));
 
         // A run: training is unchanged, and each seat outputs the learner the pick names.
         let toy = load_toy("rock-paper-scissors").unwrap();
@@ -1231,20 +1240,21 @@ mod tests {
             Checkpoints::default()
         })
         .unwrap();
-        assert_eq!(sol.final_table, base.final_table);
-        assert!(base.cross_seat.is_none());
-        let c = sol.cross_seat.clone().unwrap();
-        assert_eq!((c.as_player1.len(), c.as_player1[0].len()), (2, 2));
-        assert_eq!((c.as_player2.len(), c.as_player2[0].len()), (2, 2));
-        let table = sol.final_table.clone().unwrap();
-        let (_, again) = cross_seat_pick(&table, 2, &cfg, &mut |seat, cand, opp| {
-            Ok([&c.as_player1, &c.as_player2][seat][cand][opp])
-        })
-        .unwrap();
-        assert_eq!(sol.picked, Some(again));
+        // The learners' cells are the plain run's; the output is the learner `picked` names.
+        let (full, plain_table) = (sol.final_table.clone().unwrap(), base.final_table.unwrap());
+        assert_eq!((full.rows(), full.cols()), (4, 4));
+        for i in 0..2 {
+            assert_eq!(full.values[i][..2], plain_table.values[i][..]);
+        }
+        for (a, b) in sol.log.iter().zip(&base.log) {
+            assert_eq!((&a.values, &a.opponents), (&b.values, &b.opponents));
+        }
+        let picked = sol.picked.unwrap();
+        assert_eq!(picked, full.pick_among(cfg.final_pick, 4, 4));
         let last = states.last().unwrap().restore_learners().unwrap();
         for seat in 0..2 {
-            let from = &last[c.sides[seat]][sol.picked.unwrap()[seat]];
+            let side = (seat + picked[seat] / 2) % 2;
+            let from = &last[side][picked[seat] % 2];
             assert_eq!(sol.policies[seat], from.params(), "seat {}", seat + 1);
         }
         // The same output from the last checkpoint.
@@ -1254,7 +1264,7 @@ mod tests {
         };
         let resumed = solve_resumable(m, &problem, &cfg, 5, &mut |_, _| {}, &mut ck).unwrap();
         assert_eq!(resumed.policies, sol.policies);
-        assert_eq!(resumed.cross_seat, sol.cross_seat);
+        assert_eq!(resumed.final_table, sol.final_table);
         // Refused: another method, and a game whose seats differ.
         for other in [Method::PatrolProximal, Method::SelfPlay] {
             let e = solve_resumable(other, &problem, &cfg, 5, &mut |_, _| {}, &mut {
