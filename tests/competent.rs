@@ -63,23 +63,26 @@ fn competent_starcraft_bots_beat_the_zero_action_and_uniform_guests() {
 }
 
 #[test]
-fn competent_anchored_starcraft_player_1_also_beats_each_script() {
-    // PATROL with the three scripts as anchors and the army shaping (README, "The macro
-    // RTS with anchors"): its player 1 beats the zero-action and uniform guests (lower bound
-    // 0.7) and wins more episodes than it loses against each of the rush, economy and tech
-    // scripts. Its player 2 does not yet: it draws (README).
-    let p1 = bot("starcraft-anchored", 1);
-    for opp in ["builtin:constant", "builtin:uniform"] {
-        let (w, low) = win_rate("starcraft", &p1, opp, 0, "150");
-        assert!(low >= 0.7, "player 1 against {opp}: {w} (low {low})");
-    }
-    for script in ["rush", "economy", "tech"] {
-        let script = format!("builtin:starcraft-{script}");
-        let me = &play("starcraft", &p1, &script, "150")["players"][0];
-        let (wins, losses) = (me["wins"].as_u64().unwrap(), me["losses"].as_u64().unwrap());
-        assert!(
-            wins > losses,
-            "player 1 against {script}: {wins} wins, {losses} losses"
-        );
+fn competent_anchored_starcraft_bots_also_beat_each_script() {
+    // PATROL with the three scripts as anchors, the army shaping and the cross-seat pick
+    // (README, "The macro RTS with the army shaping and the scripts as anchors"): both bots
+    // beat the zero-action and uniform guests (lower bound 0.7) and win more episodes than
+    // they lose against each of the rush, economy and tech scripts, in their own seats.
+    check_bar("starcraft", "starcraft-anchored", "150");
+    for seat in [1u8, 2] {
+        let me = bot("starcraft-anchored", seat);
+        for script in ["rush", "economy", "tech"] {
+            let script = format!("builtin:starcraft-{script}");
+            let out = match seat {
+                1 => play("starcraft", &me, &script, "150"),
+                _ => play("starcraft", &script, &me, "150"),
+            };
+            let me = &out["players"][usize::from(seat - 1)];
+            let (wins, losses) = (me["wins"].as_u64().unwrap(), me["losses"].as_u64().unwrap());
+            assert!(
+                wins > losses,
+                "player {seat} against {script}: {wins} wins, {losses} losses"
+            );
+        }
     }
 }
