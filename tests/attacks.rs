@@ -549,6 +549,52 @@ fn a_bot_of_another_method_gets_no_bound_but_an_audit() {
     assert!((worst + 0.6).abs() < 1e-6);
 }
 
+#[test]
+fn the_audit_trains_on_the_shaping_asked_for_and_names_it() {
+    let d = tempdir();
+    let cert = d.path().join("c.json");
+    // The anchored macro-RTS bot, which a sparse attacker does not beat and an army-shaped
+    // one does (README); a tiny budget here, for the plumbing.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/bots/starcraft-anchored");
+    let p1 = root.join("p1.wasm");
+    ok(&[
+        "certify",
+        p1.to_str().unwrap(),
+        "--game",
+        "starcraft",
+        "--episodes",
+        "200",
+        "--audit-steps",
+        "5000",
+        "--shaping",
+        "0.3",
+        "--out",
+        cert.to_str().unwrap(),
+    ]);
+    let c = read_json(&cert);
+    let ppo = &c["audit"][0];
+    assert_eq!(
+        ppo["attack"], "ppo, shaping 0.3 annealed over 0.5 of the budget",
+        "{c}"
+    );
+    assert!(ppo["budget_steps"].as_u64().unwrap() >= 5000, "{c}");
+    assert_eq!(c["audit"][1]["attack"], "builtin:adaptive");
+    // A game without shaping refuses it before anything is played or written.
+    let out = d.path().join("c2.json");
+    let e = fails(&[
+        "certify",
+        p1.to_str().unwrap(),
+        "--game",
+        "matching-pennies",
+        "--shaping",
+        "0.3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(e.contains("has no dense shaping reward"), "{e}");
+    assert!(!out.exists());
+}
+
 /// A PATROL bot pair from `patrol train --game matching-pennies --seed 0` (Experiment I's
 /// settings, 500 iterations, ~100 s), kept so the test does not retrain it.
 fn patrol_pennies(side: u8) -> String {

@@ -634,6 +634,11 @@ pub struct CertifyArgs {
     /// guests (trained with PPO). May be repeated.
     #[arg(long = "attacker")]
     pub attackers: Vec<String>,
+    /// How the audit's PPO attacks use the game's dense shaping, as in `patrol attack`. An
+    /// attacker on the macro RTS's army shaping (`--shaping 0.3`) finds what a sparse one
+    /// misses (README, "Certificates of these bots").
+    #[command(flatten)]
+    pub shaping: ShapingOpts,
     /// Sign the certificate with this secret key (from `patrol keygen`).
     #[arg(long, value_name = "KEY")]
     pub sign: Option<PathBuf>,
@@ -702,6 +707,7 @@ fn audit_attack(
     steps: u64,
     seed: u64,
     bound: Option<f64>,
+    shaping: ShapingOpts,
 ) -> Result<AuditEntry> {
     let cfg = AttackConfig {
         steps,
@@ -709,7 +715,14 @@ fn audit_attack(
         eval_episodes: 4000,
         seed,
         ppo: default_ppo(toy.is_some(), steps),
-        anneal_shaping: default_schedule(game)?,
+        anneal_shaping: shaping.on(game)?,
+    };
+    // A schedule asked for is named in the entry (the defaults' entries read as before).
+    let trained = |name: String| match (shaping.shaping, cfg.anneal_shaping) {
+        (Some(_), Some((w0, fraction))) => {
+            format!("{name}, shaping {w0} annealed over {fraction} of the budget")
+        }
+        _ => name,
     };
     let quiet = &mut |_: &CurvePoint| Ok(());
     let (name, curve) = match attacker {
@@ -717,7 +730,7 @@ fn audit_attack(
             let layout = builtin_layout(game.spec(), 1 - side, toy.is_some(), &[64, 64]);
             let mut learner = Learner::new(layout, derive_seed(seed, 1))?;
             let c = ppo_attack(game, bot, side, &mut learner, &cfg, toy, quiet)?;
-            ("ppo".to_string(), c)
+            (trained("ppo".to_string()), c)
         }
         Some(src) => {
             let guest = load_guest(runtime, src, Limits::default())
@@ -726,7 +739,7 @@ fn audit_attack(
                 let mut inst = instantiate_for(&guest, game, 1 - side)?;
                 let mut learner = Learner::from_guest(&mut inst, derive_seed(seed, 1))?;
                 let c = ppo_attack(game, bot, side, &mut learner, &cfg, toy, quiet)?;
-                (format!("ppo:{src} ({})", guest.sha256()), c)
+                (trained(format!("ppo:{src} ({})", guest.sha256())), c)
             } else {
                 let c = guest_attack(game, bot, side, &guest, &cfg, toy, quiet)?;
                 let name = if src.starts_with("builtin:") {
@@ -773,6 +786,8 @@ pub fn certify(a: CertifyArgs) -> Result<()> {
         .transpose()?;
     patrol_learn::bounds::episodes(a.episodes, "--episodes")?;
     let game = patrol_games::load_game(&a.game)?;
+    // Refuse a schedule the game cannot take before any episode is played.
+    a.shaping.on(game.as_ref())?;
     let toy = load_toy(&a.game).ok();
     let runtime = a
         .run
@@ -863,6 +878,7 @@ pub fn certify(a: CertifyArgs) -> Result<()> {
                 steps,
                 derive_seed(seed, 0x4155_4449_5400 + i as u64),
                 bound,
+                a.shaping,
             )?;
             cert.audit.push(entry);
             pb.inc(1);
