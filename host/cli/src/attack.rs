@@ -695,6 +695,27 @@ fn read_key(path: &Path, what: &str) -> Result<[u8; 32]> {
         })
 }
 
+/// The shaping schedule of an audit's trained attacks, and what their entries add to their
+/// names: a schedule asked for with `--shaping` is named (the defaults' entries read as
+/// before).
+struct AuditShaping {
+    schedule: Option<(f32, f64)>,
+    label: String,
+}
+
+impl AuditShaping {
+    fn new(opts: ShapingOpts, game: &dyn Game) -> Result<AuditShaping> {
+        let schedule = opts.on(game)?;
+        let label = match (opts.shaping, schedule) {
+            (Some(_), Some((w0, fraction))) => {
+                format!(", shaping {w0} annealed over {fraction} of the budget")
+            }
+            _ => String::new(),
+        };
+        Ok(AuditShaping { schedule, label })
+    }
+}
+
 /// One attack of an audit, from the bot's side.
 #[allow(clippy::too_many_arguments)]
 fn audit_attack(
@@ -707,7 +728,7 @@ fn audit_attack(
     steps: u64,
     seed: u64,
     bound: Option<f64>,
-    shaping: ShapingOpts,
+    shaping: &AuditShaping,
 ) -> Result<AuditEntry> {
     let cfg = AttackConfig {
         steps,
@@ -715,15 +736,9 @@ fn audit_attack(
         eval_episodes: 4000,
         seed,
         ppo: default_ppo(toy.is_some(), steps),
-        anneal_shaping: shaping.on(game)?,
+        anneal_shaping: shaping.schedule,
     };
-    // A schedule asked for is named in the entry (the defaults' entries read as before).
-    let trained = |name: String| match (shaping.shaping, cfg.anneal_shaping) {
-        (Some(_), Some((w0, fraction))) => {
-            format!("{name}, shaping {w0} annealed over {fraction} of the budget")
-        }
-        _ => name,
-    };
+    let trained = |name: String| name + &shaping.label;
     let quiet = &mut |_: &CurvePoint| Ok(());
     let (name, curve) = match attacker {
         None => {
@@ -786,8 +801,8 @@ pub fn certify(a: CertifyArgs) -> Result<()> {
         .transpose()?;
     patrol_learn::bounds::episodes(a.episodes, "--episodes")?;
     let game = patrol_games::load_game(&a.game)?;
-    // Refuse a schedule the game cannot take before any episode is played.
-    a.shaping.on(game.as_ref())?;
+    // A schedule the game cannot take is refused before any episode is played.
+    let audit_shaping = AuditShaping::new(a.shaping, game.as_ref())?;
     let toy = load_toy(&a.game).ok();
     let runtime = a
         .run
@@ -878,7 +893,7 @@ pub fn certify(a: CertifyArgs) -> Result<()> {
                 steps,
                 derive_seed(seed, 0x4155_4449_5400 + i as u64),
                 bound,
-                a.shaping,
+                &audit_shaping,
             )?;
             cert.audit.push(entry);
             pb.inc(1);

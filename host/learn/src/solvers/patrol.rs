@@ -345,7 +345,10 @@ pub fn patrol(
             let seed = eval_seed(cfg.iterations * k_pairs);
             let entry = |seat: usize, e: usize| match e.checked_sub(2 * k_pairs) {
                 Some(a) => anchor(a, seat),
-                None => native(seat, &pops[(seat + e / k_pairs) % 2][e % k_pairs]),
+                None => {
+                    let (side, k) = cross_seat_learner(seat, e, k_pairs);
+                    native(seat, &pops[side][k])
+                }
             };
             let (full, picked) = cross_seat_table(&table, k_pairs, cfg.final_pick, &mut |r, c| {
                 let (v, steps) = estimate_players(
@@ -373,9 +376,11 @@ pub fn patrol(
             [k_pairs, k_pairs]
         }
     };
-    // With the cross-seat pick, entries from K to 2K are the other side's learners.
     let output = |seat: usize| match cfg.cross_seat_pick {
-        true => &pops[(seat + picked[seat] / k_pairs) % 2][picked[seat] % k_pairs],
+        true => {
+            let (side, k) = cross_seat_learner(seat, picked[seat], k_pairs);
+            &pops[side][k]
+        }
         false => &pops[seat][picked[seat]],
     };
     Ok(Solution {
@@ -393,6 +398,12 @@ pub fn patrol(
         eval_seconds: meter.eval_seconds,
         log,
     })
+}
+
+/// The learner (side, index) that is entry `e < 2K` of `seat` in [`cross_seat_table`]'s
+/// table: the seat's own K learners, then the other side's.
+fn cross_seat_learner(seat: usize, e: usize, k_pairs: usize) -> (usize, usize) {
+    ((seat + e / k_pairs) % 2, e % k_pairs)
 }
 
 /// Player 1's value of row entry `r` in seat 1 against column entry `c` in seat 2, of
@@ -429,7 +440,9 @@ pub(super) fn cross_seat_table(
     }
     let full = super::ValueTable {
         values,
-        ..table.clone()
+        episodes: table.episodes,
+        epsilon: table.epsilon,
+        confidence: table.confidence,
     };
     let picked = full.pick_among(how, 2 * k_pairs, 2 * k_pairs);
     Ok((full, picked))
