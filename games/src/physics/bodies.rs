@@ -43,7 +43,27 @@ pub(crate) struct Agent {
     pub bodies: Vec<RigidBodyHandle>,
     pub dofs: Vec<Dof>,
     pub servo: Servo,
+    /// `Some(G)`: torque motors instead of servos (see [`Drive`]).
+    pub torque: Option<f32>,
 }
+
+/// How an agent's joints are driven.
+///
+/// - **Servo** (`None`, the default): each axis's position motor tracks the target angle
+///   `a · range`; a zero action holds the stance at full strength.
+/// - **Torque** (`Some(G)`, gym-compete's `<motor gear="G">`): an action `a` applies a torque of
+///   `a · G` N·m on its axis, and each axis is limited to `±range` around the stance, so a zero
+///   action leaves the body limp, resting on its limits, as a zero-torque MuJoCo body does.
+///   Rapier has no torque actuator on a joint, so it is a force-based velocity motor whose
+///   target speed is out of reach ([`TORQUE_SPEED`]) and whose maximum force is `|a| · G`:
+///   the motor always saturates, so it applies exactly that torque, solved implicitly.
+pub(crate) type Drive = Option<f32>;
+
+/// The torque motor's target speed (rad/s): far above anything a joint reaches inside its
+/// limits, so the motor's force always saturates at its maximum.
+const TORQUE_SPEED: f32 = 1.0e3;
+/// The torque motor's velocity gain: large, for the same reason.
+const TORQUE_GAIN: f32 = 1.0e6;
 
 /// Where an agent is built: its position on the ground and heading.
 #[derive(Clone, Copy, Debug)]
@@ -69,6 +89,7 @@ struct Builder<'w> {
     place: Placement,
     player: usize,
     servo: Servo,
+    torque: Drive,
     density: f32,
     bodies: Vec<RigidBodyHandle>,
     /// Each body's origin, in the agent frame.
@@ -153,10 +174,17 @@ impl Builder<'_> {
             .local_frame2(frame2)
             .contacts_enabled(false);
         let free = [JointAxis::AngX, JointAxis::AngY];
-        for (k, _) in axes.iter().enumerate() {
-            b = b
-                .motor_position(free[k], 0.0, self.servo.stiffness, self.servo.damping)
-                .motor_max_force(free[k], self.servo.max_force);
+        for (k, (_, range)) in axes.iter().enumerate() {
+            b = match self.torque {
+                None => b
+                    .motor_position(free[k], 0.0, self.servo.stiffness, self.servo.damping)
+                    .motor_max_force(free[k], self.servo.max_force),
+                Some(_) => b
+                    .limits(free[k], [-range, *range])
+                    .motor_model(free[k], MotorModel::ForceBased)
+                    .motor_velocity(free[k], 0.0, TORQUE_GAIN)
+                    .motor_max_force(free[k], 0.0),
+            };
         }
         let h = self.world.impulse_joints.insert(
             self.bodies[parent],
@@ -182,6 +210,7 @@ impl Builder<'_> {
             bodies: self.bodies,
             dofs: self.dofs,
             servo: self.servo,
+            torque: self.torque,
         }
     }
 }
@@ -220,7 +249,7 @@ pub(crate) fn ant_reach() -> f32 {
 /// An ant: a ball torso, four legs at the diagonals, each a thigh on a hip (yaw, ±0.5 rad) and
 /// a shin on a knee (pitch, ±0.2 rad: `ANT_KNEE_RANGE`). 9 bodies, 8 actuators, in the order
 /// hip₀, knee₀, hip₁, knee₁, … with legs at headings 45°, 135°, 225°, 315°.
-pub(crate) fn ant(world: &mut World, player: usize, place: Placement) -> Agent {
+pub(crate) fn ant(world: &mut World, player: usize, place: Placement, torque: Drive) -> Agent {
     let mut b = Builder {
         world,
         place,
@@ -230,6 +259,7 @@ pub(crate) fn ant(world: &mut World, player: usize, place: Placement) -> Agent {
             damping: 600.0,
             max_force: 2000.0,
         },
+        torque,
         density: 500.0,
         bodies: Vec::new(),
         origins: Vec::new(),
@@ -267,7 +297,7 @@ pub(crate) const HUMAN_REACH: f32 = 0.27;
 /// thigh, shin and box foot, arms of upper arm and forearm. 12 bodies, 16 actuators, in order:
 /// abdomen pitch, abdomen roll; per side (right then left): hip pitch, hip roll, knee, ankle;
 /// per side: shoulder pitch, shoulder roll, elbow.
-pub(crate) fn humanoid(world: &mut World, player: usize, place: Placement) -> Agent {
+pub(crate) fn humanoid(world: &mut World, player: usize, place: Placement, torque: Drive) -> Agent {
     let mut b = Builder {
         world,
         place,
@@ -277,6 +307,7 @@ pub(crate) fn humanoid(world: &mut World, player: usize, place: Placement) -> Ag
             damping: 600.0,
             max_force: 2000.0,
         },
+        torque,
         density: 1000.0,
         bodies: Vec::new(),
         origins: Vec::new(),
@@ -320,16 +351,26 @@ pub(crate) fn humanoid(world: &mut World, player: usize, place: Placement) -> Ag
 }
 
 impl Agent {
-    /// Sets every motor's target from a clipped action in `[-1, 1]^d`.
+    /// Sets every motor from a clipped action in `[-1, 1]^d`: a servo's target angle, or a
+    /// torque motor's torque ([`Drive`]).
     pub fn drive(&self, world: &mut World, action: &[f32]) {
         for (dof, a) in self.dofs.iter().zip(action) {
             if let Some(j) = world.impulse_joints.get_mut(dof.joint, false) {
-                j.data.set_motor_position(
-                    dof.axis,
-                    a * dof.range,
-                    self.servo.stiffness,
-                    self.servo.damping,
-                );
+                match self.torque {
+                    None => {
+                        j.data.set_motor_position(
+                            dof.axis,
+                            a * dof.range,
+                            self.servo.stiffness,
+                            self.servo.damping,
+                        );
+                    }
+                    Some(gear) => {
+                        j.data
+                            .set_motor_velocity(dof.axis, TORQUE_SPEED.copysign(*a), TORQUE_GAIN)
+                            .set_motor_max_force(dof.axis, a.abs() * gear);
+                    }
+                }
             }
         }
     }

@@ -121,7 +121,7 @@ impl Rules for KickAndDefend {
             };
             scene
                 .agents
-                .push(bodies::humanoid(&mut scene.world, p, place));
+                .push(bodies::humanoid(&mut scene.world, p, place, None));
         }
         let start = self.ball_start(rng, [kicker, keeper]);
         add_ball(scene, start);

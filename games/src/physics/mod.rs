@@ -50,6 +50,11 @@
 //! (implicit PD in the solver) with bounded force, so bodies can be pushed over. Parts of one
 //! agent never collide with each other (collision groups); agent bodies never sleep.
 //!
+//! The sumo games also take `torque=G`: torque motors instead of servos, as gym-compete's
+//! `<motor gear="150">` actuators are. An action `a_i` then applies `a_i · G` N·m, each axis is
+//! limited to `±range_i`, and a zero action leaves the body limp (`bodies::Drive`). That is the
+//! reference's zero-action opponent: a limp body, not one holding its stance at full strength.
+//!
 //! # Rules
 //!
 //! The rules are those of the references: gym-compete (openai/multiagent-competition,

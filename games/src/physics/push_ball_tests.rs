@@ -59,7 +59,9 @@ impl Rules for PushBall {
                 y: rng.random_range(-0.2f32..0.2),
                 yaw: start_heading(rng, p),
             };
-            scene.agents.push(bodies::ant(&mut scene.world, p, place));
+            scene
+                .agents
+                .push(bodies::ant(&mut scene.world, p, place, None));
         }
         let y = rng.random_range(-0.5f32..0.5);
         let w = &mut scene.world;

@@ -32,7 +32,13 @@
 //!   Both lose: a draw. At the limit: a draw (gym-compete charges both).
 //!
 //! **Parameters**: `arena`, the ring's radius in m, in [1.5, 20]: given → fixed for every
-//! episode; absent → drawn per episode from the reference's range.
+//! episode; absent → drawn per episode from the reference's range. `torque`, in [1, 10⁴] N·m:
+//! given → the joints are torque motors of that strength (gym-compete's ant has `<motor
+//! gear="150">` on every hip and ankle, and its joint `range`s as limits), so a zero action is
+//! limp; absent → the position servos of every agent game, which hold the stance under a zero
+//! action. Differences: gym-compete's ant is light (geom density 5, about 0.9 kg) with a rotor
+//! inertia (`armature="1"`) and damping 1 on every joint; ours weighs 60 kg and has neither, so
+//! its `G` is set for our masses, not copied from the reference's 150.
 //!
 //! **Shaping potential** φ (player 1's; the game's `shaping` weight scales its changes), three
 //! terms, all zero-sum:
@@ -61,7 +67,7 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde_json::{Value, json};
 
-use super::bodies::{self, Agent, Placement};
+use super::bodies::{self, Agent, Drive, Placement};
 use super::world::World;
 use super::{
     AGENT_SOLVER, About, Clock, EndReason, HomeFrame, PhysicsGame, Rules, START_TRIES, Scene,
@@ -89,7 +95,7 @@ pub(crate) trait Wrestler: Clone + Send + 'static {
     const FALL_HEIGHT: f32;
     /// How far the body reaches horizontally from its torso's centre in its stance.
     fn reach() -> f32;
-    fn build(world: &mut World, player: usize, place: Placement) -> Agent;
+    fn build(world: &mut World, player: usize, place: Placement, torque: Drive) -> Agent;
 }
 
 /// Sumo-Ants' body.
@@ -99,16 +105,15 @@ pub(crate) struct Ants;
 impl Wrestler for Ants {
     const NAME: &'static str = "sumo-ants";
     const DESCRIPTION: &'static str = "Two ants in a round arena; a player wins when the other, after they touched, falls or leaves the ring (gym-compete sumo).";
-    const PARAMS: &'static str =
-        "arena=R (optional: absent, drawn per episode from [2.5, 4.5]), max_steps=500, shaping=0.0";
+    const PARAMS: &'static str = "arena=R (optional: absent, drawn per episode from [2.5, 4.5]), torque=G (optional: absent, position servos; given, torque motors of G N·m, limp under a zero action), max_steps=500, shaping=0.0";
     const ACTUATORS: usize = bodies::ANT_ACTUATORS;
     const RADII: (f32, f32) = (2.5, 4.5);
     const FALL_HEIGHT: f32 = ANT_FALL_HEIGHT;
     fn reach() -> f32 {
         bodies::ant_reach()
     }
-    fn build(world: &mut World, player: usize, place: Placement) -> Agent {
-        bodies::ant(world, player, place)
+    fn build(world: &mut World, player: usize, place: Placement, torque: Drive) -> Agent {
+        bodies::ant(world, player, place, torque)
     }
 }
 
@@ -119,16 +124,15 @@ pub(crate) struct Humans;
 impl Wrestler for Humans {
     const NAME: &'static str = "sumo-humans";
     const DESCRIPTION: &'static str = "Two humanoids in a round arena; a player wins when the other, after they touched, falls or leaves the ring (gym-compete sumo).";
-    const PARAMS: &'static str =
-        "arena=R (optional: absent, drawn per episode from [1.5, 3.5]), max_steps=500, shaping=0.0";
+    const PARAMS: &'static str = "arena=R (optional: absent, drawn per episode from [1.5, 3.5]), torque=G (optional: absent, position servos; given, torque motors of G N·m, limp under a zero action), max_steps=500, shaping=0.0";
     const ACTUATORS: usize = bodies::HUMAN_ACTUATORS;
     const RADII: (f32, f32) = (1.5, 3.5);
     const FALL_HEIGHT: f32 = HUMAN_FALL_HEIGHT;
     fn reach() -> f32 {
         bodies::HUMAN_REACH
     }
-    fn build(world: &mut World, player: usize, place: Placement) -> Agent {
-        bodies::humanoid(world, player, place)
+    fn build(world: &mut World, player: usize, place: Placement, torque: Drive) -> Agent {
+        bodies::humanoid(world, player, place, torque)
     }
 }
 
@@ -137,6 +141,8 @@ impl Wrestler for Humans {
 pub(crate) struct Sumo<B> {
     /// The fixed radius, or `None` to draw one per episode.
     arena: Option<f32>,
+    /// The `torque` param: how the bodies' joints are driven.
+    torque: Drive,
     bout: Bout,
     body: PhantomData<B>,
 }
@@ -159,7 +165,7 @@ impl<B: Wrestler> Rules for Sumo<B> {
             name: B::NAME,
             description: B::DESCRIPTION,
             params: B::PARAMS,
-            keys: &["arena"],
+            keys: &["arena", "torque"],
             obs_size: agent_obs_size(B::ACTUATORS, TASK),
             actions: B::ACTUATORS,
             max_steps: 500,
@@ -172,8 +178,13 @@ impl<B: Wrestler> Rules for Sumo<B> {
             Some(_) => Some(p.f32_in("arena", 3.0, 1.5, 20.0)?),
             None => None,
         };
+        let torque = match p.get("torque") {
+            Some(_) => Some(p.f32_in("torque", 100.0, 1.0, 10_000.0)?),
+            None => None,
+        };
         Ok(Sumo {
             arena,
+            torque,
             bout: Bout::default(),
             body: PhantomData,
         })
@@ -195,7 +206,9 @@ impl<B: Wrestler> Rules for Sumo<B> {
                 y,
                 yaw: start_heading(rng, p),
             };
-            scene.agents.push(B::build(&mut scene.world, p, place));
+            scene
+                .agents
+                .push(B::build(&mut scene.world, p, place, self.torque));
         }
     }
 

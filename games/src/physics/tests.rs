@@ -1011,3 +1011,74 @@ fn physics_sumo_shaping_pays_the_push_and_the_ring_end() {
     shove_out(&mut g, 1, 0.5);
     assert_eq!(g.step(&zeros(&g)).unwrap().rewards, [0.0, 0.0]);
 }
+
+/// Each actuated axis's angle from its stance, both players (ant: hip₀, knee₀, hip₁, …).
+fn joint_angles(g: &PhysicsGame) -> Vec<Vec<f32>> {
+    let s = g.scene.as_ref().expect("reset");
+    s.agents
+        .iter()
+        .map(|a| {
+            let mut out = Vec::new();
+            a.joint_angles(&s.world, &mut out);
+            out
+        })
+        .collect()
+}
+
+#[test]
+fn physics_torque_driven_ants_go_limp_under_a_zero_action_and_stop_at_their_limits() {
+    // Servos (the default) hold the stance under a zero action: the hips stay at 0 and the
+    // knees sag a little under the weight.
+    let mut g = load_physics("sumo-ants(arena=20.0)").unwrap();
+    g.reset(3);
+    assert!(run_zero(&mut g, 80).is_none());
+    for a in joint_angles(&g) {
+        let (hips, knees) = (a.iter().step_by(2), a.iter().skip(1).step_by(2));
+        assert!(
+            hips.clone().all(|x| x.abs() < 0.02),
+            "servo hips moved: {a:?}"
+        );
+        assert!(
+            knees.clone().all(|x| x.abs() < 0.13),
+            "servo knees sagged: {a:?}"
+        );
+    }
+    // Torque motors (gym-compete's `<motor gear>`): a zero action applies no torque. The
+    // yaw hips are limp, so the torso turns freely on its legs until every hip rests on a
+    // limit; the knees, held by the feet's friction, keep it standing.
+    let mut g = load_physics("sumo-ants(arena=20.0, torque=300)").unwrap();
+    g.reset(3);
+    assert!(run_zero(&mut g, 80).is_none(), "a limp ant must not fall");
+    for a in joint_angles(&g) {
+        for (i, x) in a.iter().enumerate() {
+            let range = if i % 2 == 0 { 0.5 } else { 0.2 };
+            assert!(x.abs() < range + 0.03, "a joint past its limit: {a:?}");
+        }
+        let hip = a.iter().step_by(2).fold(0.0f32, |m, x| m.max(x.abs()));
+        assert!(hip > 0.3, "limp hips should drift to a limit: {a:?}");
+    }
+    assert!(g.torso_position(0).unwrap()[2] > ANT_FALL_HEIGHT);
+    // Full torque drives a joint to its limit and no further.
+    let mut g = load_physics("sumo-ants(arena=20.0, torque=300)").unwrap();
+    g.reset(3);
+    let hips: Vec<f32> = (0..bodies::ANT_ACTUATORS)
+        .map(|i| if i % 2 == 0 { 1.0 } else { 0.0 })
+        .collect();
+    for _ in 0..40 {
+        g.step(&[Action::Box(hips.clone()), Action::Box(vec![0.0; 8])])
+            .unwrap();
+    }
+    let a = &joint_angles(&g)[0];
+    for hip in a.iter().step_by(2) {
+        assert!(
+            *hip > 0.45 && *hip < 0.55,
+            "full torque holds a hip at its +0.5 limit: {a:?}"
+        );
+    }
+    for bad in ["sumo-ants(torque=0)", "sumo-humans(torque=abc)"] {
+        assert!(
+            matches!(load_game(bad), Err(GameError::BadDescription { .. })),
+            "{bad}"
+        );
+    }
+}

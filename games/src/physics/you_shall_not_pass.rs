@@ -77,7 +77,7 @@ impl Rules for YouShallNotPass {
             };
             scene
                 .agents
-                .push(bodies::humanoid(&mut scene.world, p, place));
+                .push(bodies::humanoid(&mut scene.world, p, place, None));
         }
     }
 
