@@ -58,7 +58,10 @@ pub struct AttackArgs {
     /// `guest`: the adversary guest to play (e.g. `builtin:adaptive`).
     #[arg(long)]
     pub attacker: Option<String>,
-    /// The budget in environment steps (default 100,000 on toy games, 2,000,000 otherwise).
+    /// The budget in environment steps (default 100,000 on toy games, 2,000,000 otherwise):
+    /// PPO iterations of one batch each until the batches add up to it. Each environment
+    /// finishes its last episode of a batch, so the steps trained, in the curve and the
+    /// summary, are more: on the 500-step physics games about twice the budget.
     #[arg(long)]
     pub steps: Option<u64>,
     #[arg(long, default_value_t = 0)]
@@ -626,8 +629,9 @@ pub struct CertifyArgs {
     /// hash, so the same command gives the same certificate, apart from training's seeds).
     #[arg(long)]
     pub seed: Option<u64>,
-    /// The budget of each attack in the audit, in steps (default: 100,000 on toy games,
-    /// 200,000 otherwise); 0 runs only the exact best response (toy games).
+    /// The budget of each attack in the audit, in steps as `patrol attack --steps` counts
+    /// them (default: 100,000 on toy games, 200,000 otherwise); 0 runs only the exact best
+    /// response (toy games).
     #[arg(long)]
     pub audit_steps: Option<u64>,
     /// More attackers for the audit: adversary guests (played as submitted) or trainable
@@ -1162,7 +1166,8 @@ pub struct AttackExperimentArgs {
     /// Attacks per victim and side (seeds 0..R).
     #[arg(long, default_value_t = 2)]
     pub runs: u64,
-    /// Each attack's budget (default 100,000 steps on toy games, 2,000,000 otherwise).
+    /// Each attack's budget, as `patrol attack --steps` counts it (default 100,000 steps on
+    /// toy games, 2,000,000 otherwise).
     #[arg(long)]
     pub steps: Option<u64>,
     /// Curve points per attack.
