@@ -233,7 +233,8 @@ pub fn markdown(tables: &[CrossTable], matches: &[MatchResult]) -> String {
     s.push_str(
         "Each cell is the row bot's win rate in its own seat, the mean over the runs with its \
          95% interval (Student's t over runs; Wilson's on the episodes for a single run). p: \
-         the paired t-test (by run) of the row's second column against its first.\n",
+         the paired t-test (by run) of the row's second column against its first; – where \
+         there is none (one run, or every run's difference the same: no spread to test).\n",
     );
     for t in tables {
         s.push_str(&format!(

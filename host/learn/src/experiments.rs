@@ -87,7 +87,11 @@ pub fn two_sided_p(t: f64, df: f64) -> f64 {
     puruspe::betai(df / 2.0, 0.5, df / (df + t * t)).clamp(0.0, 1.0)
 }
 
-/// The paired t-test of `b − a` (pairs by position).
+/// The paired t-test of `b − a` (pairs by position): the mean difference, t and the
+/// two-sided p. With fewer than two pairs there is no test. When every pair differs by the
+/// same amount the differences have no spread to measure: t is 0 (no difference) or ±∞,
+/// and p is given only for no difference (1), never as a 0 that only says the runs agreed
+/// exactly (two runs of 200 episodes often do).
 pub fn paired_t(a: &[f64], b: &[f64]) -> (f64, Option<f64>, Option<f64>) {
     let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| y - x).collect();
     let n = d.len() as f64;
@@ -98,16 +102,23 @@ pub fn paired_t(a: &[f64], b: &[f64]) -> (f64, Option<f64>, Option<f64>) {
     if d.len() < 2 {
         return (mean, None, None);
     }
+    // Win rates of whole episodes differ by rounding only (0.05 − 0.035 against
+    // 0.04 − 0.025): a spread below that is none.
+    let (lo, hi) = d
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
+            (l.min(x), h.max(x))
+        });
     let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
     let se = (var / n).sqrt();
-    let t = if se > 0.0 {
-        mean / se
-    } else if mean == 0.0 {
-        0.0
+    if hi - lo > 1e-12 * (1.0 + mean.abs()) {
+        let t = mean / se;
+        (mean, Some(t), Some(two_sided_p(t, n - 1.0)))
+    } else if mean.abs() <= 1e-12 {
+        (mean, Some(0.0), Some(1.0))
     } else {
-        f64::INFINITY.copysign(mean)
-    };
-    (mean, Some(t), Some(two_sided_p(t, n - 1.0)))
+        (mean, Some(f64::INFINITY.copysign(mean)), None)
+    }
 }
 
 /// Everything the experiment reports.
@@ -467,5 +478,9 @@ mod tests {
         assert!((t.unwrap() - 3.872_983).abs() < 1e-5);
         assert!((p.unwrap() - 0.030_466).abs() < 1e-4, "{p:?}");
         assert_eq!(paired_t(&[1.0], &[2.0]).1, None);
+        // Identical differences: no spread, so no p (not 0); no difference at all: p = 1.
+        let (m, t, p) = paired_t(&[0.035, 0.025], &[0.05, 0.04]);
+        assert!((m - 0.015).abs() < 1e-12 && t == Some(f64::INFINITY) && p.is_none());
+        assert_eq!(paired_t(&[0.5, 0.2], &[0.5, 0.2]).2, Some(1.0));
     }
 }
