@@ -42,6 +42,15 @@ impl Params {
         }
     }
 
+    /// An optional number used as an `f32`: `None` when absent, else as [`Self::f32_in`]
+    /// checks it.
+    pub fn f32_opt(&self, key: &str, lo: f32, hi: f32) -> Result<Option<f32>, GameError> {
+        match self.get(key) {
+            Some(_) => self.f32_in(key, lo, lo, hi).map(Some),
+            None => Ok(None),
+        }
+    }
+
     /// A whole number used as a `u32`, or `default` when absent, within `lo..=hi`.
     pub fn u32_in(&self, key: &str, default: u32, lo: u32, hi: u32) -> Result<u32, GameError> {
         let out_of_range = || {

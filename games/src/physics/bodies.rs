@@ -42,9 +42,21 @@ pub(crate) struct Agent {
     pub torso: RigidBodyHandle,
     pub bodies: Vec<RigidBodyHandle>,
     pub dofs: Vec<Dof>,
-    pub servo: Servo,
-    /// `Some(G)`: torque motors instead of servos (see [`Drive`]).
-    pub torque: Option<f32>,
+    pub motors: Motors,
+}
+
+/// The motors an agent's joints carry, resolved from its body's servo and a [`Drive`].
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum Motors {
+    Servo(Servo),
+    /// Torque motors of this many N·m at `|a| = 1`.
+    Torque(f32),
+}
+
+impl Motors {
+    fn new(servo: Servo, drive: Drive) -> Motors {
+        drive.map_or(Motors::Servo(servo), Motors::Torque)
+    }
 }
 
 /// How an agent's joints are driven.
@@ -88,8 +100,7 @@ struct Builder<'w> {
     world: &'w mut World,
     place: Placement,
     player: usize,
-    servo: Servo,
-    torque: Drive,
+    motors: Motors,
     density: f32,
     bodies: Vec<RigidBodyHandle>,
     /// Each body's origin, in the agent frame.
@@ -175,11 +186,11 @@ impl Builder<'_> {
             .contacts_enabled(false);
         let free = [JointAxis::AngX, JointAxis::AngY];
         for (k, (_, range)) in axes.iter().enumerate() {
-            b = match self.torque {
-                None => b
-                    .motor_position(free[k], 0.0, self.servo.stiffness, self.servo.damping)
-                    .motor_max_force(free[k], self.servo.max_force),
-                Some(_) => b
+            b = match self.motors {
+                Motors::Servo(servo) => b
+                    .motor_position(free[k], 0.0, servo.stiffness, servo.damping)
+                    .motor_max_force(free[k], servo.max_force),
+                Motors::Torque(_) => b
                     .limits(free[k], [-range, *range])
                     .motor_model(free[k], MotorModel::ForceBased)
                     .motor_velocity(free[k], 0.0, TORQUE_GAIN)
@@ -209,8 +220,7 @@ impl Builder<'_> {
             torso: self.bodies[0],
             bodies: self.bodies,
             dofs: self.dofs,
-            servo: self.servo,
-            torque: self.torque,
+            motors: self.motors,
         }
     }
 }
@@ -254,12 +264,14 @@ pub(crate) fn ant(world: &mut World, player: usize, place: Placement, torque: Dr
         world,
         place,
         player,
-        servo: Servo {
-            stiffness: 1.0e5,
-            damping: 600.0,
-            max_force: 2000.0,
-        },
-        torque,
+        motors: Motors::new(
+            Servo {
+                stiffness: 1.0e5,
+                damping: 600.0,
+                max_force: 2000.0,
+            },
+            torque,
+        ),
         density: 500.0,
         bodies: Vec::new(),
         origins: Vec::new(),
@@ -302,12 +314,14 @@ pub(crate) fn humanoid(world: &mut World, player: usize, place: Placement, torqu
         world,
         place,
         player,
-        servo: Servo {
-            stiffness: 1.0e5,
-            damping: 600.0,
-            max_force: 2000.0,
-        },
-        torque,
+        motors: Motors::new(
+            Servo {
+                stiffness: 1.0e5,
+                damping: 600.0,
+                max_force: 2000.0,
+            },
+            torque,
+        ),
         density: 1000.0,
         bodies: Vec::new(),
         origins: Vec::new(),
@@ -356,16 +370,16 @@ impl Agent {
     pub fn drive(&self, world: &mut World, action: &[f32]) {
         for (dof, a) in self.dofs.iter().zip(action) {
             if let Some(j) = world.impulse_joints.get_mut(dof.joint, false) {
-                match self.torque {
-                    None => {
+                match self.motors {
+                    Motors::Servo(servo) => {
                         j.data.set_motor_position(
                             dof.axis,
                             a * dof.range,
-                            self.servo.stiffness,
-                            self.servo.damping,
+                            servo.stiffness,
+                            servo.damping,
                         );
                     }
-                    Some(gear) => {
+                    Motors::Torque(gear) => {
                         j.data
                             .set_motor_velocity(dof.axis, TORQUE_SPEED.copysign(*a), TORQUE_GAIN)
                             .set_motor_max_force(dof.axis, a.abs() * gear);

@@ -103,10 +103,7 @@ impl Rules for Pong {
     }
 
     fn from_params(p: &Params) -> Result<Self, GameError> {
-        let ball_speed = match p.get("ball_speed") {
-            Some(_) => Some(p.f32_in("ball_speed", 2.5, 0.6, PONG_MAX_SPEED)?),
-            None => None,
-        };
+        let ball_speed = p.f32_opt("ball_speed", 0.6, PONG_MAX_SPEED)?;
         Ok(Pong {
             ball_speed,
             rally: Rally::default(),

@@ -174,14 +174,8 @@ impl<B: Wrestler> Rules for Sumo<B> {
     }
 
     fn from_params(p: &Params) -> Result<Self, GameError> {
-        let arena = match p.get("arena") {
-            Some(_) => Some(p.f32_in("arena", 3.0, 1.5, 20.0)?),
-            None => None,
-        };
-        let torque = match p.get("torque") {
-            Some(_) => Some(p.f32_in("torque", 100.0, 1.0, 10_000.0)?),
-            None => None,
-        };
+        let arena = p.f32_opt("arena", 1.5, 20.0)?;
+        let torque = p.f32_opt("torque", 1.0, 10_000.0)?;
         Ok(Sumo {
             arena,
             torque,

@@ -109,10 +109,9 @@ pub fn paired_t(a: &[f64], b: &[f64]) -> (f64, Option<f64>, Option<f64>) {
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
             (l.min(x), h.max(x))
         });
-    let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
-    let se = (var / n).sqrt();
     if hi - lo > 1e-12 * (1.0 + mean.abs()) {
-        let t = mean / se;
+        let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
+        let t = mean / (var / n).sqrt();
         (mean, Some(t), Some(two_sided_p(t, n - 1.0)))
     } else if mean.abs() <= 1e-12 {
         (mean, Some(0.0), Some(1.0))
