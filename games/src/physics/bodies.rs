@@ -36,6 +36,13 @@ pub(crate) struct Servo {
     pub max_force: f32,
 }
 
+/// Both bodies' servo gains.
+const SERVO: Servo = Servo {
+    stiffness: 1.0e5,
+    damping: 600.0,
+    max_force: 2000.0,
+};
+
 /// One player's articulated body.
 #[derive(Clone, Debug)]
 pub(crate) struct Agent {
@@ -264,14 +271,7 @@ pub(crate) fn ant(world: &mut World, player: usize, place: Placement, torque: Dr
         world,
         place,
         player,
-        motors: Motors::new(
-            Servo {
-                stiffness: 1.0e5,
-                damping: 600.0,
-                max_force: 2000.0,
-            },
-            torque,
-        ),
+        motors: Motors::new(SERVO, torque),
         density: 500.0,
         bodies: Vec::new(),
         origins: Vec::new(),
@@ -314,14 +314,7 @@ pub(crate) fn humanoid(world: &mut World, player: usize, place: Placement, torqu
         world,
         place,
         player,
-        motors: Motors::new(
-            Servo {
-                stiffness: 1.0e5,
-                damping: 600.0,
-                max_force: 2000.0,
-            },
-            torque,
-        ),
+        motors: Motors::new(SERVO, torque),
         density: 1000.0,
         bodies: Vec::new(),
         origins: Vec::new(),
