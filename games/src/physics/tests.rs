@@ -1082,3 +1082,30 @@ fn physics_torque_driven_ants_go_limp_under_a_zero_action_and_stop_at_their_limi
         );
     }
 }
+
+#[test]
+fn physics_a_steady_push_slides_a_zero_action_ant_across_the_ring() {
+    // Winning Sumo-Ants by pushing is physically open: a zero-action (servo-held) ant slides
+    // under a steady horizontal push at its torso well below its weight (60 kg, 589 N), and
+    // stays on its feet.
+    for (force, at_least) in [(200.0, 0.6), (400.0, 1.3)] {
+        let mut g = load_physics("sumo-ants(arena=20.0)").unwrap();
+        g.reset(3);
+        assert!(run_zero(&mut g, 40).is_none());
+        let x0 = g.torso_position(1).unwrap();
+        for _ in 0..100 {
+            let s = g.scene.as_mut().unwrap();
+            let torso = &mut s.world.bodies[s.agents[1].torso];
+            torso.reset_forces(false);
+            torso.add_force(Vector::new(force, 0.0, 0.0), true);
+            assert!(!g.step(&zeros(&g)).unwrap().done);
+        }
+        let x1 = g.torso_position(1).unwrap();
+        assert!(
+            x1[0] - x0[0] > at_least,
+            "{force} N moved it {} m in 2.5 s",
+            x1[0] - x0[0]
+        );
+        assert!(x1[2] > ANT_FALL_HEIGHT, "pushed over at {force} N");
+    }
+}

@@ -119,6 +119,7 @@ pub fn bench_ppo_update(minibatch: usize, threads: usize) -> f64 {
         num_minibatches: 4,
         norm_adv: true,
         adv_std_floor: 0.0,
+        log_std_min: None,
         max_grad_norm: 0.5,
         target_kl: None,
         lr: 3e-4,

@@ -74,6 +74,15 @@ pub struct PpoConfig {
     /// fills it in). Not written when `None`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub adv_std_floor: Option<f64>,
+    /// The least log standard deviation a Gaussian policy keeps (`None`, the default:
+    /// CleanRL's, no floor). After every Adam step the log-std parameters below it are set
+    /// to it. Without a floor, the Sumo-Ants attacks' log std fell from 0 to about −4 (std
+    /// 0.02) within a few million steps: exploration stopped and the win rate stalled. An
+    /// entropy bonus is no fix there: actions are clipped to the box, so past it more noise
+    /// costs nothing and the bonus drives the std up without bound (0.01: log std +5 on
+    /// most joints and every win lost). In `[-20, 2]`. Not written when `None`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub log_std_min: Option<f64>,
     /// The surrogate clip (0.2).
     pub clip_coef: f64,
     /// The clipped value loss (on).
@@ -106,6 +115,7 @@ impl Default for PpoConfig {
             update_epochs: 10,
             norm_adv: true,
             adv_std_floor: None,
+            log_std_min: None,
             clip_coef: 0.2,
             clip_vloss: true,
             ent_coef: 0.0,
@@ -149,6 +159,15 @@ impl PpoConfig {
         if let Some(floor) = self.adv_std_floor {
             c.non_negative("adv_std_floor", floor);
         }
+        if let Some(m) = self.log_std_min
+            && !(-20.0..=2.0).contains(&m)
+        {
+            c.fail(
+                "log_std_min",
+                m,
+                "must be in [-20, 2] (or absent for no floor)",
+            );
+        }
         c.non_negative("vf_coef", self.vf_coef);
         c.positive_or_inf("max_grad_norm", self.max_grad_norm);
         c.positive("adam_eps", self.adam_eps);
@@ -183,7 +202,7 @@ impl Checks {
         }
     }
 
-    fn fail(&mut self, field: &str, value: impl std::fmt::Display, want: &str) {
+    pub(crate) fn fail(&mut self, field: &str, value: impl std::fmt::Display, want: &str) {
         self.wrong
             .push(format!("{}.{field} is {value}, {want}", self.section));
     }
@@ -935,6 +954,8 @@ pub struct UpdateSettings {
     pub norm_adv: bool,
     /// [`PpoConfig::adv_std_floor`].
     pub adv_std_floor: f32,
+    /// [`PpoConfig::log_std_min`].
+    pub log_std_min: Option<f32>,
     pub max_grad_norm: f64,
     pub target_kl: Option<f64>,
     pub lr: f64,
@@ -1002,6 +1023,11 @@ pub fn run_epochs(
                 s.max_grad_norm,
             );
             actor_adam.step(actor_params, &buf.actor_grad, actor.trainable.clone(), s.lr);
+            if let (Some(min), Some(r)) = (s.log_std_min, &actor.log_std) {
+                for x in &mut actor_params[r.clone()] {
+                    *x = x.max(min);
+                }
+            }
             critic_adam.step(
                 critic_params,
                 &buf.critic_grad,
@@ -1096,6 +1122,74 @@ mod tests {
     }
 
     #[test]
+    fn a_log_std_floor_holds_a_gaussian_policys_noise_up() {
+        // Advantages that reward the sampled actions less the further they are from the
+        // mean push the log std down; with a floor it stops there.
+        let c = case(true, 64, 9);
+        let (actor, critic) = (NetLayout::new(&c.actor), NetLayout::new(&c.critic));
+        let r = actor.log_std.clone().unwrap();
+        let run = |floor: Option<f32>| {
+            let (mut ap, mut cp) = (c.ap.clone(), c.cp.clone());
+            ap[r.clone()].iter_mut().for_each(|x| *x = -0.9);
+            let mirror = Mirror::new(&c.actor, &ap, DType::F32).unwrap();
+            let mut rng = ChaCha8Rng::seed_from_u64(3);
+            let mut data = Prepared {
+                rows: c.mb.rows,
+                obs_size: 4,
+                action_size: 2,
+                obs: c.mb.obs.clone(),
+                ..Prepared::default()
+            };
+            for o in c.mb.obs.chunks(4) {
+                let d = mirror.distribution(o).unwrap();
+                let (a, lp) = crate::player::sample(&d, &mut rng);
+                let (
+                    patrol_runtime::Action::Box(a),
+                    patrol_runtime::Distribution::Gaussian { mean, .. },
+                ) = (a, d)
+                else {
+                    unreachable!("a Gaussian policy")
+                };
+                let far: f32 = a.iter().zip(&mean).map(|(x, m)| (x - m).abs()).sum();
+                data.actions.extend(&a);
+                data.log_probs.push(lp);
+                data.advantages.push(0.5 - far);
+                data.returns.push(0.0);
+                data.values.push(0.0);
+            }
+            let s = UpdateSettings {
+                coefs: LossCoefs {
+                    ent_coef: 0.0,
+                    ..coefs(Objective::ClippedSurrogate)
+                },
+                epochs: 10,
+                num_minibatches: 4,
+                norm_adv: true,
+                adv_std_floor: 0.0,
+                log_std_min: floor,
+                max_grad_norm: 0.5,
+                target_kl: None,
+                lr: 0.05,
+            };
+            let (mut aa, mut ca) = (Adam::new(ap.len(), 1e-5), Adam::new(cp.len(), 1e-5));
+            let mut buf = UpdateBuffers::default();
+            run_epochs(
+                &actor, &mut ap, &mut aa, &critic, &mut cp, &mut ca, &data, &s, None, &mut rng,
+                &mut buf,
+            );
+            ap[r.clone()].to_vec()
+        };
+        let free = run(None);
+        assert!(free.iter().all(|x| *x < -1.0), "the log std fell: {free:?}");
+        let floored = run(Some(-1.0));
+        assert!(
+            floored.iter().all(|x| *x >= -1.0),
+            "held at the floor: {floored:?}"
+        );
+        assert!(floored.contains(&-1.0), "and it was reached: {floored:?}");
+    }
+
+    #[test]
     fn configs_out_of_range_are_refused_field_by_field() {
         PpoConfig::default().check().unwrap();
         PpoConfig::patrol_toy().check().unwrap();
@@ -1107,6 +1201,7 @@ mod tests {
             max_grad_norm: f64::INFINITY, // allowed: no clipping
             target_kl: Some(-0.1),
             threads: Some(0),
+            log_std_min: Some(5.0),
             ..PpoConfig::default()
         };
         let e = bad.check().unwrap_err().to_string();
@@ -1116,6 +1211,7 @@ mod tests {
             "ppo.learning_rate is NaN",
             "ppo.target_kl is -0.1",
             "ppo.threads is 0",
+            "ppo.log_std_min is 5, must be in [-20, 2]",
         ] {
             assert!(e.contains(want), "{want} missing from: {e}");
         }
