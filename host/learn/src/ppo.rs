@@ -202,7 +202,7 @@ impl Checks {
         }
     }
 
-    pub(crate) fn fail(&mut self, field: &str, value: impl std::fmt::Display, want: &str) {
+    fn fail(&mut self, field: &str, value: impl std::fmt::Display, want: &str) {
         self.wrong
             .push(format!("{}.{field} is {value}, {want}", self.section));
     }
