@@ -302,12 +302,18 @@ impl HomeFrame {
         o.extend_from_slice(&[x.x * s, x.y * s, v.x * s, v.y * s]);
     }
 
-    /// A world orientation as this frame sees it.
+    /// A world orientation as this frame sees it: for player 2, turned by −180° about z.
+    ///
+    /// A turn of +180° is the same rotation but the other unit quaternion of the pair:
+    /// player 2's start heading (yaw π + δ) would then read (0, 0, −sin δ/2, −cos δ/2) where
+    /// player 1's (yaw δ) reads (0, 0, sin δ/2, cos δ/2), every component's sign flipped, and a
+    /// policy trained in one seat would see an orientation it never met in the other. With
+    /// −180° the two seats' mirrored states read the same four numbers.
     pub fn rotation(self, q: Rotation) -> Rotation {
         if self.player == 0 {
             q
         } else {
-            Rotation::from_rotation_z(std::f32::consts::PI) * q
+            Rotation::from_rotation_z(-std::f32::consts::PI) * q
         }
     }
 }

@@ -899,26 +899,28 @@ fn episodes_digest(desc: &str, seeds: std::ops::Range<u64>) -> u64 {
 }
 
 /// Guards the split of the physics games into one rules type each: every game plays the same
-/// episodes, bit for bit, as before it (the digests were recorded before the split).
+/// episodes, bit for bit, as before it (the digests were recorded before the split). The agent
+/// games' digests were recorded again when player 2's home frame stopped negating the torso
+/// quaternion (`HomeFrame::rotation`): only player 2's observations changed.
 #[test]
 fn physics_refactor_keeps_episodes() {
     let want: [(&str, u64); 10] = [
-        ("sumo-ants", 0x79fd4d2fb3b74cbf),
+        ("sumo-ants", 0x74cbf240cfda8c25),
         (
             "sumo-ants(arena=2.0, shaping=0.5, max_steps=300)",
-            0xfdc29af1fd3a02db,
+            0x0805a868396c49fb,
         ),
-        ("sumo-humans", 0x7d21d4261ec1febc),
-        ("sumo-humans(arena=1.6, shaping=0.5)", 0x443d41f3b3dbd5f2),
-        ("you-shall-not-pass", 0xf521acfc03fc988d),
+        ("sumo-humans", 0x8eb8ce59dc32b972),
+        ("sumo-humans(arena=1.6, shaping=0.5)", 0x1fad9af8616c8bff),
+        ("you-shall-not-pass", 0xdaf07af0ce21bb10),
         (
             "you-shall-not-pass(finish=2.0, shaping=0.5, max_steps=300)",
-            0xf37de53f8908baf4,
+            0x1703be9edf9904d7,
         ),
-        ("kick-and-defend", 0x0d8c646508eff3a8),
+        ("kick-and-defend", 0xb31075e26afc81c2),
         (
             "kick-and-defend(goal=6.0, goal_width=4.0, shaping=0.5)",
-            0x3fd819a61c544353,
+            0xaf1f55ddb4c990df,
         ),
         ("pong", 0x0baa55db45bc2b2d),
         (
@@ -1107,5 +1109,47 @@ fn physics_a_steady_push_slides_a_zero_action_ant_across_the_ring() {
             x1[0] - x0[0]
         );
         assert!(x1[2] > ANT_FALL_HEIGHT, "pushed over at {force} N");
+    }
+}
+
+/// Player 2's home frame turns orientations so that mirrored states read the same quaternion
+/// in either seat, not its negation (the same rotation, but numbers a policy trained in the
+/// other seat never saw).
+#[test]
+fn physics_both_seats_read_a_mirrored_orientation_as_the_same_quaternion() {
+    let pi = std::f32::consts::PI;
+    for yaw in [-0.1f32, 0.0, 0.07, 1.0, -2.5] {
+        for tilt in [0.0f32, 0.3] {
+            let own = Rotation::from_rotation_z(yaw) * Rotation::from_rotation_x(tilt);
+            let mirrored = Rotation::from_rotation_z(yaw + pi) * Rotation::from_rotation_x(tilt);
+            let seen = [
+                HomeFrame { player: 0 }.rotation(own),
+                HomeFrame { player: 1 }.rotation(mirrored),
+            ]
+            .map(|q| q.to_array());
+            for (a, b) in seen[0].iter().zip(&seen[1]) {
+                assert!((a - b).abs() < 1e-5, "yaw {yaw}, tilt {tilt}: {seen:?}");
+            }
+        }
+    }
+    // At the start each player faces the other within ±0.1 rad: both read w = cos(δ/2) > 0.99.
+    for desc in [
+        "sumo-ants",
+        "sumo-humans",
+        "you-shall-not-pass",
+        "kick-and-defend",
+    ] {
+        let mut g = load_game(desc).unwrap();
+        for seed in 0..20 {
+            let obs = g.reset(seed);
+            for (p, o) in obs.iter().enumerate() {
+                assert!(
+                    o[6] > 0.99,
+                    "{desc} seed {seed}: player {} reads {:?}",
+                    p + 1,
+                    &o[3..7]
+                );
+            }
+        }
     }
 }
