@@ -116,11 +116,9 @@ fn solvers_train_with_anchors_puts_them_in_the_table_and_the_run_id() {
     ]);
 }
 
-#[test]
-fn solvers_train_a_user_supplied_trainable_guest() {
-    let dir = tempdir();
-    let cfg = write(dir.path(), "cfg.json", QUICK.as_bytes());
-    let guest = dir.path().join("guest.wasm");
+/// A fresh rock-paper-scissors MLP bot with one hidden layer of 4, written to `dir/name`.
+fn small_rps_guest(dir: &std::path::Path, name: &str) -> std::path::PathBuf {
+    let path = dir.join(name);
     ok(&[
         "new-bot",
         "--game",
@@ -130,8 +128,16 @@ fn solvers_train_a_user_supplied_trainable_guest() {
         "--seed",
         "2",
         "--out",
-        guest.to_str().unwrap(),
+        path.to_str().unwrap(),
     ]);
+    path
+}
+
+#[test]
+fn solvers_train_a_user_supplied_trainable_guest() {
+    let dir = tempdir();
+    let cfg = write(dir.path(), "cfg.json", QUICK.as_bytes());
+    let guest = small_rps_guest(dir.path(), "guest.wasm");
     let out = dir.path().join("run");
     ok(&[
         "train",
@@ -168,6 +174,76 @@ fn solvers_train_a_user_supplied_trainable_guest() {
         out.to_str().unwrap(),
     ]);
     assert!(e.contains("`builtin:constant` is not trainable"), "{e}");
+}
+
+/// A trained bot given as `--policy` is a warm start: each side's first policy begins at the
+/// bot's parameters. With a learning rate too small to move them, both output bots play as
+/// the bot did, and unlike a fresh draw of the same layout.
+#[test]
+fn solvers_a_trained_bot_given_as_policy_is_a_warm_start() {
+    let dir = tempdir();
+    let quick = write(dir.path(), "quick.json", QUICK.as_bytes());
+    let frozen = write(
+        dir.path(),
+        "frozen.json",
+        br#"{"ppo": {"envs": 4, "steps_per_env": 64, "learning_rate": 1e-30,
+             "anneal_lr": false, "num_minibatches": 4, "update_epochs": 1}}"#,
+    );
+    let fresh = small_rps_guest(dir.path(), "fresh.wasm");
+    let fresh_s = fresh.to_str().unwrap();
+    let train = |policy: &str, cfg: &std::path::Path, iterations: &str, out: &str| {
+        ok(&[
+            "train",
+            "--game",
+            "rock-paper-scissors",
+            "--method",
+            "self-play-latest",
+            "--iterations",
+            iterations,
+            "--policy",
+            policy,
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            out,
+        ]);
+    };
+    let first = dir.path().join("first");
+    train(fresh_s, &quick, "20", first.to_str().unwrap());
+    let trained = first.join("p1.wasm");
+    let second = dir.path().join("second");
+    train(
+        trained.to_str().unwrap(),
+        &frozen,
+        "1",
+        second.to_str().unwrap(),
+    );
+    let logits = |bot: &std::path::Path| -> Vec<f64> {
+        let v: serde_json::Value =
+            serde_json::from_str(&ok(&["act", bot.to_str().unwrap(), "--obs", "1"])).unwrap();
+        let p = v["categorical"]["logits"]
+            .as_array()
+            .unwrap_or_else(|| panic!("{v}"));
+        p.iter().map(|x| x.as_f64().unwrap()).collect()
+    };
+    let want = logits(&trained);
+    let far = |a: &[f64], b: &[f64]| {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max)
+    };
+    assert!(
+        far(&want, &logits(&fresh)) > 1e-3,
+        "training moved nothing: {want:?}"
+    );
+    for bot in ["p1.wasm", "p2.wasm"] {
+        let got = logits(&second.join(bot));
+        assert!(
+            far(&got, &want) < 1e-6,
+            "{bot}: {got:?}, the start bot plays {want:?}"
+        );
+    }
 }
 
 #[test]

@@ -51,7 +51,9 @@ pub struct TrainArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// A trainable guest (component or bot file, or `builtin:NAME`) to train instead of the
-    /// built-in MLP; its layout is read from it and the bots are saved from its bytes.
+    /// built-in MLP; its layout is read from it and the bots are saved from its bytes. Each
+    /// side's first policy starts from the guest's own parameters (so a trained bot is a warm
+    /// start), the others from fresh draws; toy games keep their seeded starts.
     #[arg(long, value_name = "FILE")]
     pub policy: Option<PathBuf>,
     /// Every solver setting as JSON (a `SolverConfig`; missing fields take their defaults).
