@@ -162,17 +162,8 @@ fn act_with_a_wrong_observation_fails_cleanly() {
 #[test]
 fn a_stripped_bot_is_named_as_untrained() {
     let dir = tempdir();
-    let path = dir.path().join("bot.wasm");
+    let path = crate::util::small_bot(dir.path(), "matching-pennies", "bot.wasm");
     let p = path.to_str().unwrap();
-    ok(&[
-        "new-bot",
-        "--game",
-        "matching-pennies",
-        "--hidden",
-        "4",
-        "--out",
-        p,
-    ]);
     // What `wasm-tools strip` leaves: the component without the bot section.
     let (component, _) = bot::read_bot(&std::fs::read(&path).unwrap()).unwrap();
     let stripped = write(dir.path(), "stripped.wasm", &component);

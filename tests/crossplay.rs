@@ -1,7 +1,7 @@
 //! `patrol experiment crossplay`: the whole pipeline (train, cross-play, tables) at a tiny
 //! budget on matching pennies, checked against matches the test plays itself.
 
-use crate::util::{fails, ok, run, tempdir, write};
+use crate::util::{fails, ok, run, small_bot, tempdir, write};
 
 const TINY: &str = r#"{"iterations": 4, "eval_episodes": 200,
   "ppo": {"envs": 4, "steps_per_env": 32, "learning_rate": 0.003, "anneal_lr": false,
@@ -156,4 +156,56 @@ fn crossplay_refuses_bad_input_before_training() {
     a[5] = "patrol,self-play-past";
     assert!(fails(&a).contains("now called `self-play`"));
     assert!(!out.join("matching-pennies").exists());
+}
+
+/// `--patrol-config` replaces `--config` for the PATROL runs only (anchors are PATROL's
+/// alone), and `--policy` is what every run trains; a bad `--patrol-config` is refused
+/// before anything is trained.
+#[test]
+fn crossplay_gives_patrol_its_own_settings_and_every_run_the_policy() {
+    let dir = tempdir();
+    let cfg = write(dir.path(), "cfg.json", TINY.as_bytes());
+    let anchored = TINY.replacen('{', r#"{"anchors": ["builtin:uniform"], "#, 1);
+    let patrol_cfg = write(dir.path(), "patrol.json", anchored.as_bytes());
+    let bad = write(dir.path(), "bad.json", br#"{"iterations": "four"}"#);
+    let policy = small_bot(dir.path(), "matching-pennies", "start.wasm");
+    let out = dir.path().join("exp");
+    let (o, c) = (out.to_str().unwrap(), cfg.to_str().unwrap());
+    let mut a = args(o, c, "1");
+    a.extend(["--patrol-config", bad.to_str().unwrap()]);
+    let e = fails(&a);
+    assert!(e.contains("--patrol-config"), "{e}");
+    assert!(!out.join("matching-pennies").exists());
+    let mut a = args(o, c, "1");
+    a.extend(["--patrol-config", patrol_cfg.to_str().unwrap()]);
+    a.extend(["--policy", policy.to_str().unwrap()]);
+    stderr_of(&a);
+    let run_args = |name: &str| -> serde_json::Value {
+        let p = out.join("matching-pennies").join(name).join("run.json");
+        serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(p).unwrap()).unwrap()
+            ["args"]
+            .clone()
+    };
+    let (patrol, self_play) = (run_args("patrol-0"), run_args("self-play-0"));
+    assert_eq!(
+        patrol["config"]["anchors"],
+        serde_json::json!(["builtin:uniform"])
+    );
+    assert!(self_play["config"]["anchors"].is_null(), "{self_play}");
+    for r in [&patrol, &self_play] {
+        assert_eq!(r["policy"], policy.to_str().unwrap(), "{r}");
+    }
+    // Each run's bots keep the policy's layout: one hidden layer of 4.
+    let info: serde_json::Value = serde_json::from_str(&ok(&[
+        "inspect",
+        out.join("matching-pennies/self-play-0/p1.wasm")
+            .to_str()
+            .unwrap(),
+    ]))
+    .unwrap();
+    assert_eq!(
+        info["layout"]["layers"].as_array().unwrap().len(),
+        2,
+        "{info}"
+    );
 }

@@ -1,6 +1,6 @@
 //! `patrol train` and `patrol experiment toy`: the real binary, small budgets, fixed seeds.
 
-use crate::util::{fails, ok, tempdir, write};
+use crate::util::{fails, ok, small_bot, tempdir, write};
 
 /// A fast configuration for tests: batch 256 and a larger learning rate than the official
 /// 3e-4, so that a few dozen iterations reach the equilibrium.
@@ -116,28 +116,11 @@ fn solvers_train_with_anchors_puts_them_in_the_table_and_the_run_id() {
     ]);
 }
 
-/// A fresh rock-paper-scissors MLP bot with one hidden layer of 4, written to `dir/name`.
-fn small_rps_guest(dir: &std::path::Path, name: &str) -> std::path::PathBuf {
-    let path = dir.join(name);
-    ok(&[
-        "new-bot",
-        "--game",
-        "rock-paper-scissors",
-        "--hidden",
-        "4",
-        "--seed",
-        "2",
-        "--out",
-        path.to_str().unwrap(),
-    ]);
-    path
-}
-
 #[test]
 fn solvers_train_a_user_supplied_trainable_guest() {
     let dir = tempdir();
     let cfg = write(dir.path(), "cfg.json", QUICK.as_bytes());
-    let guest = small_rps_guest(dir.path(), "guest.wasm");
+    let guest = small_bot(dir.path(), "rock-paper-scissors", "guest.wasm");
     let out = dir.path().join("run");
     ok(&[
         "train",
@@ -189,7 +172,7 @@ fn solvers_a_trained_bot_given_as_policy_is_a_warm_start() {
         br#"{"ppo": {"envs": 4, "steps_per_env": 64, "learning_rate": 1e-30,
              "anneal_lr": false, "num_minibatches": 4, "update_epochs": 1}}"#,
     );
-    let fresh = small_rps_guest(dir.path(), "fresh.wasm");
+    let fresh = small_bot(dir.path(), "rock-paper-scissors", "fresh.wasm");
     let fresh_s = fresh.to_str().unwrap();
     let train = |policy: &str, cfg: &std::path::Path, iterations: &str, out: &str| {
         ok(&[

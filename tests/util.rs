@@ -64,6 +64,23 @@ pub fn write(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {
     p
 }
 
+/// A fresh MLP bot for `game` with one hidden layer of 4 (seed 2), written to `dir/name`.
+pub fn small_bot(dir: &Path, game: &str, name: &str) -> PathBuf {
+    let path = dir.join(name);
+    ok(&[
+        "new-bot",
+        "--game",
+        game,
+        "--hidden",
+        "4",
+        "--seed",
+        "2",
+        "--out",
+        path.to_str().unwrap(),
+    ]);
+    path
+}
+
 /// A runtime in the given mode.
 pub fn runtime(mode: Mode) -> Runtime {
     Runtime::new(RuntimeConfig {

@@ -45,6 +45,15 @@ pub struct CrossplayArgs {
     /// run, for one policy per seat, as the paper does.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// Settings for the PATROL runs (either variant) instead of --config, for what only PATROL takes (anchors,
+    /// the cross-seat pick); the baselines keep --config. Give both the same budget
+    /// (iterations, l, PPO settings): each run's samples are in `results.json`.
+    #[arg(long, value_name = "FILE")]
+    pub patrol_config: Option<PathBuf>,
+    /// A trainable guest or bot file every run trains instead of the built-in MLP, as
+    /// `patrol train --policy` (a trained bot is a warm start for each side's first policy).
+    #[arg(long, value_name = "FILE")]
+    pub policy: Option<PathBuf>,
     /// PATROL iterations I per run (the baselines get the same training budget).
     #[arg(long)]
     pub iterations: Option<usize>,
@@ -165,6 +174,9 @@ pub fn crossplay(a: CrossplayArgs) -> Result<()> {
         Some(p) => crate::train::read_config(Some(p), None, a.iterations)?.symmetric,
         None => false,
     };
+    if let Some(p) = &a.patrol_config {
+        crate::train::read_config(Some(p), None, a.iterations).context("--patrol-config")?;
+    }
     // Every game first, so a misspelt one is reported before hours of training.
     for g in &a.games {
         patrol_games::load_game(g).with_context(|| format!("--game `{g}`"))?;
@@ -220,8 +232,11 @@ pub fn crossplay(a: CrossplayArgs) -> Result<()> {
                     method: t.method.name().into(),
                     seed: t.seed,
                     out: t.dir.clone(),
-                    policy: None,
-                    config: a.config.clone(),
+                    policy: a.policy.clone(),
+                    config: match &a.patrol_config {
+                        Some(p) if t.method.is_patrol() => Some(p.clone()),
+                        _ => a.config.clone(),
+                    },
                     iterations: a.iterations,
                     hidden: a.hidden.clone(),
                     obs_normalization: false,
