@@ -233,6 +233,21 @@ function drawArena(a) {
 }
 function drawBodies(f) {
   drawArena(f.arena);
+  // In the ring, each player's torso path on the floor up to this frame: who pushed whom where.
+  if (f.arena && f.arena.type === "ring") [0, 1].forEach(pl => {
+    const k = f.bodies.findIndex(b => b.player === pl);
+    if (k < 0) return;
+    ctx.strokeStyle = COL[pl] + "99"; ctx.lineWidth = 2; ctx.beginPath();
+    let started = false;
+    for (let i = 0; i <= cur; i++) {
+      const q = frames[i].bodies && frames[i].bodies[k];
+      if (!q) continue;
+      const p = project([q.pos[0], q.pos[1], 0]);
+      if (started) ctx.lineTo(p[0], p[1]); else ctx.moveTo(p[0], p[1]);
+      started = true;
+    }
+    ctx.stroke();
+  });
   // The ball's path up to this frame (Pong, Kick-And-Defend): where it went and came back.
   f.bodies.forEach((b, k) => {
     if (b.shape !== "ball" || b.player != null) return;
