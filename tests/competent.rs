@@ -1,6 +1,7 @@
 //! The trained PATROL bots committed under `docs/bots/` meet issue 16's bar: against the
 //! zero-action guest (`builtin:constant`) and the uniform guest, in either seat, a win rate
-//! whose 95% lower bound (Wilson) is at least 0.7.
+//! whose 95% lower bound (Wilson) is at least 0.7. The Sumo-Ants bots, not yet there, are
+//! held to what they reach.
 
 use crate::util::ok;
 
@@ -84,5 +85,27 @@ fn competent_anchored_starcraft_bots_also_beat_each_script() {
                 "player {seat} against {script}: {wins} wins, {losses} losses"
             );
         }
+    }
+}
+
+#[test]
+fn warm_started_sumo_ants_patrol_bots_push_but_are_short_of_the_bar() {
+    // PATROL warm-started from a Sumo-Ants attack (README, "Warm-started PATROL"): run 0 of
+    // the warm-started cross-play. They win about half their episodes against either guest,
+    // short of the bar (a lower bound of 0.7); held here to what they reach (100 episodes,
+    // seed 7: lower bounds 0.36-0.43), so a change to the game that stops them pushing fails.
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../docs/experiment-crossplay/sumo-ants-warm/runs/patrol-0");
+    let bot = |seat: u8| {
+        root.join(format!("p{seat}.wasm"))
+            .to_str()
+            .unwrap()
+            .to_string()
+    };
+    for opp in ["builtin:constant", "builtin:uniform"] {
+        let (w, low) = win_rate("sumo-ants", &bot(1), opp, 0, "100");
+        assert!(low >= 0.3, "player 1 against {opp}: {w} (low {low})");
+        let (w, low) = win_rate("sumo-ants", opp, &bot(2), 1, "100");
+        assert!(low >= 0.3, "player 2 against {opp}: {w} (low {low})");
     }
 }
