@@ -155,6 +155,10 @@ fn crossplay_refuses_bad_input_before_training() {
     let mut a = args(o, c, "1");
     a[5] = "patrol,self-play-past";
     assert!(fails(&a).contains("now called `self-play`"));
+    let mut a = args(o, c, "1");
+    a.extend(["--policy", "no-such-bot.wasm"]);
+    let e = fails(&a);
+    assert!(e.contains("--policy `no-such-bot.wasm`"), "{e}");
     assert!(!out.join("matching-pennies").exists());
 }
 

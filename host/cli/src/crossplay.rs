@@ -45,9 +45,9 @@ pub struct CrossplayArgs {
     /// run, for one policy per seat, as the paper does.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
-    /// Settings for the PATROL runs (either variant) instead of --config, for what only PATROL takes (anchors,
-    /// the cross-seat pick); the baselines keep --config. Give both the same budget
-    /// (iterations, l, PPO settings): each run's samples are in `results.json`.
+    /// Settings for the PATROL runs (either variant) instead of --config, for what only PATROL
+    /// takes (anchors, the cross-seat pick); the baselines keep --config. Give both the same
+    /// budget (iterations, l, PPO settings): each run's samples are in `results.json`.
     #[arg(long, value_name = "FILE")]
     pub patrol_config: Option<PathBuf>,
     /// A trainable guest or bot file every run trains instead of the built-in MLP, as
@@ -176,6 +176,12 @@ pub fn crossplay(a: CrossplayArgs) -> Result<()> {
     };
     if let Some(p) = &a.patrol_config {
         crate::train::read_config(Some(p), None, a.iterations).context("--patrol-config")?;
+    }
+    if let Some(p) = &a.policy
+        && !p.to_string_lossy().starts_with("builtin:")
+    {
+        std::fs::metadata(p)
+            .with_context(|| format!("cannot read the --policy `{}`", p.display()))?;
     }
     // Every game first, so a misspelt one is reported before hours of training.
     for g in &a.games {
