@@ -177,12 +177,6 @@ pub fn crossplay(a: CrossplayArgs) -> Result<()> {
     if let Some(p) = &a.patrol_config {
         crate::train::read_config(Some(p), None, a.iterations).context("--patrol-config")?;
     }
-    if let Some(p) = &a.policy
-        && !p.to_string_lossy().starts_with("builtin:")
-    {
-        std::fs::metadata(p)
-            .with_context(|| format!("cannot read the --policy `{}`", p.display()))?;
-    }
     // Every game first, so a misspelt one is reported before hours of training.
     for g in &a.games {
         patrol_games::load_game(g).with_context(|| format!("--game `{g}`"))?;
@@ -202,6 +196,12 @@ pub fn crossplay(a: CrossplayArgs) -> Result<()> {
     let threads = patrol_learn::bounds::threads(a.threads, "--threads")?;
     let runtime = a.run.runtime(threads)?;
     let limits = a.run.limits()?;
+    // The same loading as every other guest, so a missing file or an unknown built-in is
+    // named before any training.
+    if let Some(p) = &a.policy {
+        crate::commands::load_guest(&runtime, &p.to_string_lossy(), limits.clone())
+            .with_context(|| format!("cannot load the --policy `{}`", p.display()))?;
+    }
     let matches_path = a.out.join("matches.json");
     let mut played: Vec<MatchResult> = if matches_path.exists() {
         read_saved(&matches_path, "remove it to play the matches again")?
