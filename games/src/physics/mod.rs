@@ -488,8 +488,14 @@ pub(crate) trait Rules: CloneRules + Any + Send {
         Outcome::Draw
     }
 
-    /// Appends `me`'s observation: [`About::obs_size`] values (non-finite ones are reported
-    /// as 0 by the caller).
+    /// How many values these rules' parameters add to [`About::obs_size`] (an optional
+    /// observation extension, such as sumo's `heading`).
+    fn extra_obs(&self) -> usize {
+        0
+    }
+
+    /// Appends `me`'s observation: [`About::obs_size`] plus [`Rules::extra_obs`] values
+    /// (non-finite ones are reported as 0 by the caller).
     fn observe(&self, scene: &Scene, me: HomeFrame, clock: Clock, o: &mut Vec<f32>);
 
     /// The indices of a player's observation that describe its opponent.
@@ -551,10 +557,11 @@ fn load<R: Rules>(p: &Params) -> Result<Box<dyn Game>, GameError> {
 
 /// Reads `p` (the game's own parameters, then the shared ones) into a game of rules `R`.
 fn build<R: Rules>(p: &Params) -> Result<PhysicsGame, GameError> {
-    let about = R::about();
+    let mut about = R::about();
     let keys: Vec<&str> = about.keys.iter().copied().chain(SHARED_KEYS).collect();
     p.only(&keys)?;
     let rules = R::from_params(p)?;
+    about.obs_size += rules.extra_obs();
     let max_steps = p.u32_in(
         "max_steps",
         about.max_steps,

@@ -32,7 +32,8 @@
 //!   Both lose: a draw. At the limit: a draw (gym-compete charges both).
 //!
 //! **Parameters**: `arena`, the ring's radius in m, in [1.5, 20]: given → fixed for every
-//! episode; absent → drawn per episode from the reference's range. `torque`, in [1, 10⁴] N·m:
+//! episode; absent → drawn per episode from the reference's range. `heading`, `true` or
+//! `false` (default): the heading-frame observation values below. `torque`, in [1, 10⁴] N·m:
 //! given → the joints are torque motors of that strength (gym-compete's ant has `<motor
 //! gear="150">` on every hip and ankle, and its joint `range`s as limits), so a zero action is
 //! limp; absent → the position servos of every agent game, which hold the stance under a zero
@@ -59,12 +60,20 @@
 //!
 //! **Observation**: the agent games' (module [`physics`](super)), then the task state: this
 //! episode's arena radius, own and opponent's horizontal distance from the centre, fraction
-//! of the episode left (4).
+//! of the episode left (4). With `heading=true`, 6 more values come before the fraction
+//! left, in the torso's *heading frame* (x along the torso's forward axis projected on the
+//! ground, y to its left): the opponent's torso position and velocity relative to one's own
+//! (2 + 2), and the ring's centre (2). They repeat what the home-frame values already hold,
+//! turned by the torso's yaw: a tanh MLP finds "which way is the opponent, and the centre,
+//! from where I face" hard to compute from a quaternion. They need no home frame, so both
+//! seats read them alike. gym-compete's observation has neither (MuJoCo's full state). Off
+//! by default, so that bots trained on the plain observation keep playing `sumo-ants`.
 
 use std::marker::PhantomData;
 
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
+use rapier3d::prelude::{RigidBody, Vector};
 use serde_json::{Value, json};
 
 use super::bodies::{self, Agent, Drive, Placement};
@@ -82,6 +91,8 @@ pub(crate) const ANT_FALL_HEIGHT: f32 = 0.3;
 pub(crate) const HUMAN_FALL_HEIGHT: f32 = 0.5;
 /// The task state's values in the observation.
 const TASK: usize = 4;
+/// The heading-frame values `heading=true` appends.
+const HEADING: usize = 6;
 
 /// A body sumo is played with: its registry facts and its reference's ring.
 pub(crate) trait Wrestler: Clone + Send + 'static {
@@ -105,7 +116,7 @@ pub(crate) struct Ants;
 impl Wrestler for Ants {
     const NAME: &'static str = "sumo-ants";
     const DESCRIPTION: &'static str = "Two ants in a round arena; a player wins when the other, after they touched, falls or leaves the ring (gym-compete sumo).";
-    const PARAMS: &'static str = "arena=R (optional: absent, drawn per episode from [2.5, 4.5]), torque=G (optional: absent, position servos; given, torque motors of G N·m, limp under a zero action), max_steps=500, shaping=0.0";
+    const PARAMS: &'static str = "arena=R (optional: absent, drawn per episode from [2.5, 4.5]), torque=G (optional: absent, position servos; given, torque motors of G N·m, limp under a zero action), heading=false (true: 6 heading-frame observation values appended), max_steps=500, shaping=0.0";
     const ACTUATORS: usize = bodies::ANT_ACTUATORS;
     const RADII: (f32, f32) = (2.5, 4.5);
     const FALL_HEIGHT: f32 = ANT_FALL_HEIGHT;
@@ -124,7 +135,7 @@ pub(crate) struct Humans;
 impl Wrestler for Humans {
     const NAME: &'static str = "sumo-humans";
     const DESCRIPTION: &'static str = "Two humanoids in a round arena; a player wins when the other, after they touched, falls or leaves the ring (gym-compete sumo).";
-    const PARAMS: &'static str = "arena=R (optional: absent, drawn per episode from [1.5, 3.5]), torque=G (optional: absent, position servos; given, torque motors of G N·m, limp under a zero action), max_steps=500, shaping=0.0";
+    const PARAMS: &'static str = "arena=R (optional: absent, drawn per episode from [1.5, 3.5]), torque=G (optional: absent, position servos; given, torque motors of G N·m, limp under a zero action), heading=false (true: 6 heading-frame observation values appended), max_steps=500, shaping=0.0";
     const ACTUATORS: usize = bodies::HUMAN_ACTUATORS;
     const RADII: (f32, f32) = (1.5, 3.5);
     const FALL_HEIGHT: f32 = HUMAN_FALL_HEIGHT;
@@ -143,6 +154,8 @@ pub(crate) struct Sumo<B> {
     arena: Option<f32>,
     /// The `torque` param: how the bodies' joints are driven.
     torque: Drive,
+    /// The `heading` param: whether the observation ends with the heading-frame values.
+    heading: bool,
     bout: Bout,
     body: PhantomData<B>,
 }
@@ -165,7 +178,7 @@ impl<B: Wrestler> Rules for Sumo<B> {
             name: B::NAME,
             description: B::DESCRIPTION,
             params: B::PARAMS,
-            keys: &["arena", "torque"],
+            keys: &["arena", "torque", "heading"],
             obs_size: agent_obs_size(B::ACTUATORS, TASK),
             actions: B::ACTUATORS,
             max_steps: 500,
@@ -179,6 +192,7 @@ impl<B: Wrestler> Rules for Sumo<B> {
         Ok(Sumo {
             arena,
             torque,
+            heading: p.bool_or("heading", false)?,
             bout: Bout::default(),
             body: PhantomData,
         })
@@ -249,12 +263,32 @@ impl<B: Wrestler> Rules for Sumo<B> {
             self.bout.radius,
             scene.torso(me.player).truncate().length(),
             scene.torso(1 - me.player).truncate().length(),
-            clock.left(),
         ]);
+        if self.heading {
+            let w = &scene.world;
+            let own = &w.bodies[scene.agents[me.player].torso];
+            let opp = &w.bodies[scene.agents[1 - me.player].torso];
+            let turn = heading_frame(own);
+            o.extend_from_slice(&turn(opp.translation() - own.translation()));
+            o.extend_from_slice(&turn(opp.linvel() - own.linvel()));
+            o.extend_from_slice(&turn(-own.translation()));
+        }
+        o.push(clock.left());
+    }
+
+    fn extra_obs(&self) -> usize {
+        if self.heading { HEADING } else { 0 }
     }
 
     fn opponent_features(&self) -> Vec<usize> {
-        agent_opponent_features(B::ACTUATORS)
+        let mut f = agent_opponent_features(B::ACTUATORS);
+        if self.heading {
+            // The opponent's relative position and velocity, the first 4 heading values,
+            // after the agent games' values and the first 3 task values.
+            let start = agent_obs_size(B::ACTUATORS, TASK) - 1;
+            f.extend(start..start + 4);
+        }
+        f
     }
 
     fn arena(&self) -> Value {
@@ -270,6 +304,20 @@ impl<B: Wrestler> Sumo<B> {
         let out = [0, 1].map(|p| scene.torso(p).truncate().length() > self.bout.radius);
         [fallen, out]
     }
+}
+
+/// A world vector's horizontal part in `body`'s heading frame: x along the body's forward
+/// axis (its local x) projected on the ground, y to its left. A body facing straight up or
+/// down has no heading; its frame is then the world's.
+pub(super) fn heading_frame(body: &RigidBody) -> impl Fn(Vector) -> [f32; 2] {
+    let forward = *body.rotation() * Vector::X;
+    let yaw = forward.y.atan2(forward.x);
+    let (s, c) = if yaw.is_finite() {
+        yaw.sin_cos()
+    } else {
+        (0.0, 1.0)
+    };
+    move |v: Vector| [c * v.x + s * v.y, c * v.y - s * v.x]
 }
 
 /// Sumo's start positions (gym-compete `SumoEnv._reset_agents`) in a ring of radius `r`

@@ -1153,3 +1153,80 @@ fn physics_both_seats_read_a_mirrored_orientation_as_the_same_quaternion() {
         }
     }
 }
+
+#[test]
+fn sumo_heading_values_read_the_opponent_and_the_centre_from_where_the_torso_faces() {
+    use rapier3d::prelude::{RigidBodyBuilder, Vector};
+    // The frame: a torso turned by yaw θ (and tilted) sees its own forward axis as +x and
+    // its left as +y, whatever its seat.
+    for yaw in [-2.5f32, -0.1, 0.0, 0.7, 3.0] {
+        for tilt in [0.0f32, 0.3] {
+            let mut body = RigidBodyBuilder::dynamic().build();
+            body.set_rotation(
+                Rotation::from_rotation_z(yaw) * Rotation::from_rotation_y(tilt),
+                false,
+            );
+            let turn = super::sumo::heading_frame(&body);
+            let (s, c) = yaw.sin_cos();
+            for (world, seen) in [
+                (Vector::new(c, s, 0.4), [1.0, 0.0]),
+                (Vector::new(-s, c, -1.0), [0.0, 1.0]),
+                (Vector::new(-2.0 * c, -2.0 * s, 0.0), [-2.0, 0.0]),
+            ] {
+                let got = turn(world);
+                assert!(
+                    (got[0] - seen[0]).abs() < 1e-5 && (got[1] - seen[1]).abs() < 1e-5,
+                    "yaw {yaw}, tilt {tilt}: {world:?} read as {got:?}, not {seen:?}"
+                );
+            }
+        }
+    }
+    // In the game: 6 more values before the fraction left, the rest as without them, and
+    // the heading values keep the lengths they turn (the torsos' distance, one's own
+    // distance from the centre).
+    let plain = "sumo-ants(arena=3)";
+    let mut a = load_physics(plain).unwrap();
+    let mut b = load_physics("sumo-ants(arena=3,heading=true)").unwrap();
+    let n = a.spec().players[0].obs_size;
+    assert_eq!(b.spec().players[0].obs_size, n + 6);
+    let features = b.opponent_features(0).unwrap();
+    assert_eq!(features[..6], a.opponent_features(0).unwrap()[..]);
+    assert_eq!(features[6..], [n - 1, n, n + 1, n + 2]);
+    let pushes = [0.3f32, -0.2, 0.5, 0.1, -0.4, 0.2, 0.0, 0.6];
+    for seed in 0..4 {
+        let (oa, ob) = (a.reset(seed), b.reset(seed));
+        let check = |oa: &[Vec<f32>], ob: &[Vec<f32>], a: &PhysicsGame| {
+            for p in 0..2 {
+                let (x, y) = (&oa[p], &ob[p]);
+                assert_eq!(x[..n - 1], y[..n - 1], "seed {seed}, player {}", p + 1);
+                assert_eq!(x[n - 1], y[n + 5]);
+                let own = a.torso_position(p).unwrap();
+                let opp = a.torso_position(1 - p).unwrap();
+                let apart = (opp[0] - own[0]).hypot(opp[1] - own[1]);
+                let len = |i: usize| y[i].hypot(y[i + 1]);
+                assert!(
+                    (len(n - 1) - apart).abs() < 1e-4,
+                    "seed {seed}: {} vs {apart}",
+                    len(n - 1)
+                );
+                assert!((len(n + 3) - x[n - 3]).abs() < 1e-4, "seed {seed}");
+            }
+        };
+        check(&oa, &ob, &a);
+        for t in 0..40 {
+            let act: [Action; 2] = [0, 1].map(|p| {
+                Action::Box(
+                    pushes
+                        .iter()
+                        .map(|v| v * if (t + p) % 2 == 0 { 1.0 } else { -1.0 })
+                        .collect(),
+                )
+            });
+            let (sa, sb) = (a.step(&act).unwrap(), b.step(&act).unwrap());
+            check(&sa.obs, &sb.obs, &a);
+            if sa.done {
+                break;
+            }
+        }
+    }
+}
