@@ -88,14 +88,13 @@ fn competent_anchored_starcraft_bots_also_beat_each_script() {
     }
 }
 
-#[test]
-fn warm_started_sumo_ants_patrol_bots_push_but_are_short_of_the_bar() {
-    // PATROL warm-started from a Sumo-Ants attack (README, "Warm-started PATROL"): run 0 of
-    // the warm-started cross-play. They win about half their episodes against either guest,
-    // short of the bar (a lower bound of 0.7); held here to what they reach (100 episodes,
-    // seed 7: lower bounds 0.36-0.43), so a change to the game that stops them pushing fails.
+/// Holds the PATROL bots of run 0 in `docs/experiment-crossplay/DIR` on `game` to a lower
+/// bound of `floor` against either guest in their own seats (100 episodes, seed 7).
+fn check_reach(game: &str, dir: &str, floor: f64) {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../docs/experiment-crossplay/sumo-ants-warm/runs/patrol-0");
+        .join("../../docs/experiment-crossplay")
+        .join(dir)
+        .join("runs/patrol-0");
     let bot = |seat: u8| {
         root.join(format!("p{seat}.wasm"))
             .to_str()
@@ -103,9 +102,26 @@ fn warm_started_sumo_ants_patrol_bots_push_but_are_short_of_the_bar() {
             .to_string()
     };
     for opp in ["builtin:constant", "builtin:uniform"] {
-        let (w, low) = win_rate("sumo-ants", &bot(1), opp, 0, "100");
-        assert!(low >= 0.3, "player 1 against {opp}: {w} (low {low})");
-        let (w, low) = win_rate("sumo-ants", opp, &bot(2), 1, "100");
-        assert!(low >= 0.3, "player 2 against {opp}: {w} (low {low})");
+        let (w, low) = win_rate(game, &bot(1), opp, 0, "100");
+        assert!(
+            low >= floor,
+            "{dir} player 1 against {opp}: {w} (low {low})"
+        );
+        let (w, low) = win_rate(game, opp, &bot(2), 1, "100");
+        assert!(
+            low >= floor,
+            "{dir} player 2 against {opp}: {w} (low {low})"
+        );
     }
+}
+
+#[test]
+fn warm_started_sumo_ants_patrol_bots_push_but_are_short_of_the_bar() {
+    // PATROL warm-started from a Sumo-Ants attack (README, "Warm-started PATROL"), run 0 of
+    // each warm-started cross-play. Short of the bar (a lower bound of 0.7), they are held
+    // to what they reach, so a change to the game that stops them pushing fails: on the
+    // plain observation they win about half their episodes against either guest (lower
+    // bounds 0.36-0.43); with the heading values and γ = 0.995, about two thirds (0.55-0.64).
+    check_reach("sumo-ants", "sumo-ants-warm", 0.3);
+    check_reach("sumo-ants(heading=true)", "sumo-ants-heading", 0.5);
 }
