@@ -31,9 +31,9 @@ fn play(game: &str, p1: &str, p2: &str, episodes: &str) -> serde_json::Value {
     .unwrap()
 }
 
-/// The bot of `seat` (1 or 2) in `docs/bots/DIR`.
-fn bot(dir: &str, seat: u8) -> String {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/bots");
+/// The bot of `seat` (1 or 2) in `DIR` under `docs/`.
+fn docs_bot(dir: &str, seat: u8) -> String {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs");
     root.join(dir)
         .join(format!("p{seat}.wasm"))
         .to_str()
@@ -41,14 +41,32 @@ fn bot(dir: &str, seat: u8) -> String {
         .to_string()
 }
 
-fn check_bar(game: &str, dir: &str, episodes: &str) {
-    let bot = |seat: u8| bot(dir, seat);
+/// The bot of `seat` (1 or 2) in `docs/bots/DIR`.
+fn bot(dir: &str, seat: u8) -> String {
+    docs_bot(&format!("bots/{dir}"), seat)
+}
+
+/// The bots in `docs/DIR` on `game`, each in its own seat, against either guest: every
+/// win rate's lower bound at least `floor`.
+fn check_floor(game: &str, dir: &str, episodes: &str, floor: f64) {
+    let bot = |seat: u8| docs_bot(dir, seat);
     for opp in ["builtin:constant", "builtin:uniform"] {
         let (w, low) = win_rate(game, &bot(1), opp, 0, episodes);
-        assert!(low >= 0.7, "{game} player 1 against {opp}: {w} (low {low})");
+        assert!(
+            low >= floor,
+            "{game} {dir} player 1 against {opp}: {w} (low {low})"
+        );
         let (w, low) = win_rate(game, opp, &bot(2), 1, episodes);
-        assert!(low >= 0.7, "{game} player 2 against {opp}: {w} (low {low})");
+        assert!(
+            low >= floor,
+            "{game} {dir} player 2 against {opp}: {w} (low {low})"
+        );
     }
+}
+
+/// The bots in `docs/bots/DIR` meet the bar.
+fn check_bar(game: &str, dir: &str, episodes: &str) {
+    check_floor(game, &format!("bots/{dir}"), episodes, 0.7);
 }
 
 #[test]
@@ -88,33 +106,6 @@ fn competent_anchored_starcraft_bots_also_beat_each_script() {
     }
 }
 
-/// Holds the PATROL bots of run 0 in `docs/experiment-crossplay/DIR` on `game` to a lower
-/// bound of `floor` against either guest in their own seats (100 episodes, seed 7).
-fn check_reach(game: &str, dir: &str, floor: f64) {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../docs/experiment-crossplay")
-        .join(dir)
-        .join("runs/patrol-0");
-    let bot = |seat: u8| {
-        root.join(format!("p{seat}.wasm"))
-            .to_str()
-            .unwrap()
-            .to_string()
-    };
-    for opp in ["builtin:constant", "builtin:uniform"] {
-        let (w, low) = win_rate(game, &bot(1), opp, 0, "100");
-        assert!(
-            low >= floor,
-            "{dir} player 1 against {opp}: {w} (low {low})"
-        );
-        let (w, low) = win_rate(game, opp, &bot(2), 1, "100");
-        assert!(
-            low >= floor,
-            "{dir} player 2 against {opp}: {w} (low {low})"
-        );
-    }
-}
-
 #[test]
 fn warm_started_sumo_ants_patrol_bots_push_but_are_short_of_the_bar() {
     // PATROL warm-started from a Sumo-Ants attack (README, "Warm-started PATROL"), run 0 of
@@ -122,6 +113,13 @@ fn warm_started_sumo_ants_patrol_bots_push_but_are_short_of_the_bar() {
     // to what they reach, so a change to the game that stops them pushing fails: on the
     // plain observation they win about half their episodes against either guest (lower
     // bounds 0.36-0.43); with the heading values and γ = 0.995, about two thirds (0.55-0.64).
-    check_reach("sumo-ants", "sumo-ants-warm", 0.3);
-    check_reach("sumo-ants(heading=true)", "sumo-ants-heading", 0.5);
+    // 100 episodes a seat and guest.
+    let run0 = |name: &str| format!("experiment-crossplay/{name}/runs/patrol-0");
+    check_floor("sumo-ants", &run0("sumo-ants-warm"), "100", 0.3);
+    check_floor(
+        "sumo-ants(heading=true)",
+        &run0("sumo-ants-heading"),
+        "100",
+        0.5,
+    );
 }
