@@ -39,6 +39,72 @@ impl Player for Instance {
     }
 }
 
+/// A player that, each episode, plays one of `others` instead of `main` with probability
+/// `share` (the one drawn uniformly): PATROL's [`crate::solvers::SolverConfig::anchor_share`].
+/// Both draws are functions of the episode's reset seed, so rollouts stay reproducible.
+pub struct ShareMix {
+    main: Box<dyn Player>,
+    others: Vec<Box<dyn Player>>,
+    share: f64,
+    /// 0 for `main`, `1 + i` for `others[i]`.
+    current: usize,
+}
+
+impl ShareMix {
+    pub fn new(main: Box<dyn Player>, others: Vec<Box<dyn Player>>, share: f64) -> Self {
+        ShareMix {
+            main,
+            others,
+            share,
+            current: 0,
+        }
+    }
+
+    /// Who plays the episode whose reset seed is `seed`: 0 for the main player, `1 + i` for
+    /// `others[i]`.
+    pub fn member_for(&self, seed: u64) -> usize {
+        if self.others.is_empty() {
+            return 0;
+        }
+        let u = (crate::seed::derive_seed(seed, 0x5348_4152) >> 11) as f64 / (1u64 << 53) as f64;
+        if u >= self.share {
+            return 0;
+        }
+        1 + (crate::seed::derive_seed(seed, 0x414e_4348) % self.others.len() as u64) as usize
+    }
+
+    fn now(&mut self) -> &mut dyn Player {
+        match self.current {
+            0 => self.main.as_mut(),
+            i => self.others[i - 1].as_mut(),
+        }
+    }
+}
+
+impl Player for ShareMix {
+    fn label(&self) -> String {
+        match self.current {
+            0 => self.main.label(),
+            i => self.others[i - 1].label(),
+        }
+    }
+    fn reset(&mut self, seed: u64) -> Result<(), GuestError> {
+        self.current = self.member_for(seed);
+        self.now().reset(seed)
+    }
+    fn act(&mut self, obs: &[f32]) -> Result<Distribution, GuestError> {
+        self.now().act(obs)
+    }
+    fn observe(
+        &mut self,
+        reward: f32,
+        opponent: Option<&Action>,
+        done: bool,
+    ) -> Result<(), GuestError> {
+        self.now().observe(reward, opponent, done)
+    }
+}
+
 /// Draws an action from a distribution with the host's generator, and returns it with its
 /// log-probability (0 for exact actions). Categorical sampling uses a numerically stable
 /// softmax; Gaussian sampling `mean + exp(log_std) * N(0, 1)`.
@@ -122,5 +188,64 @@ mod tests {
         assert!((p - 0.75).abs() < 0.015, "{p}");
         let (_, logp) = sample(&d, &mut rng);
         assert!((logp - 0.75f32.ln()).abs() < 1e-5 || (logp - 0.25f32.ln()).abs() < 1e-5);
+    }
+
+    /// Plays one fixed logit, its tag, and counts its resets.
+    struct Tagged(f32, std::rc::Rc<std::cell::Cell<u32>>);
+
+    impl Player for Tagged {
+        fn label(&self) -> String {
+            format!("tag {}", self.0)
+        }
+        fn reset(&mut self, _: u64) -> Result<(), GuestError> {
+            self.1.set(self.1.get() + 1);
+            Ok(())
+        }
+        fn act(&mut self, _: &[f32]) -> Result<Distribution, GuestError> {
+            Ok(Distribution::Categorical {
+                logits: vec![self.0],
+            })
+        }
+        fn observe(&mut self, _: f32, _: Option<&Action>, _: bool) -> Result<(), GuestError> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_share_mix_plays_the_others_in_that_share_of_episodes_by_the_seed() {
+        let resets: Vec<_> = (0..3)
+            .map(|_| std::rc::Rc::new(std::cell::Cell::new(0)))
+            .collect();
+        let make = || {
+            let others: Vec<Box<dyn Player>> = vec![
+                Box::new(Tagged(1.0, resets[1].clone())),
+                Box::new(Tagged(2.0, resets[2].clone())),
+            ];
+            ShareMix::new(Box::new(Tagged(0.0, resets[0].clone())), others, 0.3)
+        };
+        let (mut a, b) = (make(), make());
+        let n = 20_000u64;
+        let mut counts = [0u32; 3];
+        for seed in 0..n {
+            a.reset(seed).unwrap();
+            let Distribution::Categorical { logits } = a.act(&[]).unwrap() else {
+                panic!("a categorical tag")
+            };
+            let who = logits[0] as usize;
+            // The member is the one the seed names, and it is the one that was reset.
+            assert_eq!(who, b.member_for(seed));
+            assert_eq!(a.label(), format!("tag {}", who as f32));
+            counts[who] += 1;
+        }
+        for (c, r) in counts.iter().zip(&resets) {
+            assert_eq!(*c, r.get(), "each reset reaches the member that plays");
+        }
+        let share = |c: u32| f64::from(c) / n as f64;
+        assert!((share(counts[0]) - 0.7).abs() < 0.015, "{counts:?}");
+        assert!((share(counts[1]) - 0.15).abs() < 0.015, "{counts:?}");
+        assert!((share(counts[2]) - 0.15).abs() < 0.015, "{counts:?}");
+        // Share 0 is the main player alone.
+        let mut none = ShareMix::new(Box::new(Tagged(0.0, resets[0].clone())), vec![], 0.0);
+        assert!((0..100).all(|s| none.reset(s).is_ok() && none.member_for(s) == 0));
     }
 }

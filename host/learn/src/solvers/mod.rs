@@ -222,6 +222,19 @@ pub struct SolverConfig {
     /// seat's output is one of its own learners, as in Algorithm 1; not written then.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub cross_seat_pick: bool,
+    /// PATROL and `patrol-proximal` with [`Self::anchors`] (beyond the paper): the share of
+    /// each learner's training episodes played against an anchor, drawn uniformly, instead of
+    /// its strongest opponent when that opponent is a learner. Step 2.1 then picks only
+    /// learners to beat the strongest opponent in the table: an anchor that is no longer
+    /// anyone's strongest opponent is never trained against again, and a learner can forget
+    /// how to beat it. This keeps it in every learner's batches. Such batches play on this
+    /// machine, as an anchor's do. 0 (the default): Algorithm 1's choice; not written then.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub anchor_share: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 /// [`SolverConfig::magnet_floor`]'s default, δ = 0.05 (the README's "A floor under the
@@ -289,6 +302,7 @@ impl Default for SolverConfig {
             magnet_floor: None,
             anchors: Vec::new(),
             cross_seat_pick: false,
+            anchor_share: 0.0,
         }
     }
 }
@@ -436,6 +450,19 @@ impl SolverConfig {
             return Err(anyhow!(
                 "iterations (I) is {}, more than the maximum of {MAX_ITERATIONS}",
                 self.iterations
+            ));
+        }
+        if !(self.anchor_share.is_finite() && (0.0..1.0).contains(&self.anchor_share)) {
+            return Err(anyhow!(
+                "anchor_share is {}, must be a share of the episodes in [0, 1) (e.g. 0.25)",
+                self.anchor_share
+            ));
+        }
+        if self.anchor_share > 0.0 && self.anchors.is_empty() {
+            return Err(anyhow!(
+                "anchor_share is {} but there are no anchors to play: list them in `anchors` \
+                 (e.g. [\"builtin:constant\"]) or remove `anchor_share`",
+                self.anchor_share
             ));
         }
         if self.anchors.len() > MAX_ANCHORS {
@@ -1006,6 +1033,32 @@ mod tests {
             !text.contains("magnet_floor") && !text.contains("adv_std_floor"),
             "{text}"
         );
+    }
+
+    #[test]
+    fn an_anchor_share_needs_anchors_and_a_share_below_one() {
+        let mut cfg = SolverConfig {
+            anchor_share: 0.25,
+            ..SolverConfig::default()
+        };
+        let err = cfg.check().unwrap_err().to_string();
+        assert!(
+            err.contains("no anchors") && err.contains("`anchors`"),
+            "{err}"
+        );
+        cfg.anchors = vec!["builtin:constant".into()];
+        cfg.check().unwrap();
+        for bad in [1.0, -0.1, f64::NAN] {
+            cfg.anchor_share = bad;
+            let err = cfg.check().unwrap_err().to_string();
+            assert!(
+                err.contains("anchor_share") && err.contains("[0, 1)"),
+                "{err}"
+            );
+        }
+        // Left at 0 it is not written, so earlier runs' settings read as they were.
+        let text = serde_json::to_string(&SolverConfig::default()).unwrap();
+        assert!(!text.contains("anchor_share"), "{text}");
     }
 
     #[test]

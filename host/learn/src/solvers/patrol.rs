@@ -33,6 +33,11 @@
 //! other seat better than that seat's own learners is output there. The solution's table and
 //! `picked` are the extended ones, and so is the gap a certificate reads.
 //!
+//! **The anchor share** ([`SolverConfig::anchor_share`], beyond the paper, with anchors):
+//! in step 2.2 a learner whose strongest opponent is a learner plays that share of its
+//! episodes against a uniformly drawn anchor instead ([`ShareMix`]), so it keeps training
+//! against the anchors after they stop being anyone's strongest opponent.
+//!
 //! `patrol-proximal` ([`Method::PatrolProximal`], beyond the paper) is the same loop with
 //! one change in step 2.2: each learner's PPO loss also pulls it towards its side's magnet
 //! ([`super::magnet`]), a slow average of the side's policies: it starts as their mean and
@@ -49,7 +54,7 @@ use super::{
 };
 use crate::learner::Learner;
 use crate::matches::fitted;
-use crate::player::Player;
+use crate::player::{Player, ShareMix};
 use crate::rollout::{NativePolicy, OpponentSpec, Params, PlayerFactory, RemoteRollouts};
 use crate::seed::derive_seed;
 
@@ -262,8 +267,17 @@ pub fn patrol(
                 let layout = &problem.layouts[seat];
                 // Indices from K on are the anchors (module docs).
                 let fixed = opp.checked_sub(k_pairs);
+                let share = cfg.anchor_share;
+                let mixed = fixed.is_none() && share > 0.0;
                 let factory: Box<PlayerFactory> = match fixed {
                     Some(a) => Box::new(move || anchor(a, seat)),
+                    None if mixed => Box::new(|| {
+                        let others = (0..anchors.len())
+                            .map(|a| anchor(a, seat))
+                            .collect::<Result<Vec<_>>>()?;
+                        let main = native(seat, &pops[seat][opp])?;
+                        Ok(Box::new(ShareMix::new(main, others, share)) as Box<dyn Player>)
+                    }),
                     None => Box::new(|| native(seat, &pops[seat][opp])),
                 };
                 let learner = &mut learners[side][k];
@@ -271,6 +285,7 @@ pub fn patrol(
                 // An anchor is a guest here: its opponent's rollouts stay on this machine.
                 let remote = match fixed {
                     Some(_) => None,
+                    None if mixed => None,
                     None => problem.workers.map(|workers| RemoteRollouts {
                         workers,
                         shaping,

@@ -1082,15 +1082,19 @@ mod tests {
         assert!(e.contains("another run"), "{e}");
     }
 
-    #[test]
-    fn patrol_chooses_among_learners_and_anchors_and_resumes_with_them() {
-        use crate::solvers::{Checkpoints, ValueTable, solve_resumable};
+    /// `builtin:constant` (action 0 on a matrix game), loaded as an anchor.
+    fn constant_anchor() -> [patrol_runtime::Guest; 1] {
         use patrol_runtime::{Limits, Runtime, RuntimeConfig};
         let rt = Runtime::new(RuntimeConfig::default()).unwrap();
         let bytes = patrol_guests::by_name("constant").unwrap();
-        let anchors = [rt
-            .load_bytes("builtin:constant", bytes, Limits::default())
-            .unwrap()];
+        [rt.load_bytes("builtin:constant", bytes, Limits::default())
+            .unwrap()]
+    }
+
+    #[test]
+    fn patrol_chooses_among_learners_and_anchors_and_resumes_with_them() {
+        use crate::solvers::{Checkpoints, ValueTable, solve_resumable};
+        let anchors = constant_anchor();
         let toy = load_toy("matching-pennies").unwrap();
         let g = toy.clone().into_game();
         let spec = g.spec().clone();
@@ -1163,6 +1167,74 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("name 0 anchors but 1 were loaded"), "{e}");
+    }
+
+    #[test]
+    fn an_anchor_share_keeps_the_learners_training_against_the_anchors() {
+        use crate::solvers::{Checkpoints, solve_resumable};
+        let anchors = constant_anchor();
+        // Matching pennies: the anchor always plays H, so player 1's best response is H and
+        // player 2's is T; at the NE every learner plays both halves.
+        let toy = load_toy("matching-pennies").unwrap();
+        let g = toy.clone().into_game();
+        let spec = g.spec().clone();
+        let layouts = [toy_layout(&spec, 0), toy_layout(&spec, 1)];
+        let problem = Problem {
+            game: g.as_ref(),
+            layouts: layouts.clone(),
+            starts: toy_starts(&toy, 2, 3, ToyStart::Spread).unwrap(),
+            workers: None,
+            anchors: &anchors,
+        };
+        // How much each side's learners win against the anchor, and which opponents they
+        // chose, after a run with `share`.
+        let run = |share: f64| {
+            let cfg = SolverConfig {
+                pairs: 2,
+                inner_iterations: 2,
+                anchors: vec!["builtin:constant".into()],
+                anchor_share: share,
+                ..quick(12, 1e-2)
+            };
+            let mut last = None;
+            let sol = solve_resumable(
+                Method::Patrol,
+                &problem,
+                &cfg,
+                3,
+                &mut |_, pops: &Populations| last = Some(pops.clone()),
+                &mut Checkpoints::default(),
+            )
+            .unwrap();
+            let pops = last.unwrap();
+            let Toy::Matrix(m) = &toy else { panic!() };
+            let h = [1.0, 0.0];
+            let edge = [0, 1].map(|side| {
+                pops[side]
+                    .iter()
+                    .map(|p| match strategy(&toy, &layouts[side], side, p) {
+                        Strategy::Mixed(q) if side == 0 => m.value(&q, &h),
+                        Strategy::Mixed(q) => -m.value(&h, &q),
+                        Strategy::Point(_) => unreachable!(),
+                    })
+                    .sum::<f64>()
+                    / 2.0
+            });
+            (edge, sol)
+        };
+        let (plain, _) = run(0.0);
+        let (shared, sol) = run(0.9);
+        // With most episodes against H, every side leans to its best response to it, far
+        // more than Algorithm 1's learners, which train against H only when the table names it.
+        for side in 0..2 {
+            assert!(
+                shared[side] > 0.5 && shared[side] > plain[side] + 0.3,
+                "side {side}: {shared:?} with the share, {plain:?} without"
+            );
+        }
+        // The same run again is the same run (the draws are the episodes' seeds).
+        let (again, sol2) = run(0.9);
+        assert_eq!((again, sol2.policies), (shared, sol.policies));
     }
 
     #[test]
