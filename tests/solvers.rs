@@ -1,5 +1,7 @@
 //! `patrol train` and `patrol experiment toy`: the real binary, small budgets, fixed seeds.
 
+use std::path::Path;
+
 use crate::util::{fails, ok, small_bot, tempdir, write};
 
 /// A fast configuration for tests: batch 256 and a larger learning rate than the official
@@ -7,6 +9,35 @@ use crate::util::{fails, ok, small_bot, tempdir, write};
 const QUICK: &str = r#"{"iterations": 60, "eval_episodes": 300,
   "ppo": {"envs": 4, "steps_per_env": 64, "learning_rate": 0.003, "anneal_lr": false,
           "num_minibatches": 4, "update_epochs": 4}}"#;
+
+/// `patrol train` of rock-paper-scissors with `method`, I = `iterations`, the trainable
+/// guest `policy` and the settings file `cfg`, into `out`, then `extra`.
+fn train_rps(
+    method: &str,
+    iterations: &str,
+    policy: &Path,
+    cfg: &Path,
+    out: &Path,
+    extra: &[&str],
+) {
+    let mut args = vec![
+        "train",
+        "--game",
+        "rock-paper-scissors",
+        "--method",
+        method,
+        "--iterations",
+        iterations,
+        "--policy",
+        policy.to_str().unwrap(),
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend(extra);
+    ok(&args);
+}
 
 #[test]
 fn solvers_train_writes_bots_curve_and_summary() {
@@ -122,21 +153,7 @@ fn solvers_train_a_user_supplied_trainable_guest() {
     let cfg = write(dir.path(), "cfg.json", QUICK.as_bytes());
     let guest = small_bot(dir.path(), "rock-paper-scissors", "guest.wasm");
     let out = dir.path().join("run");
-    ok(&[
-        "train",
-        "--game",
-        "rock-paper-scissors",
-        "--method",
-        "self-play",
-        "--iterations",
-        "3",
-        "--policy",
-        guest.to_str().unwrap(),
-        "--config",
-        cfg.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    train_rps("self-play", "3", &guest, &cfg, &out, &[]);
     let info: serde_json::Value =
         serde_json::from_str(&ok(&["inspect", out.join("p2.wasm").to_str().unwrap()])).unwrap();
     assert_eq!(info["bot"]["method"], "self-play", "{info}");
@@ -173,34 +190,11 @@ fn solvers_a_trained_bot_given_as_policy_is_a_warm_start() {
              "anneal_lr": false, "num_minibatches": 4, "update_epochs": 1}}"#,
     );
     let fresh = small_bot(dir.path(), "rock-paper-scissors", "fresh.wasm");
-    let fresh_s = fresh.to_str().unwrap();
-    let train = |policy: &str, cfg: &std::path::Path, iterations: &str, out: &str| {
-        ok(&[
-            "train",
-            "--game",
-            "rock-paper-scissors",
-            "--method",
-            "self-play-latest",
-            "--iterations",
-            iterations,
-            "--policy",
-            policy,
-            "--config",
-            cfg.to_str().unwrap(),
-            "--out",
-            out,
-        ]);
-    };
     let first = dir.path().join("first");
-    train(fresh_s, &quick, "20", first.to_str().unwrap());
+    train_rps("self-play-latest", "20", &fresh, &quick, &first, &[]);
     let trained = first.join("p1.wasm");
     let second = dir.path().join("second");
-    train(
-        trained.to_str().unwrap(),
-        &frozen,
-        "1",
-        second.to_str().unwrap(),
-    );
+    train_rps("self-play-latest", "1", &trained, &frozen, &second, &[]);
     let logits = |bot: &std::path::Path| -> Vec<f64> {
         let v: serde_json::Value =
             serde_json::from_str(&ok(&["act", bot.to_str().unwrap(), "--obs", "1"])).unwrap();
@@ -227,6 +221,47 @@ fn solvers_a_trained_bot_given_as_policy_is_a_warm_start() {
             "{bot}: {got:?}, the start bot plays {want:?}"
         );
     }
+}
+
+/// `--warm-all` starts every learner of a side from the `--policy` bot, not only the first:
+/// the first value table then plays identical policies in every cell, and its cells share
+/// their episode seeds, so they are all equal; without it the second pair starts elsewhere.
+#[test]
+fn solvers_warm_all_starts_every_learner_from_the_policy() {
+    let dir = tempdir();
+    let cfg = write(dir.path(), "cfg.json", QUICK.as_bytes());
+    // A trained bot: a fresh draw plays nearly uniformly, and so nearly as every other.
+    let fresh = small_bot(dir.path(), "rock-paper-scissors", "fresh.wasm");
+    let trained = dir.path().join("trained");
+    train_rps("self-play-latest", "20", &fresh, &cfg, &trained, &[]);
+    let bot = trained.join("p1.wasm");
+    let first_table = |extra: &[&str], out: &str| -> Vec<f64> {
+        let out = dir.path().join(out);
+        train_rps("patrol", "1", &bot, &cfg, &out, extra);
+        let curve = std::fs::read_to_string(out.join("curve.jsonl")).unwrap();
+        let first: serde_json::Value = serde_json::from_str(curve.lines().next().unwrap()).unwrap();
+        let rows = first["values"]
+            .as_array()
+            .unwrap_or_else(|| panic!("{first}"));
+        rows.iter()
+            .flat_map(|r| r.as_array().unwrap().iter().map(|v| v.as_f64().unwrap()))
+            .collect()
+    };
+    let warm = first_table(&["--warm-all"], "warm");
+    let mixed = first_table(&[], "mixed");
+    assert_eq!(warm.len(), 4);
+    assert!(warm.iter().all(|&v| v == warm[0]), "{warm:?}");
+    assert!(mixed.iter().any(|&v| v != mixed[0]), "{mixed:?}");
+    // Without a guest to start from there is nothing to start every learner at.
+    let e = crate::util::fails(&[
+        "train",
+        "--game",
+        "rock-paper-scissors",
+        "--warm-all",
+        "--out",
+        dir.path().join("none").to_str().unwrap(),
+    ]);
+    assert!(e.contains("no --policy was given"), "{e}");
 }
 
 #[test]

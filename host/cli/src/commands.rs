@@ -745,6 +745,7 @@ pub fn demo(a: DemoArgs) -> Result<()> {
         iterations: None,
         hidden: "64,64".into(),
         obs_normalization: false,
+        warm_all: false,
         start: patrol_learn::solvers::toy::ToyStart::Spread,
         force: a.force,
         nats: Default::default(),

@@ -246,6 +246,7 @@ pub fn crossplay(a: CrossplayArgs) -> Result<()> {
                     iterations: a.iterations,
                     hidden: a.hidden.clone(),
                     obs_normalization: false,
+                    warm_all: false,
                     start: ToyStart::Spread,
                     force: false,
                     nats: a.nats.clone(),

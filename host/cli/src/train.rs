@@ -56,6 +56,11 @@ pub struct TrainArgs {
     /// start), the others from fresh draws; toy games keep their seeded starts.
     #[arg(long, value_name = "FILE")]
     pub policy: Option<PathBuf>,
+    /// With --policy: every policy of each side starts from the guest's parameters, not only
+    /// the first, so no learner spends its budget learning to move from a fresh draw (the K
+    /// learners then differ by their training seeds alone).
+    #[arg(long)]
+    pub warm_all: bool,
     /// Every solver setting as JSON (a `SolverConfig`; missing fields take their defaults).
     /// Without it a toy game trains with Experiment I's settings for its kind (matrix or
     /// Euclidean), any other game with the multi-step defaults (CleanRL PPO, l = 4, M = 32).
@@ -157,6 +162,12 @@ fn policy_source(
             ACTOR_OUTPUT_GAIN,
         )
     };
+    if a.warm_all && a.policy.is_none() {
+        bail!(
+            "--warm-all starts every policy from the --policy guest's parameters, but no \
+             --policy was given: name the trained bot to start from, or drop --warm-all"
+        );
+    }
     if let Some(path) = &a.policy {
         if a.obs_normalization {
             bail!(
@@ -201,7 +212,10 @@ fn policy_source(
                 for side in 0..2 {
                     s[side].push(own[side].clone());
                     for k in 1..cfg.pairs {
-                        s[side].push(fresh(&layouts[side], side, k));
+                        s[side].push(match a.warm_all {
+                            true => own[side].clone(),
+                            false => fresh(&layouts[side], side, k),
+                        });
                     }
                 }
                 s
@@ -371,6 +385,9 @@ pub fn train(a: TrainArgs) -> Result<()> {
     // Recorded only when on, so runs made before the flag keep their ids.
     if a.obs_normalization {
         args["obs_normalization"] = json!(true);
+    }
+    if a.warm_all {
+        args["warm_all"] = json!(true);
     }
     // Before anything is written.
     cfg.check_method(method)?;
