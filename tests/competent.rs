@@ -112,7 +112,8 @@ fn warm_started_sumo_ants_patrol_bots_push_but_are_short_of_the_bar() {
     // each warm-started cross-play. Short of the bar (a lower bound of 0.7), they are held
     // to what they reach, so a change to the game that stops them pushing fails: on the
     // plain observation they win about half their episodes against either guest (lower
-    // bounds 0.36-0.43); with the heading values and γ = 0.995, about two thirds (0.55-0.64).
+    // bounds 0.36-0.43); with the heading values and γ = 0.995, about two thirds (0.55-0.64);
+    // with an anchor share of 0.3 too (docs/bots/sumo-ants-share), 0.57-0.70.
     // 100 episodes a seat and guest.
     let run0 = |name: &str| format!("experiment-crossplay/{name}/runs/patrol-0");
     check_floor("sumo-ants", &run0("sumo-ants-warm"), "100", 0.3);
@@ -121,5 +122,11 @@ fn warm_started_sumo_ants_patrol_bots_push_but_are_short_of_the_bar() {
         &run0("sumo-ants-heading"),
         "100",
         0.5,
+    );
+    check_floor(
+        "sumo-ants(heading=true)",
+        "bots/sumo-ants-share",
+        "100",
+        0.55,
     );
 }
