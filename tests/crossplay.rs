@@ -159,12 +159,16 @@ fn crossplay_refuses_bad_input_before_training() {
     a.extend(["--policy", "no-such-bot.wasm"]);
     let e = fails(&a);
     assert!(e.contains("--policy `no-such-bot.wasm`"), "{e}");
+    let mut a = args(o, c, "1");
+    a.push("--warm-all");
+    let e = fails(&a);
+    assert!(e.contains("no --policy was given"), "{e}");
     assert!(!out.join("matching-pennies").exists());
 }
 
 /// `--patrol-config` replaces `--config` for the PATROL runs only (anchors are PATROL's
-/// alone), and `--policy` is what every run trains; a bad `--patrol-config` is refused
-/// before anything is trained.
+/// alone), and `--policy` is what every run trains (`--warm-all` reaching PATROL's runs
+/// alone); a bad `--patrol-config` is refused before anything is trained.
 #[test]
 fn crossplay_gives_patrol_its_own_settings_and_every_run_the_policy() {
     let dir = tempdir();
@@ -182,7 +186,7 @@ fn crossplay_gives_patrol_its_own_settings_and_every_run_the_policy() {
     assert!(!out.join("matching-pennies").exists());
     let mut a = args(o, c, "1");
     a.extend(["--patrol-config", patrol_cfg.to_str().unwrap()]);
-    a.extend(["--policy", policy.to_str().unwrap()]);
+    a.extend(["--policy", policy.to_str().unwrap(), "--warm-all"]);
     stderr_of(&a);
     let run_args = |name: &str| -> serde_json::Value {
         let p = out.join("matching-pennies").join(name).join("run.json");
@@ -196,6 +200,8 @@ fn crossplay_gives_patrol_its_own_settings_and_every_run_the_policy() {
         serde_json::json!(["builtin:uniform"])
     );
     assert!(self_play["config"]["anchors"].is_null(), "{self_play}");
+    assert_eq!(patrol["warm_all"], true, "{patrol}");
+    assert!(self_play["warm_all"].is_null(), "{self_play}");
     for r in [&patrol, &self_play] {
         assert_eq!(r["policy"], policy.to_str().unwrap(), "{r}");
     }

@@ -54,6 +54,10 @@ pub struct CrossplayArgs {
     /// `patrol train --policy` (a trained bot is a warm start for each side's first policy).
     #[arg(long, value_name = "FILE")]
     pub policy: Option<PathBuf>,
+    /// With --policy: PATROL's runs start every learner of a side from it, as `patrol train
+    /// --warm-all`; the baselines, one policy a side, are unchanged.
+    #[arg(long)]
+    pub warm_all: bool,
     /// PATROL iterations I per run (the baselines get the same training budget).
     #[arg(long)]
     pub iterations: Option<usize>,
@@ -177,6 +181,12 @@ pub fn crossplay(a: CrossplayArgs) -> Result<()> {
     if let Some(p) = &a.patrol_config {
         crate::train::read_config(Some(p), None, a.iterations).context("--patrol-config")?;
     }
+    if a.warm_all && a.policy.is_none() {
+        bail!(
+            "--warm-all starts PATROL's learners from the --policy guest's parameters, but no \
+             --policy was given: name the trained bot to start from, or drop --warm-all"
+        );
+    }
     // Every game first, so a misspelt one is reported before hours of training.
     for g in &a.games {
         patrol_games::load_game(g).with_context(|| format!("--game `{g}`"))?;
@@ -246,7 +256,7 @@ pub fn crossplay(a: CrossplayArgs) -> Result<()> {
                     iterations: a.iterations,
                     hidden: a.hidden.clone(),
                     obs_normalization: false,
-                    warm_all: false,
+                    warm_all: a.warm_all && t.method.is_patrol(),
                     start: ToyStart::Spread,
                     force: false,
                     nats: a.nats.clone(),
