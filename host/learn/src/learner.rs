@@ -357,6 +357,7 @@ impl Learner {
             lambda: cfg.gae_lambda,
             adam_eps: cfg.adam_eps,
             threads: cfg.threads,
+            obs_norm_prior: cfg.obs_norm_prior,
             settings: UpdateSettings {
                 coefs: LossCoefs {
                     objective: Objective::ClippedSurrogate,
@@ -447,6 +448,7 @@ impl Learner {
             lambda: cfg.gae_lambda,
             adam_eps: cfg.adam_eps,
             threads: cfg.threads,
+            obs_norm_prior: None,
             settings: UpdateSettings {
                 coefs: LossCoefs {
                     objective: Objective::PolicyGradient,
@@ -504,6 +506,13 @@ impl Learner {
         let mut extra = extra;
         self.actor_adam.eps = plan.adam_eps;
         self.critic_adam.eps = plan.adam_eps;
+        // A warm start's statistics weigh as the prior's count of samples (once, as it
+        // starts; a resumed learner's count is in its checkpoint).
+        if self.iteration == 0
+            && let (Some(rms), Some(n)) = (&mut self.obs_rms, plan.obs_norm_prior)
+        {
+            rms.count = rms.count.max(n);
+        }
         for _ in 0..iterations {
             let t0 = Instant::now();
             let rcfg = RolloutConfig {
@@ -631,6 +640,8 @@ struct Plan<'a> {
     lambda: f64,
     adam_eps: f64,
     threads: Option<usize>,
+    /// [`PpoConfig::obs_norm_prior`].
+    obs_norm_prior: Option<f64>,
     settings: UpdateSettings,
     lr_at: &'a dyn Fn(u64) -> f64,
 }
@@ -953,6 +964,55 @@ mod tests {
             straight.params(),
             Learner::new(straight.layout().clone(), 6).unwrap().params()
         );
+    }
+
+    #[test]
+    fn a_prior_keeps_a_warm_starts_observation_statistics() {
+        let game = patrol_games::load_game("matching-pennies").unwrap();
+        let opp = || {
+            Ok(Box::new(FixedPlayer {
+                label: "o".into(),
+                distribution: Distribution::Categorical {
+                    logits: vec![0.0, 0.0],
+                },
+            }) as Box<dyn Player>)
+        };
+        let mut layout = Layout::mlp(1, &[4], Activation::Tanh, Head::Categorical { n: 2 });
+        layout.obs_normalization = true;
+        // A start whose normaliser learned mean 5 and std 2, which this game's constant
+        // observation is far from.
+        let fresh = Learner::new(layout.clone(), 6).unwrap();
+        let mut start = fresh.params();
+        let (m, sd) = fresh.actor_net.norm.clone().unwrap();
+        start[m.start] = 5.0;
+        start[sd.start] = 2.0;
+        let after_one = |prior: Option<f64>| {
+            let mut l = Learner::from_params(layout.clone(), start.clone(), 6).unwrap();
+            let cfg = PpoConfig {
+                envs: 3,
+                steps_per_env: 40,
+                num_minibatches: 2,
+                update_epochs: 1,
+                threads: Some(1),
+                obs_norm_prior: prior,
+                ..PpoConfig::default()
+            };
+            l.train_against(game.as_ref(), 0, &opp, 1, &cfg, 10, &mut |_| {})
+                .unwrap();
+            let rms = l.obs_rms.as_ref().unwrap();
+            (rms.mean[0], rms.var[0].sqrt(), l.params()[m.start])
+        };
+        // CleanRL's count: the first batch replaces what the start learned.
+        let (mean, _, written) = after_one(None);
+        assert!((mean - 5.0).abs() > 1.0, "{mean}");
+        assert_eq!(written, mean as f32);
+        // With a prior of 10^9 samples, 120 new ones barely move it.
+        let (mean, std, written) = after_one(Some(1e9));
+        assert!(
+            (mean - 5.0).abs() < 1e-3 && (std - 2.0).abs() < 1e-3,
+            "{mean} {std}"
+        );
+        assert!((written - 5.0).abs() < 1e-3, "{written}");
     }
 
     #[test]

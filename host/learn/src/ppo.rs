@@ -83,6 +83,15 @@ pub struct PpoConfig {
     /// most joints and every win lost). In `[-20, 2]`. Not written when `None`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub log_std_min: Option<f64>,
+    /// How many samples a warm start's observation statistics count for when training goes
+    /// on (`None`, the default: CleanRL's `NormalizeObservation`, whose count starts at 1e-4,
+    /// so the first batch replaces the mean and variance the start learned). A bot stores its
+    /// normaliser's mean and std but not how many samples they summarise; with a prior of N
+    /// the first batch of B samples moves them by B / (N + B) of the way. Applied when a
+    /// learner starts (its first iteration), to policies that normalise their observations.
+    /// In `[0, 1e12]`. Not written when `None`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub obs_norm_prior: Option<f64>,
     /// The surrogate clip (0.2).
     pub clip_coef: f64,
     /// The clipped value loss (on).
@@ -116,6 +125,7 @@ impl Default for PpoConfig {
             norm_adv: true,
             adv_std_floor: None,
             log_std_min: None,
+            obs_norm_prior: None,
             clip_coef: 0.2,
             clip_vloss: true,
             ent_coef: 0.0,
@@ -166,6 +176,15 @@ impl PpoConfig {
                 "log_std_min",
                 m,
                 "must be in [-20, 2] (or absent for no floor)",
+            );
+        }
+        if let Some(n) = self.obs_norm_prior
+            && !(0.0..=1e12).contains(&n)
+        {
+            c.fail(
+                "obs_norm_prior",
+                n,
+                "must be a sample count in [0, 1e12] (or absent for CleanRL's)",
             );
         }
         c.non_negative("vf_coef", self.vf_coef);
@@ -1202,6 +1221,7 @@ mod tests {
             target_kl: Some(-0.1),
             threads: Some(0),
             log_std_min: Some(5.0),
+            obs_norm_prior: Some(-1.0),
             ..PpoConfig::default()
         };
         let e = bad.check().unwrap_err().to_string();
@@ -1212,6 +1232,7 @@ mod tests {
             "ppo.target_kl is -0.1",
             "ppo.threads is 0",
             "ppo.log_std_min is 5, must be in [-20, 2]",
+            "ppo.obs_norm_prior is -1, must be a sample count",
         ] {
             assert!(e.contains(want), "{want} missing from: {e}");
         }
