@@ -727,11 +727,16 @@ mod tests {
         }
     }
 
-    fn dummy() -> Result<Box<dyn Player>> {
+    /// A player that always plays these categorical logits.
+    fn fixed(label: &str, logits: Vec<f32>) -> Result<Box<dyn Player>> {
         Ok(Box::new(FixedPlayer {
-            label: "dummy".into(),
-            distribution: Distribution::Categorical { logits: vec![0.0] },
+            label: label.into(),
+            distribution: Distribution::Categorical { logits },
         }))
+    }
+
+    fn dummy() -> Result<Box<dyn Player>> {
+        fixed("dummy", vec![0.0])
     }
 
     fn bias_only(head: Head) -> Layout {
@@ -838,14 +843,7 @@ mod tests {
     #[test]
     fn ppo_best_responds_in_matching_pennies() {
         let game = patrol_games::load_game("matching-pennies").unwrap();
-        let heads_08 = || {
-            Ok(Box::new(FixedPlayer {
-                label: "heads-0.8".into(),
-                distribution: Distribution::Categorical {
-                    logits: vec![0.8f32.ln(), 0.2f32.ln()],
-                },
-            }) as Box<dyn Player>)
-        };
+        let heads_08 = || fixed("heads-0.8", vec![0.8f32.ln(), 0.2f32.ln()]);
         let mut l = Learner::new(bias_only(Head::Categorical { n: 2 }), 3).unwrap();
         let stats = l
             .train_against(game.as_ref(), 0, &heads_08, 30, &fast_ppo(), 9, &mut |_| {})
@@ -912,14 +910,7 @@ mod tests {
     #[test]
     fn resumed_checkpoint_equals_the_uninterrupted_run() {
         let game = patrol_games::load_game("matching-pennies").unwrap();
-        let opp = || {
-            Ok(Box::new(FixedPlayer {
-                label: "o".into(),
-                distribution: Distribution::Categorical {
-                    logits: vec![0.5, 0.0],
-                },
-            }) as Box<dyn Player>)
-        };
+        let opp = || fixed("o", vec![0.5, 0.0]);
         let mut layout = Layout::mlp(1, &[8, 8], Activation::Tanh, Head::Categorical { n: 2 });
         layout.obs_normalization = true;
         let cfg = PpoConfig {
@@ -969,14 +960,7 @@ mod tests {
     #[test]
     fn a_prior_keeps_a_warm_starts_observation_statistics() {
         let game = patrol_games::load_game("matching-pennies").unwrap();
-        let opp = || {
-            Ok(Box::new(FixedPlayer {
-                label: "o".into(),
-                distribution: Distribution::Categorical {
-                    logits: vec![0.0, 0.0],
-                },
-            }) as Box<dyn Player>)
-        };
+        let opp = || fixed("o", vec![0.0, 0.0]);
         let mut layout = Layout::mlp(1, &[4], Activation::Tanh, Head::Categorical { n: 2 });
         layout.obs_normalization = true;
         // A start whose normaliser learned mean 5 and std 2, which this game's constant

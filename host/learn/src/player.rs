@@ -43,18 +43,19 @@ impl Player for Instance {
 /// `share` (the one drawn uniformly): PATROL's [`crate::solvers::SolverConfig::anchor_share`].
 /// Both draws are functions of the episode's reset seed, so rollouts stay reproducible.
 pub struct ShareMix {
-    main: Box<dyn Player>,
-    others: Vec<Box<dyn Player>>,
+    /// The main player first, then the others.
+    members: Vec<Box<dyn Player>>,
     share: f64,
-    /// 0 for `main`, `1 + i` for `others[i]`.
+    /// The index in `members` of the one playing this episode.
     current: usize,
 }
 
 impl ShareMix {
     pub fn new(main: Box<dyn Player>, others: Vec<Box<dyn Player>>, share: f64) -> Self {
+        let mut members = vec![main];
+        members.extend(others);
         ShareMix {
-            main,
-            others,
+            members,
             share,
             current: 0,
         }
@@ -63,37 +64,28 @@ impl ShareMix {
     /// Who plays the episode whose reset seed is `seed`: 0 for the main player, `1 + i` for
     /// `others[i]`.
     pub fn member_for(&self, seed: u64) -> usize {
-        if self.others.is_empty() {
+        let others = self.members.len() as u64 - 1;
+        if others == 0 {
             return 0;
         }
         let u = (crate::seed::derive_seed(seed, 0x5348_4152) >> 11) as f64 / (1u64 << 53) as f64;
         if u >= self.share {
             return 0;
         }
-        1 + (crate::seed::derive_seed(seed, 0x414e_4348) % self.others.len() as u64) as usize
-    }
-
-    fn now(&mut self) -> &mut dyn Player {
-        match self.current {
-            0 => self.main.as_mut(),
-            i => self.others[i - 1].as_mut(),
-        }
+        1 + (crate::seed::derive_seed(seed, 0x414e_4348) % others) as usize
     }
 }
 
 impl Player for ShareMix {
     fn label(&self) -> String {
-        match self.current {
-            0 => self.main.label(),
-            i => self.others[i - 1].label(),
-        }
+        self.members[self.current].label()
     }
     fn reset(&mut self, seed: u64) -> Result<(), GuestError> {
         self.current = self.member_for(seed);
-        self.now().reset(seed)
+        self.members[self.current].reset(seed)
     }
     fn act(&mut self, obs: &[f32]) -> Result<Distribution, GuestError> {
-        self.now().act(obs)
+        self.members[self.current].act(obs)
     }
     fn observe(
         &mut self,
@@ -101,7 +93,7 @@ impl Player for ShareMix {
         opponent: Option<&Action>,
         done: bool,
     ) -> Result<(), GuestError> {
-        self.now().observe(reward, opponent, done)
+        self.members[self.current].observe(reward, opponent, done)
     }
 }
 
