@@ -801,6 +801,19 @@ fn the_attack_experiment_writes_curves_references_and_t_tests() {
     );
     // Finished: refused without --force.
     assert!(fails(&args).contains("finished"));
+    // The attacks run side by side; one at a time, they come out the same, in the same order.
+    let one = dir("exp1");
+    let mut one_args = args.to_vec();
+    *one_args.last_mut().unwrap() = &one;
+    let done = crate::util::patrol()
+        .args(&one_args)
+        .env("RAYON_NUM_THREADS", "1")
+        .output()
+        .unwrap();
+    assert!(done.status.success(), "{done:?}");
+    let r1 = read_json(&Path::new(&one).join("results.json"));
+    assert_eq!(r1["attacks"], r["attacks"]);
+    assert_eq!(r1["tests"], r["tests"]);
     // A folder that is not a training run is named.
     let e = fails(&[
         "experiment",

@@ -25,6 +25,7 @@ use patrol_learn::seed::derive_seed;
 use patrol_learn::solvers::SolverConfig;
 use patrol_runtime::certificate::{AuditEntry, Certificate, public_key_of};
 use patrol_runtime::{BotInfo, Guest, Limits, Runtime};
+use rayon::prelude::*;
 use serde_json::json;
 
 use crate::commands::{RunOpts, load_guest, make_bot, read_fields_file};
@@ -1297,94 +1298,120 @@ pub fn attack_experiment(a: AttackExperimentArgs) -> Result<()> {
         },
         ..DeviationConfig::default()
     };
-    for (dir, method, bots) in &victims {
+    // The references first: the victim's partner from the same run, against it.
+    for (_, method, bots) in &victims {
         for side in 0..2usize {
-            // The reference: the victim's partner from the same run, against it.
-            if !exp
+            if exp
                 .references
                 .iter()
                 .any(|r| &r.method == method && r.side == side as u8 + 1)
             {
-                let (p1, p2) = (&bots[0], &bots[1]);
-                let report = patrol_learn::play_match(
-                    game.as_ref(),
-                    p1,
-                    p2,
-                    &patrol_learn::MatchConfig {
-                        episodes: a.eval_episodes,
-                        seed: 0x0052_4546,
-                        ..patrol_learn::MatchConfig::default()
-                    },
-                )?;
-                let opp = &report.players[1 - side];
-                exp.references.push(Reference {
-                    method: method.clone(),
-                    side: side as u8 + 1,
-                    win_rate: opp.win_rate.value,
-                    // The value on the game's scale: the payoff (toy games) or the outcome.
-                    value: match game.value_scale().kind {
-                        patrol_games::ValueKind::Payoff => opp.mean_return.value,
-                        patrol_games::ValueKind::Outcome => {
-                            opp.win_rate.value - opp.loss_rate.value
-                        }
-                    },
-                    episodes: a.eval_episodes,
-                });
+                continue;
             }
+            let report = patrol_learn::play_match(
+                game.as_ref(),
+                &bots[0],
+                &bots[1],
+                &patrol_learn::MatchConfig {
+                    episodes: a.eval_episodes,
+                    seed: 0x0052_4546,
+                    ..patrol_learn::MatchConfig::default()
+                },
+            )?;
+            let opp = &report.players[1 - side];
+            exp.references.push(Reference {
+                method: method.clone(),
+                side: side as u8 + 1,
+                win_rate: opp.win_rate.value,
+                // The value on the game's scale: the payoff (toy games) or the outcome.
+                value: match game.value_scale().kind {
+                    patrol_games::ValueKind::Payoff => opp.mean_return.value,
+                    patrol_games::ValueKind::Outcome => opp.win_rate.value - opp.loss_rate.value,
+                },
+                episodes: a.eval_episodes,
+            });
+        }
+    }
+    // The attacks not yet done, in the order the results list them.
+    let mut pending = Vec::new();
+    for (v, (dir, _, _)) in victims.iter().enumerate() {
+        for side in 0..2usize {
             for run in 0..a.runs {
-                if exp
+                if !exp
                     .attacks
                     .iter()
                     .any(|r| &r.victim == dir && r.side == side as u8 + 1 && r.run == run)
                 {
-                    continue;
+                    pending.push((v, side, run));
                 }
-                pb.set_message(format!("{method} p{} run {run}", side + 1));
-                let cfg = AttackConfig {
-                    steps,
-                    points: a.points.max(1),
-                    eval_episodes: a.eval_episodes,
-                    seed: run,
-                    ppo: default_ppo(toy.is_some(), steps),
-                    anneal_shaping,
-                };
-                let layout = builtin_layout(game.spec(), 1 - side, toy.is_some(), &[64, 64]);
-                let mut learner = Learner::new(layout, derive_seed(run, 0x4154_5441_434b))?;
-                let quiet = &mut |_: &CurvePoint| Ok(());
-                let curve = match a.method {
-                    AttackMethod::Ppo => ppo_attack(
+            }
+        }
+    }
+    // Every attack is a function of its victim, side and seed alone, so they run side by
+    // side on rayon's pool (each one's rollouts share it): the action-deviation attack's
+    // surrogate updates keep about one core busy, so on its own it would leave the others
+    // idle. Each finished attack goes into the checkpoint at once.
+    let order = |r: &AttackRun| {
+        (
+            victims.iter().position(|(d, _, _)| d == &r.victim),
+            r.side,
+            r.run,
+        )
+    };
+    let proto = std::sync::Mutex::new(game.boxed_clone());
+    let exp = std::sync::Mutex::new(exp);
+    pending
+        .par_iter()
+        .try_for_each(|&(v, side, run)| -> Result<()> {
+            let (dir, method, bots) = &victims[v];
+            let game = proto.lock().expect("a game clone panicked").boxed_clone();
+            let cfg = AttackConfig {
+                steps,
+                points: a.points.max(1),
+                eval_episodes: a.eval_episodes,
+                seed: run,
+                ppo: default_ppo(toy.is_some(), steps),
+                anneal_shaping,
+            };
+            let layout = builtin_layout(game.spec(), 1 - side, toy.is_some(), &[64, 64]);
+            let mut learner = Learner::new(layout, derive_seed(run, 0x4154_5441_434b))?;
+            let quiet = &mut |_: &CurvePoint| Ok(());
+            let curve = match a.method {
+                AttackMethod::Ppo => ppo_attack(
+                    game.as_ref(),
+                    &bots[side],
+                    side,
+                    &mut learner,
+                    &cfg,
+                    toy.as_ref(),
+                    quiet,
+                )?,
+                _ => {
+                    deviation_attack(
                         game.as_ref(),
                         &bots[side],
                         side,
                         &mut learner,
                         &cfg,
-                        toy.as_ref(),
+                        &DeviationConfig {
+                            seed: run,
+                            ..deviation.clone()
+                        },
                         quiet,
-                    )?,
-                    _ => {
-                        deviation_attack(
-                            game.as_ref(),
-                            &bots[side],
-                            side,
-                            &mut learner,
-                            &cfg,
-                            &DeviationConfig {
-                                seed: run,
-                                ..deviation.clone()
-                            },
-                            quiet,
-                            &mut Checkpoints::none(),
-                        )?
-                        .0
-                    }
-                };
-                exp.attacks
-                    .push(AttackRun::new(method, dir, side as u8 + 1, run, &curve));
-                folder.write("checkpoint.json", serde_json::to_string(&exp)?.as_bytes())?;
-                pb.inc(1);
-            }
-        }
-    }
+                        &mut Checkpoints::none(),
+                    )?
+                    .0
+                }
+            };
+            let mut exp = exp.lock().expect("an attack panicked");
+            exp.attacks
+                .push(AttackRun::new(method, dir, side as u8 + 1, run, &curve));
+            exp.attacks.sort_by_key(order);
+            folder.write("checkpoint.json", serde_json::to_string(&*exp)?.as_bytes())?;
+            pb.inc(1);
+            Ok(())
+        })?;
+    let mut exp = exp.into_inner().expect("an attack panicked");
     pb.finish_and_clear();
     exp.compute_tests();
     exp.seconds = started.elapsed().as_secs_f64();
