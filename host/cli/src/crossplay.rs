@@ -181,12 +181,7 @@ pub fn crossplay(a: CrossplayArgs) -> Result<()> {
     if let Some(p) = &a.patrol_config {
         crate::train::read_config(Some(p), None, a.iterations).context("--patrol-config")?;
     }
-    if a.warm_all && a.policy.is_none() {
-        bail!(
-            "--warm-all starts PATROL's learners from the --policy guest's parameters, but no \
-             --policy was given: name the trained bot to start from, or drop --warm-all"
-        );
-    }
+    crate::train::check_warm_all(a.warm_all, a.policy.is_some())?;
     // Every game first, so a misspelt one is reported before hours of training.
     for g in &a.games {
         patrol_games::load_game(g).with_context(|| format!("--game `{g}`"))?;

@@ -162,12 +162,7 @@ fn policy_source(
             ACTOR_OUTPUT_GAIN,
         )
     };
-    if a.warm_all && a.policy.is_none() {
-        bail!(
-            "--warm-all starts every policy from the --policy guest's parameters, but no \
-             --policy was given: name the trained bot to start from, or drop --warm-all"
-        );
-    }
+    check_warm_all(a.warm_all, a.policy.is_some())?;
     if let Some(path) = &a.policy {
         if a.obs_normalization {
             bail!(
@@ -932,4 +927,16 @@ pub(crate) fn run_experiment(
         .collect::<Result<_>>()?;
     pb.finish_and_clear();
     Ok((folder, records, t0.elapsed().as_secs_f64()))
+}
+
+/// `--warm-all` needs `--policy`, the bot every learner starts from (`patrol train` and
+/// `patrol experiment crossplay`).
+pub(crate) fn check_warm_all(warm_all: bool, policy: bool) -> Result<()> {
+    if warm_all && !policy {
+        bail!(
+            "--warm-all starts every learner from the --policy guest's parameters, but no \
+             --policy was given: name the trained bot to start from, or drop --warm-all"
+        );
+    }
+    Ok(())
 }
