@@ -1,19 +1,24 @@
 //! The trained PATROL bots committed under `docs/bots/` meet issue 16's bar: against the
 //! zero-action guest (`builtin:constant`) and the uniform guest, in either seat, a win rate
-//! whose 95% lower bound (Wilson) is at least 0.7. The Sumo-Ants bots, not yet there, are
-//! held to what they reach.
+//! whose 95% lower bound (Wilson) is at least 0.7. The earlier Sumo-Ants bots, short of it,
+//! are held to what they reach.
 
 use crate::util::ok;
 
 /// Plays `p1` against `p2` on `game`; player `seat`'s win rate and its lower bound.
-fn win_rate(game: &str, p1: &str, p2: &str, seat: usize, episodes: &str) -> (f64, f64) {
-    let out = play(game, p1, p2, episodes);
+fn win_rate(game: &str, p1: &str, p2: &str, seat: usize, episodes: &str, seed: &str) -> (f64, f64) {
+    let out = play_seeded(game, p1, p2, episodes, seed);
     let w = &out["players"][seat]["win_rate"];
     (w["value"].as_f64().unwrap(), w["low"].as_f64().unwrap())
 }
 
 /// `patrol match --json` of `p1` against `p2` on `game`, seed 7.
 fn play(game: &str, p1: &str, p2: &str, episodes: &str) -> serde_json::Value {
+    play_seeded(game, p1, p2, episodes, "7")
+}
+
+/// `patrol match --json` of `p1` against `p2` on `game` with the match seed `seed`.
+fn play_seeded(game: &str, p1: &str, p2: &str, episodes: &str, seed: &str) -> serde_json::Value {
     serde_json::from_str(&ok(&[
         "match",
         "--game",
@@ -25,7 +30,7 @@ fn play(game: &str, p1: &str, p2: &str, episodes: &str) -> serde_json::Value {
         "--episodes",
         episodes,
         "--seed",
-        "7",
+        seed,
         "--json",
     ]))
     .unwrap()
@@ -47,16 +52,21 @@ fn bot(dir: &str, seat: u8) -> String {
 }
 
 /// The bots in `docs/DIR` on `game`, each in its own seat, against either guest: every
-/// win rate's lower bound at least `floor`.
+/// win rate's lower bound at least `floor` (match seed 7).
 fn check_floor(game: &str, dir: &str, episodes: &str, floor: f64) {
+    check_floor_seeded(game, dir, episodes, "7", floor);
+}
+
+/// [`check_floor`] with the match seed `seed`.
+fn check_floor_seeded(game: &str, dir: &str, episodes: &str, seed: &str, floor: f64) {
     let bot = |seat: u8| docs_bot(dir, seat);
     for opp in ["builtin:constant", "builtin:uniform"] {
-        let (w, low) = win_rate(game, &bot(1), opp, 0, episodes);
+        let (w, low) = win_rate(game, &bot(1), opp, 0, episodes, seed);
         assert!(
             low >= floor,
             "{game} {dir} player 1 against {opp}: {w} (low {low})"
         );
-        let (w, low) = win_rate(game, opp, &bot(2), 1, episodes);
+        let (w, low) = win_rate(game, opp, &bot(2), 1, episodes, seed);
         assert!(
             low >= floor,
             "{game} {dir} player 2 against {opp}: {w} (low {low})"
@@ -104,6 +114,21 @@ fn competent_anchored_starcraft_bots_also_beat_each_script() {
             );
         }
     }
+}
+
+#[test]
+fn competent_sumo_ants_bots_beat_the_zero_action_and_uniform_guests() {
+    // PATROL warm-started from attack D with an anchor share of 0.3 and the normaliser prior
+    // (README, "Competent Sumo-Ants bots"), seed 1. Their win rates are 72-75%, so the
+    // bound needs many episodes to clear 0.7: 4,000 a seat and guest, with the match seed
+    // fixed before the check was first run (2027): lower bounds 0.714-0.733.
+    check_floor_seeded(
+        "sumo-ants(heading=true)",
+        "bots/sumo-ants",
+        "4000",
+        "2027",
+        0.7,
+    );
 }
 
 #[test]
