@@ -7,18 +7,13 @@ use crate::util::ok;
 
 /// Plays `p1` against `p2` on `game`; player `seat`'s win rate and its lower bound.
 fn win_rate(game: &str, p1: &str, p2: &str, seat: usize, episodes: &str, seed: &str) -> (f64, f64) {
-    let out = play_seeded(game, p1, p2, episodes, seed);
+    let out = play(game, p1, p2, episodes, seed);
     let w = &out["players"][seat]["win_rate"];
     (w["value"].as_f64().unwrap(), w["low"].as_f64().unwrap())
 }
 
-/// `patrol match --json` of `p1` against `p2` on `game`, seed 7.
-fn play(game: &str, p1: &str, p2: &str, episodes: &str) -> serde_json::Value {
-    play_seeded(game, p1, p2, episodes, "7")
-}
-
 /// `patrol match --json` of `p1` against `p2` on `game` with the match seed `seed`.
-fn play_seeded(game: &str, p1: &str, p2: &str, episodes: &str, seed: &str) -> serde_json::Value {
+fn play(game: &str, p1: &str, p2: &str, episodes: &str, seed: &str) -> serde_json::Value {
     serde_json::from_str(&ok(&[
         "match",
         "--game",
@@ -52,13 +47,8 @@ fn bot(dir: &str, seat: u8) -> String {
 }
 
 /// The bots in `docs/DIR` on `game`, each in its own seat, against either guest: every
-/// win rate's lower bound at least `floor` (match seed 7).
-fn check_floor(game: &str, dir: &str, episodes: &str, floor: f64) {
-    check_floor_seeded(game, dir, episodes, "7", floor);
-}
-
-/// [`check_floor`] with the match seed `seed`.
-fn check_floor_seeded(game: &str, dir: &str, episodes: &str, seed: &str, floor: f64) {
+/// win rate's lower bound at least `floor`, with the match seed `seed`.
+fn check_floor(game: &str, dir: &str, episodes: &str, seed: &str, floor: f64) {
     let bot = |seat: u8| docs_bot(dir, seat);
     for opp in ["builtin:constant", "builtin:uniform"] {
         let (w, low) = win_rate(game, &bot(1), opp, 0, episodes, seed);
@@ -76,7 +66,7 @@ fn check_floor_seeded(game: &str, dir: &str, episodes: &str, seed: &str, floor: 
 
 /// The bots in `docs/bots/DIR` meet the bar.
 fn check_bar(game: &str, dir: &str, episodes: &str) {
-    check_floor(game, &format!("bots/{dir}"), episodes, 0.7);
+    check_floor(game, &format!("bots/{dir}"), episodes, "7", 0.7);
 }
 
 #[test]
@@ -103,8 +93,8 @@ fn competent_anchored_starcraft_bots_also_beat_each_script() {
         for script in ["rush", "economy", "tech"] {
             let script = format!("builtin:starcraft-{script}");
             let out = match seat {
-                1 => play("starcraft", &me, &script, "150"),
-                _ => play("starcraft", &script, &me, "150"),
+                1 => play("starcraft", &me, &script, "150", "7"),
+                _ => play("starcraft", &script, &me, "150", "7"),
             };
             let me = &out["players"][usize::from(seat - 1)];
             let (wins, losses) = (me["wins"].as_u64().unwrap(), me["losses"].as_u64().unwrap());
@@ -122,7 +112,7 @@ fn competent_sumo_ants_bots_beat_the_zero_action_and_uniform_guests() {
     // (README, "Competent Sumo-Ants bots"), seed 1. Their win rates are 72-75%, so the
     // bound needs many episodes to clear 0.7: 4,000 a seat and guest, with the match seed
     // fixed before the check was first run (2027): lower bounds 0.714-0.733.
-    check_floor_seeded(
+    check_floor(
         "sumo-ants(heading=true)",
         "bots/sumo-ants",
         "4000",
@@ -141,17 +131,19 @@ fn warm_started_sumo_ants_patrol_bots_push_but_are_short_of_the_bar() {
     // with an anchor share of 0.3 too (docs/bots/sumo-ants-share), 0.57-0.70.
     // 100 episodes a seat and guest.
     let run0 = |name: &str| format!("experiment-crossplay/{name}/runs/patrol-0");
-    check_floor("sumo-ants", &run0("sumo-ants-warm"), "100", 0.3);
+    check_floor("sumo-ants", &run0("sumo-ants-warm"), "100", "7", 0.3);
     check_floor(
         "sumo-ants(heading=true)",
         &run0("sumo-ants-heading"),
         "100",
+        "7",
         0.5,
     );
     check_floor(
         "sumo-ants(heading=true)",
         "bots/sumo-ants-share",
         "100",
+        "7",
         0.55,
     );
 }
