@@ -136,8 +136,9 @@ fn matrix_a_magnet_floor_lets_an_abandoned_action_come_back() {
     assert!(with <= eps, "with magnet_floor 0.05: {with} > {eps}");
 }
 
-/// The benchmark's settings (`solvers::matrix::benchmark_config`), with `patrol-proximal`'s
-/// defaults: the magnet floor 0.05 and the advantage std floor 0.2.
+/// The benchmark's first settings (lr 3e-3; `solvers::matrix::benchmark_config` gives
+/// `patrol-proximal` 6e-3 and `average_rate` 0.03 now), with `patrol-proximal`'s defaults:
+/// the magnet floor 0.05 and the advantage std floor 0.2.
 const BENCH: &str = r#"{"iterations": 200, "inner_iterations": 5, "eval_episodes": 1024,
   "ppo": {"envs": 8, "steps_per_env": 128, "learning_rate": 0.003, "anneal_lr": true,
           "num_minibatches": 4, "update_epochs": 4}}"#;
@@ -254,4 +255,39 @@ fn matrix_bad_sizes_and_counts_are_refused_in_one_line() {
         assert!(e.contains(want), "{a:?}: {e}");
     }
     assert!(!dir.path().join("exp").exists(), "nothing is written");
+}
+
+/// A 3×3 game with a fully mixed NE, row (0.152, 0.644, 0.203) against column (0.397, 0.084,
+/// 0.520); ε = 1% of the payoff range 1.788.
+const SLOW: &str =
+    "matrix(payoff=[[-0.844,-0.79,0.789],[0.528,0.229,-0.422],[-0.996,-0.088,0.792]])";
+
+#[test]
+fn matrix_the_benchmark_settings_let_a_slow_approach_to_the_ne_finish() {
+    // From seed 3 the row's first action overshoots to about 0.04 early and climbs back
+    // slowly (0.11 after 200 iterations at lr 3e-3); the annealed learning rate freezes it
+    // short of 0.152, as every seed of this game at the first settings. Twice the learning
+    // rate finishes the climb, and the longer output average takes out the larger steps'
+    // noise: `patrol-proximal`'s benchmark settings today.
+    let now = BENCH
+        .replace(r#""learning_rate": 0.003"#, r#""learning_rate": 0.006"#)
+        .replacen('{', r#"{"average_rate": 0.03, "#, 1);
+    assert!(
+        now.contains("0.006") && now.contains("average_rate"),
+        "{now}"
+    );
+    let runs = [
+        ("first", "patrol-proximal", BENCH),
+        ("now", "patrol-proximal", now.as_str()),
+    ];
+    let [(first, _, eps, _), (now, now_ok, _, ref cfg)] = train_all(SLOW, "3", &runs)[..] else {
+        unreachable!()
+    };
+    assert!((eps - 0.01788).abs() < 1e-9, "{eps}");
+    assert_eq!(cfg["average_rate"], 0.03, "{cfg}");
+    assert!(first > 1.15 * eps, "at the first settings: {first}");
+    assert!(
+        now_ok && now <= 0.85 * eps,
+        "at today's settings: {now} > 0.85 ε"
+    );
 }

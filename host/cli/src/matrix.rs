@@ -6,11 +6,11 @@ use std::path::PathBuf;
 
 use anyhow::{Result, bail};
 use clap::Args;
-use patrol_learn::solvers::Method;
 use patrol_learn::solvers::matrix::{
     BenchGame, MAX_SIZE, benchmark_config, constructed_games, markdown, random_games, summarise,
 };
 use patrol_learn::solvers::toy::{ToyRun, ToyStart};
+use patrol_learn::solvers::{Method, SolverConfig};
 use serde_json::json;
 
 use crate::train::{EXPERIMENT_DONE, ExperimentRun, read_config, run_experiment, write_results};
@@ -37,8 +37,9 @@ pub struct MatrixExperimentArgs {
     /// Comma-separated methods.
     #[arg(long, default_value = "patrol,patrol-proximal")]
     pub methods: String,
-    /// Every solver setting as JSON (a `SolverConfig`), for every method; without it the
-    /// benchmark's (`patrol_learn::solvers::matrix::benchmark_config`).
+    /// Every solver setting as JSON (a `SolverConfig`), for every method; without it each
+    /// method's benchmark settings (`patrol_learn::solvers::matrix::benchmark_config`: one
+    /// budget, each method's better learning rate).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
 }
@@ -71,23 +72,29 @@ pub fn matrix_experiment(a: MatrixExperimentArgs) -> Result<()> {
     if games.is_empty() {
         bail!("no games: give --games-per-size above 0, or drop --no-constructed");
     }
-    let mut cfg = match a.config.as_deref() {
-        Some(p) => read_config(Some(p), None, a.run.iterations)?,
-        None => benchmark_config(),
-    };
-    if let Some(i) = a.run.iterations {
-        cfg.iterations = i;
-    }
-    cfg.check()?;
     let methods: Vec<Method> = a
         .methods
         .split(',')
         .map(Method::parse)
         .collect::<Result<_>>()?;
+    // One --config for every method, or each method's benchmark settings.
+    let from_file = match a.config.as_deref() {
+        Some(p) => Some(read_config(Some(p), None, a.run.iterations)?),
+        None => None,
+    };
+    let mut configs = Vec::new();
+    for &m in &methods {
+        let mut cfg = from_file.clone().unwrap_or_else(|| benchmark_config(m));
+        if let Some(i) = a.run.iterations {
+            cfg.iterations = i;
+        }
+        cfg.check()?;
+        configs.push((m, cfg));
+    }
     a.run.check_count(games.len(), methods.len())?;
     let mut runs = Vec::new();
     for g in &games {
-        for m in &methods {
+        for (m, cfg) in &configs {
             for s in 0..a.run.seeds {
                 runs.push(ToyRun {
                     game: g.game.clone(),
@@ -103,7 +110,7 @@ pub fn matrix_experiment(a: MatrixExperimentArgs) -> Result<()> {
         "games": games,
         "methods": methods,
         "seeds": a.run.seeds,
-        "config": cfg,
+        "config": config_json(&from_file, &configs),
     });
     let (folder, records, wall) = run_experiment(
         &a.run,
@@ -117,9 +124,26 @@ pub fn matrix_experiment(a: MatrixExperimentArgs) -> Result<()> {
         "experiment": "matrix",
         "games": games,
         "methods": methods,
-        "config": cfg,
+        "config": config_json(&from_file, &configs),
         "summary": summarise(&games, &records),
     });
     let md = markdown(&games, &records);
     write_results(&folder, &a.run, &records, wall, results, md, &[])
+}
+
+/// The settings as run.json and results.json record them: the one `--config`, or each
+/// method's benchmark settings by its name.
+fn config_json(
+    from_file: &Option<SolverConfig>,
+    configs: &[(Method, SolverConfig)],
+) -> serde_json::Value {
+    match from_file {
+        Some(cfg) => json!(cfg),
+        None => serde_json::Value::Object(
+            configs
+                .iter()
+                .map(|(m, c)| (m.name().to_string(), json!(c)))
+                .collect(),
+        ),
+    }
 }

@@ -107,22 +107,34 @@ pub fn constructed_games() -> Vec<BenchGame> {
     ]
 }
 
-/// The benchmark's settings, the same for every method: K = 2, I = 200 iterations of l = 5
-/// PPO iterations on batches of 8 × 128 (4 epochs × 4 minibatches, the official epochs and
-/// minibatches), lr 3e-3 annealed to 0 over each learner's run, M = 1,024 episodes per value
-/// estimate: 5.7M samples per PATROL run, about 6 s on one core here. Experiment I's matrix
-/// settings ([`super::toy::experiment_config`]) take 114.7M samples and ~100-190 s a run,
-/// too long for hundreds of runs on two cores; the larger learning rate lets a policy travel
-/// about as far in fewer, smaller batches.
-pub fn benchmark_config() -> SolverConfig {
+/// The benchmark's settings for `method`, on one budget for every method: K = 2, I = 200
+/// iterations of l = 5 PPO iterations on batches of 8 × 128 (4 epochs × 4 minibatches, the
+/// official epochs and minibatches), lr annealed to 0 over each learner's run, M = 1,024
+/// episodes per value estimate: 5.7M samples per PATROL run, about 7-9 s on one core here.
+/// Experiment I's matrix settings ([`super::toy::experiment_config`]) take 114.7M samples and
+/// ~100-190 s a run, too long for hundreds of runs on two cores; the larger learning rate
+/// lets a policy travel about as far in fewer, smaller batches.
+///
+/// The learning rate is each method's better one at this budget: 3e-3 for Algorithm 1 and
+/// the others, 6e-3 for `patrol-proximal`, which also outputs an average over about the
+/// last 33 iterations (`average_rate` 0.03). At 3e-3 the variant's last misses were not
+/// noise but a slow approach that the annealed learning rate froze: every seed of a game
+/// stopped at about the same point short of the NE, an action that overshot to a low
+/// probability early still climbing back at the end. Twice the learning rate finishes that
+/// approach, and the longer output average takes out the larger steps' noise. Algorithm 1
+/// at 6e-3 does worse (92 of the README's 340 runs at an ε-NE against 97, twice the mean
+/// NashConv).
+pub fn benchmark_config(method: Method) -> SolverConfig {
+    let proximal = method == Method::PatrolProximal;
     SolverConfig {
         iterations: 200,
         inner_iterations: 5,
         eval_episodes: 1024,
+        average_rate: if proximal { 0.03 } else { super::AVERAGE_RATE },
         ppo: PpoConfig {
             envs: 8,
             steps_per_env: 128,
-            learning_rate: 3e-3,
+            learning_rate: if proximal { 6e-3 } else { 3e-3 },
             anneal_lr: true,
             threads: None,
             ..PpoConfig::patrol_toy()
@@ -282,6 +294,44 @@ pub fn markdown(games: &[BenchGame], records: &[ToyRecord]) -> String {
 mod tests {
     use super::*;
     use patrol_games::toy::load_toy;
+
+    #[test]
+    fn the_benchmark_gives_each_method_its_better_rate_on_one_budget() {
+        let patrol = benchmark_config(Method::Patrol);
+        let proximal = benchmark_config(Method::PatrolProximal);
+        assert_eq!(patrol.ppo.learning_rate, 3e-3);
+        assert_eq!(proximal.ppo.learning_rate, 6e-3);
+        assert_eq!(proximal.average_rate, 0.03);
+        assert_eq!(patrol.average_rate, crate::solvers::AVERAGE_RATE);
+        // One budget: every setting that sets the samples is the same.
+        assert_eq!(
+            (
+                patrol.iterations,
+                patrol.inner_iterations,
+                patrol.eval_episodes
+            ),
+            (
+                proximal.iterations,
+                proximal.inner_iterations,
+                proximal.eval_episodes
+            )
+        );
+        assert_eq!(
+            (
+                patrol.ppo.envs,
+                patrol.ppo.steps_per_env,
+                patrol.ppo.update_epochs
+            ),
+            (
+                proximal.ppo.envs,
+                proximal.ppo.steps_per_env,
+                proximal.ppo.update_epochs
+            )
+        );
+        assert_eq!(patrol.pairs, proximal.pairs);
+        patrol.check().unwrap();
+        proximal.check().unwrap();
+    }
 
     #[test]
     fn random_games_are_seeded_per_size_and_index() {
