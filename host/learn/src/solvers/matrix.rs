@@ -115,9 +115,10 @@ pub fn constructed_games() -> Vec<BenchGame> {
 /// ~100-190 s a run, too long for hundreds of runs on two cores; the larger learning rate
 /// lets a policy travel about as far in fewer, smaller batches.
 ///
-/// The learning rate is each method's better one at this budget: 3e-3 for Algorithm 1 and
-/// the others, 6e-3 for `patrol-proximal`, which also outputs an average over about the
-/// last 33 iterations (`average_rate` 0.03). At 3e-3 the variant's last misses were not
+/// The learning rate is each measured method's better one at this budget: 3e-3 for
+/// Algorithm 1 (and the benchmark's first rate for any other method, none measured at
+/// another), 6e-3 for `patrol-proximal`, which also outputs an average over about the last
+/// 33 iterations (`average_rate` 0.03). At 3e-3 the variant's last misses were not
 /// noise but a slow approach that the annealed learning rate froze: every seed of a game
 /// stopped at about the same point short of the NE, an action that overshot to a low
 /// probability early still climbing back at the end. Twice the learning rate finishes that
