@@ -269,9 +269,8 @@ fn matrix_the_benchmark_settings_let_a_slow_approach_to_the_ne_finish() {
     // short of 0.152, as every seed of this game at the first settings. Twice the learning
     // rate finishes the climb, and the longer output average takes out the larger steps'
     // noise: `patrol-proximal`'s benchmark settings today.
-    let now = BENCH
-        .replace(r#""learning_rate": 0.003"#, r#""learning_rate": 0.006"#)
-        .replacen('{', r#"{"average_rate": 0.03, "#, 1);
+    let now = with(BENCH, r#""average_rate": 0.03"#, "")
+        .replace(r#""learning_rate": 0.003"#, r#""learning_rate": 0.006"#);
     assert!(
         now.contains("0.006") && now.contains("average_rate"),
         "{now}"
