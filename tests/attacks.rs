@@ -781,7 +781,18 @@ fn the_attack_experiment_writes_curves_references_and_t_tests() {
     ok(&args);
     let r = read_json(&Path::new(&out).join("results.json"));
     assert_eq!(r["attacks"].as_array().unwrap().len(), 2 * 2 * 2);
-    assert_eq!(r["references"].as_array().unwrap().len(), 4);
+    let refs = r["references"].as_array().unwrap();
+    assert_eq!(refs.len(), 4);
+    // One per victim folder and side, named by its folder.
+    for m in ["patrol", "self-play"] {
+        assert_eq!(
+            refs.iter()
+                .filter(|x| x["victim"] == dir(m).as_str())
+                .count(),
+            2,
+            "{r}"
+        );
+    }
     let tests = r["tests"].as_array().unwrap();
     assert_eq!(tests.len(), 2);
     assert!(

@@ -1298,14 +1298,17 @@ pub fn attack_experiment(a: AttackExperimentArgs) -> Result<()> {
         },
         ..DeviationConfig::default()
     };
-    // The references first: the victim's partner from the same run, against it.
-    for (_, method, bots) in &victims {
+    // The references first: each victim's partner from the same run, against it. A
+    // reference recorded before references named their folder stands for its method's one.
+    for (dir, method, bots) in &victims {
         for side in 0..2usize {
-            if exp
-                .references
-                .iter()
-                .any(|r| &r.method == method && r.side == side as u8 + 1)
-            {
+            if exp.references.iter().any(|r| {
+                r.side == side as u8 + 1
+                    && match &r.victim {
+                        Some(v) => v == dir,
+                        None => &r.method == method,
+                    }
+            }) {
                 continue;
             }
             let report = patrol_learn::play_match(
@@ -1321,6 +1324,7 @@ pub fn attack_experiment(a: AttackExperimentArgs) -> Result<()> {
             let opp = &report.players[1 - side];
             exp.references.push(Reference {
                 method: method.clone(),
+                victim: Some(dir.clone()),
                 side: side as u8 + 1,
                 win_rate: opp.win_rate.value,
                 // The value on the game's scale: the payoff (toy games) or the outcome.

@@ -52,10 +52,15 @@ impl AttackRun {
     }
 }
 
-/// The win rate (and mean value) of a victim's own-method opponent against it.
+/// The win rate (and mean value) of a victim's own-method opponent against it: the victim's
+/// partner from the same training run.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Reference {
     pub method: String,
+    /// The victim's training run folder. Absent in experiments made before it was recorded,
+    /// which had one folder per method.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub victim: Option<String>,
     pub side: u8,
     pub win_rate: f64,
     /// The opponent's mean value (payoff or outcome score).
@@ -157,6 +162,18 @@ impl AttackExperiment {
 
     fn reference_of(&self, r: &Reference) -> f64 {
         if self.by_value() { r.value } else { r.win_rate }
+    }
+
+    /// The reference line of `method` on `side`: the mean over that method's victims (one
+    /// reference per victim folder), as the method's band is the mean over its attacks.
+    fn method_reference(&self, method: &str, side: u8) -> Option<f64> {
+        let values: Vec<f64> = self
+            .references
+            .iter()
+            .filter(|r| r.method == method && r.side == side)
+            .map(|r| self.reference_of(r))
+            .collect();
+        (!values.is_empty()).then(|| values.iter().sum::<f64>() / values.len() as f64)
     }
 
     /// The paired t-tests of PATROL against every other method, per side.
@@ -278,10 +295,8 @@ impl AttackExperiment {
                     continue;
                 };
                 let r = self
-                    .references
-                    .iter()
-                    .find(|r| r.method == m && r.side == side)
-                    .map_or("-".to_string(), |r| format!("{:.3}", self.reference_of(r)));
+                    .method_reference(&m, side)
+                    .map_or("-".to_string(), |r| format!("{r:.3}"));
                 let exact = if self.has_exact() {
                     let runs: Vec<(f64, f64)> = self
                         .attacks
@@ -425,18 +440,13 @@ impl AttackExperiment {
                      <title>{m}</title></polyline>\n",
                     line.join(" ")
                 ));
-                if let Some(r) = self
-                    .references
-                    .iter()
-                    .find(|r| &r.method == m && r.side == side)
-                {
+                if let Some(r) = self.method_reference(m, side) {
                     s.push_str(&format!(
                         "<line x1=\"{x0}\" x2=\"{}\" y1=\"{y:.1}\" y2=\"{y:.1}\" stroke=\"{c}\" \
-                         stroke-dasharray=\"2,3\"><title>{m}: own-method opponent {:.3}</title>\
+                         stroke-dasharray=\"2,3\"><title>{m}: own-method opponent {r:.3}</title>\
                          </line>\n",
                         x0 + pw,
-                        self.reference_of(r),
-                        y = py(self.reference_of(r))
+                        y = py(r)
                     ));
                 }
             }
@@ -481,5 +491,56 @@ mod tests {
         let (m, t, p) = paired_t(&[0.035, 0.025], &[0.05, 0.04]);
         assert!((m - 0.015).abs() < 1e-12 && t == Some(f64::INFINITY) && p.is_none());
         assert_eq!(paired_t(&[0.5, 0.2], &[0.5, 0.2]).2, Some(1.0));
+    }
+
+    #[test]
+    fn a_methods_reference_line_is_the_mean_over_its_victims() {
+        let reference = |method: &str, victim: &str, side: u8, win_rate: f64| Reference {
+            method: method.into(),
+            victim: Some(victim.into()),
+            side,
+            win_rate,
+            value: 0.0,
+            episodes: 100,
+        };
+        let run = |method: &str, victim: &str, side: u8| AttackRun {
+            method: method.into(),
+            victim: victim.into(),
+            side,
+            run: 0,
+            curve: vec![(10, 0.5, 0.0)],
+            exact: None,
+        };
+        let exp = AttackExperiment {
+            game: "g".into(),
+            attack: "ppo".into(),
+            steps: 10,
+            runs: 1,
+            metric: "win_rate".into(),
+            attacks: vec![
+                run("patrol", "a", 1),
+                run("patrol", "b", 1),
+                run("self-play", "c", 1),
+            ],
+            references: vec![
+                reference("patrol", "a", 1, 0.2),
+                reference("patrol", "b", 1, 0.4),
+                reference("self-play", "c", 1, 0.7),
+            ],
+            tests: Vec::new(),
+            seconds: 0.0,
+        };
+        assert_eq!(exp.method_reference("patrol", 1), Some(0.30000000000000004));
+        assert_eq!(exp.method_reference("self-play", 1), Some(0.7));
+        assert_eq!(exp.method_reference("patrol", 2), None);
+        let md = exp.markdown();
+        assert!(md.contains("0.300"), "{md}");
+        assert!(exp.svg().contains("own-method opponent 0.300"));
+        // An experiment saved before references named their folder still reads.
+        let old: Reference = serde_json::from_str(
+            r#"{"method":"patrol","side":1,"win_rate":0.5,"value":0.0,"episodes":10}"#,
+        )
+        .unwrap();
+        assert_eq!(old.victim, None);
     }
 }
