@@ -268,13 +268,8 @@ fn matrix_the_benchmark_settings_let_a_slow_approach_to_the_ne_finish() {
     // slowly (0.11 after 200 iterations at lr 3e-3); the annealed learning rate freezes it
     // short of 0.152, as every seed of this game at the first settings. Twice the learning
     // rate finishes the climb, and the longer output average takes out the larger steps'
-    // noise: `patrol-proximal`'s benchmark settings today.
-    let now = with(BENCH, r#""average_rate": 0.03"#, "")
-        .replace(r#""learning_rate": 0.003"#, r#""learning_rate": 0.006"#);
-    assert!(
-        now.contains("0.006") && now.contains("average_rate"),
-        "{now}"
-    );
+    // noise: `patrol-proximal`'s benchmark settings since then (at I = 200; I = 300 today).
+    let now = second_settings();
     let runs = [
         ("first", "patrol-proximal", BENCH),
         ("now", "patrol-proximal", now.as_str()),
@@ -287,6 +282,44 @@ fn matrix_the_benchmark_settings_let_a_slow_approach_to_the_ne_finish() {
     assert!(first > 1.15 * eps, "at the first settings: {first}");
     assert!(
         now_ok && now <= 0.85 * eps,
-        "at today's settings: {now} > 0.85 ε"
+        "at the second settings: {now} > 0.85 ε"
     );
+}
+
+/// `patrol-proximal`'s second benchmark settings: [`BENCH`] with twice the learning rate and
+/// `average_rate` 0.03, at I = 200.
+fn second_settings() -> String {
+    let s = with(BENCH, r#""average_rate": 0.03"#, "")
+        .replace(r#""learning_rate": 0.003"#, r#""learning_rate": 0.006"#);
+    assert!(s.contains("0.006") && s.contains("average_rate"), "{s}");
+    s
+}
+
+/// The 5×5 game of the last miss at I = 200; its NE leaves row 5 and column 4 out, ε = 1%
+/// of the payoff range 1.942.
+const LAST_MISS: &str = "matrix(payoff=[[-0.958,0.291,0.984,0.139,-0.071],\
+    [0.116,0.736,-0.907,-0.712,-0.678],[0.965,-0.332,0.02,0.943,-0.48],\
+    [0.948,-0.45,-0.732,0.511,0.46],[-0.722,0.905,-0.78,0.804,-0.374]])";
+
+#[test]
+fn matrix_the_benchmark_budget_lets_the_last_slow_approach_finish() {
+    // From seed 3 at I = 200 the row still plays its dominated row 5 with 0.035 and row 2
+    // with 0.08 where the NE has 0.129, both still moving when the annealed learning rate
+    // stops them: 1.07 ε. The benchmark's budget today, I = 300, lets them finish.
+    let second = second_settings();
+    let today = second.replace(r#""iterations": 200"#, r#""iterations": 300"#);
+    assert!(today.contains(r#""iterations": 300"#), "{today}");
+    let runs = [
+        ("i200", "patrol-proximal", second.as_str()),
+        ("i300", "patrol-proximal", today.as_str()),
+    ];
+    let [(short, short_ok, eps, _), (long, long_ok, _, ref cfg)] =
+        train_all(LAST_MISS, "3", &runs)[..]
+    else {
+        unreachable!()
+    };
+    assert!((eps - 0.01942).abs() < 1e-9, "{eps}");
+    assert_eq!(cfg["iterations"], 300, "{cfg}");
+    assert!(!short_ok && short > eps, "at I = 200: {short} <= ε");
+    assert!(long_ok && long <= 0.7 * eps, "at I = 300: {long} > 0.7 ε");
 }

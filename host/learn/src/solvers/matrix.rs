@@ -107,10 +107,10 @@ pub fn constructed_games() -> Vec<BenchGame> {
     ]
 }
 
-/// The benchmark's settings for `method`, on one budget for every method: K = 2, I = 200
+/// The benchmark's settings for `method`, on one budget for every method: K = 2, I = 300
 /// iterations of l = 5 PPO iterations on batches of 8 × 128 (4 epochs × 4 minibatches, the
 /// official epochs and minibatches), lr annealed to 0 over each learner's run, M = 1,024
-/// episodes per value estimate: 5.7M samples per PATROL run, about 7-9 s on one core here.
+/// episodes per value estimate: 8.6M samples per PATROL run, about 8-14 s on one core here.
 /// Experiment I's matrix settings ([`super::toy::experiment_config`]) take 114.7M samples and
 /// ~100-190 s a run, too long for hundreds of runs on two cores; the larger learning rate
 /// lets a policy travel about as far in fewer, smaller batches.
@@ -124,11 +124,13 @@ pub fn constructed_games() -> Vec<BenchGame> {
 /// probability early still climbing back at the end. Twice the learning rate finishes that
 /// approach, and the longer output average takes out the larger steps' noise. Algorithm 1
 /// at 6e-3 does worse (92 of the README's 340 runs at an ε-NE against 97, twice the mean
-/// NashConv).
+/// NashConv). The budget was I = 200 until the variant's one run left short of the NE at
+/// those settings (a dominated action still decaying when the learning rate stopped it)
+/// finished at I = 300, with every other run of the README's benchmark.
 pub fn benchmark_config(method: Method) -> SolverConfig {
     let proximal = method == Method::PatrolProximal;
     SolverConfig {
-        iterations: 200,
+        iterations: 300,
         inner_iterations: 5,
         eval_episodes: 1024,
         average_rate: if proximal { 0.03 } else { super::AVERAGE_RATE },
@@ -304,6 +306,7 @@ mod tests {
         assert_eq!(proximal.ppo.learning_rate, 6e-3);
         assert_eq!(proximal.average_rate, 0.03);
         assert_eq!(patrol.average_rate, crate::solvers::AVERAGE_RATE);
+        assert_eq!(patrol.iterations, 300);
         // One budget: every setting that sets the samples is the same.
         assert_eq!(
             (
