@@ -136,8 +136,9 @@ fn matrix_a_magnet_floor_lets_an_abandoned_action_come_back() {
     assert!(with <= eps, "with magnet_floor 0.05: {with} > {eps}");
 }
 
-/// The benchmark's first settings (lr 3e-3; `solvers::matrix::benchmark_config` gives
-/// `patrol-proximal` 6e-3 and `average_rate` 0.03 now), with `patrol-proximal`'s defaults:
+/// The benchmark's first settings (lr 3e-3 and I = 200; `solvers::matrix::benchmark_config`
+/// gives `patrol-proximal` 6e-3 and `average_rate` 0.03 now, and both methods I = 300), with
+/// `patrol-proximal`'s defaults:
 /// the magnet floor 0.05 and the advantage std floor 0.2.
 const BENCH: &str = r#"{"iterations": 200, "inner_iterations": 5, "eval_episodes": 1024,
   "ppo": {"envs": 8, "steps_per_env": 128, "learning_rate": 0.003, "anneal_lr": true,
@@ -145,7 +146,7 @@ const BENCH: &str = r#"{"iterations": 200, "inner_iterations": 5, "eval_episodes
 
 #[test]
 fn matrix_an_advantage_std_floor_keeps_a_nearly_indifferent_player_from_racing_off() {
-    // From seed 0 at the benchmark's budget: the column plays column 3 with 0.99, so the
+    // From seed 0 at the benchmark's first budget: the column plays column 3 with 0.99, so the
     // row's returns differ by about 0.005 between its two support rows. Normalised by their
     // tiny std, that noise moves the row at full speed; the default floor of 0.2 under the
     // std keeps it near its 0.83 / 0.17 mix.

@@ -530,7 +530,8 @@ mod tests {
             tests: Vec::new(),
             seconds: 0.0,
         };
-        assert_eq!(exp.method_reference("patrol", 1), Some(0.30000000000000004));
+        let mean = exp.method_reference("patrol", 1).unwrap();
+        assert!((mean - 0.3).abs() < 1e-12, "{mean}");
         assert_eq!(exp.method_reference("self-play", 1), Some(0.7));
         assert_eq!(exp.method_reference("patrol", 2), None);
         let md = exp.markdown();

@@ -126,7 +126,9 @@ pub fn constructed_games() -> Vec<BenchGame> {
 /// at 6e-3 does worse (92 of the README's 340 runs at an ε-NE against 97, twice the mean
 /// NashConv). The budget was I = 200 until the variant's one run left short of the NE at
 /// those settings (a dominated action still decaying when the learning rate stopped it)
-/// finished at I = 300, with every other run of the README's benchmark.
+/// finished at I = 300, with every other run of the README's benchmark (on a fresh set of
+/// games, one run of 320 still ends at 1.07 ε at I = 300: the README's "One and a half
+/// times the budget").
 pub fn benchmark_config(method: Method) -> SolverConfig {
     let proximal = method == Method::PatrolProximal;
     SolverConfig {
