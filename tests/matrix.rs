@@ -138,8 +138,7 @@ fn matrix_a_magnet_floor_lets_an_abandoned_action_come_back() {
 
 /// The benchmark's first settings (lr 3e-3 and I = 200; `solvers::matrix::benchmark_config`
 /// gives `patrol-proximal` 6e-3 and `average_rate` 0.03 now, and both methods I = 300), with
-/// `patrol-proximal`'s defaults:
-/// the magnet floor 0.05 and the advantage std floor 0.2.
+/// `patrol-proximal`'s defaults: the magnet floor 0.05 and the advantage std floor 0.2.
 const BENCH: &str = r#"{"iterations": 200, "inner_iterations": 5, "eval_episodes": 1024,
   "ppo": {"envs": 8, "steps_per_env": 128, "learning_rate": 0.003, "anneal_lr": true,
           "num_minibatches": 4, "update_epochs": 4}}"#;

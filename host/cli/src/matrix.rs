@@ -77,20 +77,29 @@ pub fn matrix_experiment(a: MatrixExperimentArgs) -> Result<()> {
         .split(',')
         .map(Method::parse)
         .collect::<Result<_>>()?;
-    // One --config for every method, or each method's benchmark settings.
-    let from_file = match a.config.as_deref() {
-        Some(p) => Some(read_config(Some(p), None, a.run.iterations)?),
-        None => None,
-    };
+    // One --config for every method (`read_config` applies --iterations and checks it), or
+    // each method's benchmark settings.
+    let from_file = a
+        .config
+        .as_deref()
+        .map(|p| read_config(Some(p), None, a.run.iterations))
+        .transpose()?;
     let mut configs = Vec::new();
     for &m in &methods {
-        let mut cfg = from_file.clone().unwrap_or_else(|| benchmark_config(m));
-        if let Some(i) = a.run.iterations {
-            cfg.iterations = i;
-        }
-        cfg.check()?;
+        let cfg = match &from_file {
+            Some(cfg) => cfg.clone(),
+            None => {
+                let mut cfg = benchmark_config(m);
+                if let Some(i) = a.run.iterations {
+                    cfg.iterations = i;
+                }
+                cfg.check()?;
+                cfg
+            }
+        };
         configs.push((m, cfg));
     }
+    let config = config_json(&from_file, &configs);
     a.run.check_count(games.len(), methods.len())?;
     let mut runs = Vec::new();
     for g in &games {
@@ -110,7 +119,7 @@ pub fn matrix_experiment(a: MatrixExperimentArgs) -> Result<()> {
         "games": games,
         "methods": methods,
         "seeds": a.run.seeds,
-        "config": config_json(&from_file, &configs),
+        "config": config,
     });
     let (folder, records, wall) = run_experiment(
         &a.run,
@@ -124,7 +133,7 @@ pub fn matrix_experiment(a: MatrixExperimentArgs) -> Result<()> {
         "experiment": "matrix",
         "games": games,
         "methods": methods,
-        "config": config_json(&from_file, &configs),
+        "config": config,
         "summary": summarise(&games, &records),
     });
     let md = markdown(&games, &records);
