@@ -13,7 +13,10 @@ PARTS = [
     ("PPO update and value net", r"patrol_learn::(ppo|net|learner|value)|gemm|candle|matrixmultiply"),
     ("episode loop and sampling", r"patrol_learn::(rollout|matches|player)|rand_chacha"),
     ("idle workers (scheduler)", r"sched_yield|finish_task_switch|schedule|futex"),
-    ("allocation and copies", r"malloc|free|memcpy|memmove|memset|realloc|_int_"),
+    # The allocator apart from bulk copies: in the physics games most copies are rapier's own
+    # (constraint structs copied inside its solver), not allocation.
+    ("allocator (malloc, free)", r"malloc|free|realloc|_int_"),
+    ("memory copies (memcpy, memset)", r"memcpy|memmove|memset"),
 ]
 
 shares = collections.Counter()

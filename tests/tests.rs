@@ -3,6 +3,7 @@
 
 mod util;
 
+mod allocation;
 mod attacks;
 mod bots;
 mod cli_errors;

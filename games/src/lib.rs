@@ -41,11 +41,27 @@ pub trait CheckAction {
     /// The action ready to apply (a box action clipped into the box), or why `player`'s
     /// action is not one of this space's.
     fn check(&self, player: usize, action: &Action) -> Result<Action, GameError>;
+    /// [`Self::check`] for a box space, the clipped values appended to `out`.
+    fn check_into(
+        &self,
+        player: usize,
+        action: &Action,
+        out: &mut Vec<f32>,
+    ) -> Result<(), GameError>;
 }
 
 impl CheckAction for ActionSpace {
     fn check(&self, player: usize, action: &Action) -> Result<Action, GameError> {
         self.checked(action)
+            .map_err(|reason| GameError::InvalidAction { player, reason })
+    }
+    fn check_into(
+        &self,
+        player: usize,
+        action: &Action,
+        out: &mut Vec<f32>,
+    ) -> Result<(), GameError> {
+        self.append_checked_box(action, out)
             .map_err(|reason| GameError::InvalidAction { player, reason })
     }
 }
@@ -108,7 +124,7 @@ impl Outcome {
 }
 
 /// What a step returns.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Step {
     /// Both players' observations after the step.
     pub obs: [Vec<f32>; 2],
@@ -151,6 +167,15 @@ pub trait Game: Send {
     /// Applies the joint action. Box actions are clipped to their box; anything else that
     /// does not fit the action space is an error and leaves the state unchanged.
     fn step(&mut self, actions: &[Action; 2]) -> Result<Step, GameError>;
+
+    /// [`Self::step`] written into `out`, whose observation vectors are reused: the episode
+    /// loop's way, so that a game that overrides it (the physics games and the macro RTS do)
+    /// steps without allocating its observations. It gives exactly what `step` gives; on an
+    /// error `out` is left as it was.
+    fn step_into(&mut self, actions: &[Action; 2], out: &mut Step) -> Result<(), GameError> {
+        *out = self.step(actions)?;
+        Ok(())
+    }
 
     /// A copy in the same state, for parallel workers.
     fn boxed_clone(&self) -> Box<dyn Game>;

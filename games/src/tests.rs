@@ -185,12 +185,25 @@ fn random_sim(desc: &str) {
         let mut replay = game.boxed_clone();
         let obs_again = replay.reset(seed);
         assert_eq!(obs, obs_again, "{desc}: reset({seed}) is not deterministic");
+        // `step_into` over one reused step, as the episode loop steps.
+        let mut into = load_game(desc).unwrap();
+        into.reset(seed);
+        let mut reused = Step::default();
+        // A clone taken half way (of the game refused invalid moves before every step)
+        // replays the episode so far.
+        let mut halfway = None;
         for (t, (joint, step)) in actions.iter().zip(&steps).enumerate() {
+            if t == steps.len() / 2 {
+                halfway = Some(into.boxed_clone());
+            }
             for (who, g) in [
                 ("a fresh game", &mut fresh),
                 ("a clone", &mut clone),
                 ("a reset", &mut replay),
-            ] {
+            ]
+            .into_iter()
+            .chain(halfway.as_mut().map(|g| ("a clone taken half way", g)))
+            {
                 let s = g.step(joint).unwrap();
                 assert!(
                     same_bits(&s, step),
@@ -198,6 +211,21 @@ fn random_sim(desc: &str) {
                     t + 1
                 );
             }
+            for p in 0..2 {
+                for bad in invalid_actions(&spec.players[p].action_space) {
+                    let mut probe = joint.clone();
+                    probe[p] = bad;
+                    let before = reused.clone();
+                    assert!(into.step_into(&probe, &mut reused).is_err());
+                    assert_eq!(reused, before, "{desc}: a refused step_into wrote its step");
+                }
+            }
+            into.step_into(joint, &mut reused).unwrap();
+            assert!(
+                same_bits(&reused, step),
+                "{desc}: seed {seed} step {} differs with step_into: {reused:?} vs {step:?}",
+                t + 1
+            );
         }
     }
 }

@@ -120,33 +120,8 @@ impl ActionSpace {
                 }
             }
             (ActionSpace::Box { low, high }, Action::Box(v)) => {
-                // A box that is not one would make `clamp` panic: it is refused instead.
-                if let Some(i) = (0..low.len().max(high.len())).find(
-                    |&i| !matches!((low.get(i), high.get(i)), (Some(lo), Some(hi)) if lo <= hi),
-                ) {
-                    return Err(format!(
-                        "the game's action space is not a box: dimension {i} has bounds {:?} \
-                         and {:?} (low and high need the same length and low <= high)",
-                        low.get(i),
-                        high.get(i)
-                    ));
-                }
-                if v.len() != low.len() {
-                    return Err(format!(
-                        "box action has {} values, the game expects {}",
-                        v.len(),
-                        low.len()
-                    ));
-                }
-                if let Some(i) = v.iter().position(|x| x.is_nan()) {
-                    return Err(format!("box action value {i} is NaN"));
-                }
-                Ok(Action::Box(
-                    v.iter()
-                        .zip(low.iter().zip(high))
-                        .map(|(x, (lo, hi))| x.clamp(*lo, *hi))
-                        .collect(),
-                ))
+                check_box(low, high, v)?;
+                Ok(Action::Box(clipped(low, high, v).collect()))
             }
             (ActionSpace::Discrete { n }, Action::Box(_)) => Err(format!(
                 "got a box action, the game expects a discrete action in 0..{n}"
@@ -157,6 +132,56 @@ impl ActionSpace {
             )),
         }
     }
+
+    /// [`Self::checked`] for a box space, with the clipped values appended to `out` instead of
+    /// returned (no allocation once `out` has room). Any other action or space is refused,
+    /// with `checked`'s reason.
+    pub fn append_checked_box(&self, action: &Action, out: &mut Vec<f32>) -> Result<(), String> {
+        match (self, action) {
+            (ActionSpace::Box { low, high }, Action::Box(v)) => {
+                check_box(low, high, v)?;
+                out.extend(clipped(low, high, v));
+                Ok(())
+            }
+            (ActionSpace::Discrete { .. }, Action::Discrete(_)) => {
+                Err("a discrete action has no box values to append".into())
+            }
+            _ => self.checked(action).map(|_| ()),
+        }
+    }
+}
+
+/// Why `v` is not an action of the box `low..=high`, if it is not.
+fn check_box(low: &[f32], high: &[f32], v: &[f32]) -> Result<(), String> {
+    // A box that is not one would make `clamp` panic: it is refused instead.
+    if let Some(i) = (0..low.len().max(high.len()))
+        .find(|&i| !matches!((low.get(i), high.get(i)), (Some(lo), Some(hi)) if lo <= hi))
+    {
+        return Err(format!(
+            "the game's action space is not a box: dimension {i} has bounds {:?} and {:?} (low \
+             and high need the same length and low <= high)",
+            low.get(i),
+            high.get(i)
+        ));
+    }
+    if v.len() != low.len() {
+        return Err(format!(
+            "box action has {} values, the game expects {}",
+            v.len(),
+            low.len()
+        ));
+    }
+    if let Some(i) = v.iter().position(|x| x.is_nan()) {
+        return Err(format!("box action value {i} is NaN"));
+    }
+    Ok(())
+}
+
+/// `v` clipped into the box (after [`check_box`]).
+fn clipped<'a>(low: &'a [f32], high: &'a [f32], v: &'a [f32]) -> impl Iterator<Item = f32> + 'a {
+    v.iter()
+        .zip(low.iter().zip(high))
+        .map(|(x, (lo, hi))| x.clamp(*lo, *hi))
 }
 
 #[cfg(test)]

@@ -604,7 +604,8 @@ pub(crate) fn load_from(games: &[Registered], description: &str) -> Result<Physi
 /// Something that changed the world: what a clone replays.
 #[derive(Clone, Debug)]
 enum Event {
-    Step([Vec<f32>; 2]),
+    /// A step; its checked actions are the next two of [`PhysicsGame::actions`].
+    Step,
     Shove(usize, [f32; 3], [f32; 3]),
     PushTorso(usize, [f32; 3]),
     PlaceBall([f32; 3], [f32; 3]),
@@ -632,6 +633,9 @@ pub struct PhysicsGame {
     returns: [f32; 2],
     seed: u64,
     log: Vec<Event>,
+    /// The checked actions of every step in `log`, player 1's then player 2's, flat (so a
+    /// step appends to a buffer the next episode reuses, and allocates nothing).
+    actions: Vec<f32>,
 }
 
 impl PhysicsGame {
@@ -665,6 +669,7 @@ impl PhysicsGame {
             returns: [0.0; 2],
             seed: 0,
             log: Vec::new(),
+            actions: Vec::new(),
         }
     }
 
@@ -769,11 +774,15 @@ impl PhysicsGame {
             return g;
         }
         g.reset(self.seed);
+        let mut steps = self.actions.chunks_exact(self.about.actions);
         for e in &self.log {
             match e {
-                Event::Step([a0, a1]) => {
+                Event::Step => {
+                    let (Some(a0), Some(a1)) = (steps.next(), steps.next()) else {
+                        unreachable!("every logged step has both players' actions")
+                    };
                     // Replaying checked actions of a running episode cannot fail.
-                    let _ = g.step(&[Action::Box(a0.clone()), Action::Box(a1.clone())]);
+                    let _ = g.step(&[Action::Box(a0.to_vec()), Action::Box(a1.to_vec())]);
                 }
                 Event::Shove(p, d, v) => g.shove(*p, *d, *v),
                 Event::PushTorso(p, v) => g.push_torso(*p, *v),
@@ -795,13 +804,18 @@ impl PhysicsGame {
     }
 
     /// Both actions checked against their spaces, as the boxes they are.
-    fn checked(&self, actions: &[Action; 2]) -> Result<[Vec<f32>; 2], GameError> {
-        let a0 = self.spec.players[0].action_space.check(0, &actions[0])?;
-        let a1 = self.spec.players[1].action_space.check(1, &actions[1])?;
-        let (Action::Box(a0), Action::Box(a1)) = (a0, a1) else {
-            unreachable!("box spaces check to box actions")
-        };
-        Ok([a0, a1])
+    /// Appends both players' checked actions to [`Self::actions`]; on an error nothing is
+    /// appended.
+    fn append_checked(&mut self, actions: &[Action; 2]) -> Result<(), GameError> {
+        let start = self.actions.len();
+        for (p, a) in actions.iter().enumerate() {
+            let space = &self.spec.players[p].action_space;
+            if let Err(e) = space.check_into(p, a, &mut self.actions) {
+                self.actions.truncate(start);
+                return Err(e);
+            }
+        }
+        Ok(())
     }
 
     /// The shaping reward of the step just taken, `w · (φ_t − φ_{t−1})` (0 when off).
@@ -851,22 +865,26 @@ impl PhysicsGame {
         r1
     }
 
-    fn observe(&self, p: usize) -> Vec<f32> {
-        let n = self.about.obs_size;
-        let mut o = Vec::with_capacity(n);
+    /// Player `p`'s observation, written over `o`.
+    fn observe_into(&self, p: usize, o: &mut Vec<f32>) {
+        o.clear();
+        o.reserve(self.about.obs_size);
         let me = HomeFrame { player: p };
-        self.rules.observe(self.scene(), me, self.clock(), &mut o);
-        debug_assert_eq!(o.len(), n);
-        for x in &mut o {
+        self.rules.observe(self.scene(), me, self.clock(), o);
+        debug_assert_eq!(o.len(), self.about.obs_size);
+        for x in o.iter_mut() {
             if !x.is_finite() {
                 *x = 0.0;
             }
         }
-        o
     }
 
     fn observe_both(&self) -> [Vec<f32>; 2] {
-        [self.observe(0), self.observe(1)]
+        [0, 1].map(|p| {
+            let mut o = Vec::new();
+            self.observe_into(p, &mut o);
+            o
+        })
     }
 }
 
@@ -883,6 +901,7 @@ impl Game for PhysicsGame {
         self.rng = rng;
         self.seed = seed;
         self.log.clear();
+        self.actions.clear();
         self.t = 0;
         self.done = false;
         self.outcome = None;
@@ -893,26 +912,35 @@ impl Game for PhysicsGame {
     }
 
     fn step(&mut self, actions: &[Action; 2]) -> Result<Step, GameError> {
+        let mut out = Step::default();
+        self.step_into(actions, &mut out)?;
+        Ok(out)
+    }
+
+    fn step_into(&mut self, actions: &[Action; 2], out: &mut Step) -> Result<(), GameError> {
         if self.scene.is_none() {
             return Err(GameError::NotReset);
         }
         if self.done {
             return Err(GameError::EpisodeOver);
         }
-        let [a0, a1] = self.checked(actions)?;
+        let start = self.actions.len();
+        self.append_checked(actions)?;
+        let (a0, a1) = self.actions[start..].split_at(self.about.actions);
         let scene = self.scene.as_mut().expect("reset");
-        self.rules.advance(scene, [&a0, &a1], &mut self.rng);
-        self.log.push(Event::Step([a0, a1]));
+        self.rules.advance(scene, [a0, a1], &mut self.rng);
+        self.log.push(Event::Step);
         self.t += 1;
         let r1 = self.settle_step();
         self.returns[0] += r1;
         self.returns[1] -= r1;
-        Ok(Step {
-            obs: self.observe_both(),
-            rewards: [r1, -r1],
-            done: self.done,
-            outcome: self.outcome,
-        })
+        for (p, o) in out.obs.iter_mut().enumerate() {
+            self.observe_into(p, o);
+        }
+        out.rewards = [r1, -r1];
+        out.done = self.done;
+        out.outcome = self.outcome;
+        Ok(())
     }
 
     fn boxed_clone(&self) -> Box<dyn Game> {

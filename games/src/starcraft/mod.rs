@@ -372,11 +372,19 @@ impl Game for StarCraft {
     }
 
     fn step(&mut self, actions: &[Action; 2]) -> Result<Step, GameError> {
+        let mut out = Step::default();
+        self.step_into(actions, &mut out)?;
+        Ok(out)
+    }
+
+    fn step_into(&mut self, actions: &[Action; 2], out: &mut Step) -> Result<(), GameError> {
         let mut a = [0u32; 2];
         for p in 0..2 {
-            match self.spec.players[p].action_space.check(p, &actions[p])? {
-                Action::Discrete(x) => a[p] = x,
-                Action::Box(_) => {
+            match (&self.spec.players[p].action_space, &actions[p]) {
+                (ActionSpace::Discrete { n }, Action::Discrete(x)) if x < n => a[p] = *x,
+                // Refused with the space's own reason.
+                _ => {
+                    self.spec.players[p].action_space.check(p, &actions[p])?;
                     return Err(GameError::InvalidAction {
                         player: p,
                         reason: "the game expects a discrete action".into(),
@@ -395,12 +403,15 @@ impl Game for StarCraft {
             r1 += self.shaping * (phi - self.potential);
             self.potential = phi;
         }
-        Ok(Step {
-            obs: Self::obs(sim),
-            rewards: [r1, -r1],
-            done: info.done,
-            outcome: info.outcome,
-        })
+        for (p, o) in out.obs.iter_mut().enumerate() {
+            o.clear();
+            o.resize(OBS_SIZE, 0.0);
+            write_obs(sim, p, o);
+        }
+        out.rewards = [r1, -r1];
+        out.done = info.done;
+        out.outcome = info.outcome;
+        Ok(())
     }
 
     fn boxed_clone(&self) -> Box<dyn Game> {

@@ -15,7 +15,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::player::{Player, sample};
+use crate::player::{Player, sample_into};
 use crate::seed::derive_seed;
 use crate::stats::{Estimate, Moments, wilson};
 use crate::work::{Backend, GuestRef, Resources, Work};
@@ -172,14 +172,17 @@ pub fn play_observed(
     observer.reset(game);
     let mut returns = [0.0f64; 2];
     let max_steps = game.spec().max_steps.max(1);
+    // Every step writes over the same distributions, actions and step (no allocation in
+    // players and games that act and step into them: `act_into`, `step_into`).
+    let mut dists = [0, 1].map(|_| Distribution::Categorical { logits: Vec::new() });
+    let mut actions = [Action::Discrete(0), Action::Discrete(0)];
+    let mut step = Step::default();
     for t in 0..max_steps {
-        let d1 = p1.act(&obs[0])?;
-        let d2 = p2.act(&obs[1])?;
-        let (a1, l1) = sample(&d1, &mut rng);
-        let (a2, l2) = sample(&d2, &mut rng);
-        let actions = [a1, a2];
-        let step = game
-            .step(&actions)
+        p1.act_into(&obs[0], &mut dists[0])?;
+        p2.act_into(&obs[1], &mut dists[1])?;
+        let l1 = sample_into(&dists[0], &mut rng, &mut actions[0]);
+        let l2 = sample_into(&dists[1], &mut rng, &mut actions[1]);
+        game.step_into(&actions, &mut step)
             .map_err(|e| anyhow!("the game refused a move: {e}"))?;
         let [a1, a2] = &actions;
         returns[0] += f64::from(step.rewards[0]);
@@ -188,7 +191,7 @@ pub fn play_observed(
             game,
             &Moment {
                 obs: &obs,
-                dists: [&d1, &d2],
+                dists: [&dists[0], &dists[1]],
                 actions: [a1, a2],
                 log_probs: [l1, l2],
                 step: &step,
@@ -196,7 +199,9 @@ pub fn play_observed(
         );
         p1.observe(step.rewards[0], Some(a2), step.done)?;
         p2.observe(step.rewards[1], Some(a1), step.done)?;
-        obs = step.obs;
+        // The new observations become the current ones; the old vectors are the next
+        // step's to write over.
+        std::mem::swap(&mut obs, &mut step.obs);
         if step.done {
             return Ok(EpisodeResult {
                 steps: t + 1,

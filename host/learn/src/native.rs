@@ -35,6 +35,24 @@ impl NativeMlp {
         self.mlp.forward(obs)
     }
 
+    /// [`Self::distribution`] written over `out`, its vectors reused (no allocation once
+    /// `out` is of this network's kind and size).
+    pub fn distribution_into(&mut self, obs: &[f32], out: &mut Distribution) {
+        match out {
+            Distribution::Gaussian { mean, log_std } if self.gaussian => {
+                mean.clear();
+                mean.extend_from_slice(self.mlp.forward(obs));
+                log_std.clear();
+                log_std.extend_from_slice(self.mlp.log_std());
+            }
+            Distribution::Categorical { logits } if !self.gaussian => {
+                logits.clear();
+                logits.extend_from_slice(self.mlp.forward(obs));
+            }
+            _ => *out = self.distribution(obs),
+        }
+    }
+
     /// The distribution the guest would return.
     pub fn distribution(&mut self, obs: &[f32]) -> Distribution {
         let out = self.mlp.forward(obs).to_vec();

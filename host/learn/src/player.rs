@@ -11,6 +11,13 @@ pub trait Player {
     fn label(&self) -> String;
     fn reset(&mut self, seed: u64) -> Result<(), GuestError>;
     fn act(&mut self, obs: &[f32]) -> Result<Distribution, GuestError>;
+    /// [`Self::act`] written over `out`, reusing its vectors: the episode loop's way, so that
+    /// a player that overrides it (the native networks training plays) acts without
+    /// allocating. It gives exactly what `act` gives.
+    fn act_into(&mut self, obs: &[f32], out: &mut Distribution) -> Result<(), GuestError> {
+        *out = self.act(obs)?;
+        Ok(())
+    }
     fn observe(
         &mut self,
         reward: f32,
@@ -87,6 +94,9 @@ impl Player for ShareMix {
     fn act(&mut self, obs: &[f32]) -> Result<Distribution, GuestError> {
         self.members[self.current].act(obs)
     }
+    fn act_into(&mut self, obs: &[f32], out: &mut Distribution) -> Result<(), GuestError> {
+        self.members[self.current].act_into(obs, out)
+    }
     fn observe(
         &mut self,
         reward: f32,
@@ -101,10 +111,32 @@ impl Player for ShareMix {
 /// log-probability (0 for exact actions). Categorical sampling uses a numerically stable
 /// softmax; Gaussian sampling `mean + exp(log_std) * N(0, 1)`.
 pub fn sample(d: &Distribution, rng: &mut impl Rng) -> (Action, f32) {
+    let mut a = Action::Discrete(0);
+    let logp = sample_into(d, rng, &mut a);
+    (a, logp)
+}
+
+/// Categorical distributions up to this many actions are sampled without allocating.
+const SAMPLE_STACK: usize = 64;
+
+/// [`sample`] written over `out` (a box action's vector reused), returning the
+/// log-probability: the same draws, the same action, without allocating.
+pub fn sample_into(d: &Distribution, rng: &mut impl Rng, out: &mut Action) -> f32 {
     match d {
         Distribution::Categorical { logits } => {
+            // The weights on the stack for the usual few actions (no allocation).
+            let mut stack = [0f64; SAMPLE_STACK];
+            let mut heap = Vec::new();
+            let weights = if logits.len() <= SAMPLE_STACK {
+                &mut stack[..logits.len()]
+            } else {
+                heap.resize(logits.len(), 0.0);
+                &mut heap[..]
+            };
             let max = logits.iter().cloned().fold(f32::NEG_INFINITY, f32::max);
-            let weights: Vec<f64> = logits.iter().map(|l| f64::from(l - max).exp()).collect();
+            for (w, l) in weights.iter_mut().zip(logits) {
+                *w = f64::from(l - max).exp();
+            }
             let total: f64 = weights.iter().sum();
             let mut u = rng.random::<f64>() * total;
             let mut pick = weights.len() - 1;
@@ -115,23 +147,29 @@ pub fn sample(d: &Distribution, rng: &mut impl Rng) -> (Action, f32) {
                 }
                 u -= w;
             }
-            let logp = (weights[pick] / total).ln() as f32;
-            (Action::Discrete(pick as u32), logp)
+            *out = Action::Discrete(pick as u32);
+            (weights[pick] / total).ln() as f32
         }
         Distribution::Gaussian { mean, log_std } => {
+            if !matches!(out, Action::Box(_)) {
+                *out = Action::Box(Vec::with_capacity(mean.len()));
+            }
+            let Action::Box(a) = out else {
+                unreachable!("made a box above")
+            };
+            a.clear();
             let mut logp = 0.0f32;
-            let a = mean
-                .iter()
-                .zip(log_std)
-                .map(|(m, ls)| {
-                    let z: f32 = StandardNormal.sample(rng);
-                    logp += -0.5 * z * z - ls - 0.5 * (2.0 * std::f32::consts::PI).ln();
-                    m + ls.exp() * z
-                })
-                .collect();
-            (Action::Box(a), logp)
+            a.extend(mean.iter().zip(log_std).map(|(m, ls)| {
+                let z: f32 = StandardNormal.sample(rng);
+                logp += -0.5 * z * z - ls - 0.5 * (2.0 * std::f32::consts::PI).ln();
+                m + ls.exp() * z
+            }));
+            logp
         }
-        Distribution::Exact { action } => (action.clone(), 0.0),
+        Distribution::Exact { action } => {
+            out.clone_from(action);
+            0.0
+        }
     }
 }
 

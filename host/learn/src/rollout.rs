@@ -56,6 +56,10 @@ impl Player for NativePolicy {
     fn act(&mut self, obs: &[f32]) -> Result<Distribution, GuestError> {
         Ok(self.mlp.distribution(obs))
     }
+    fn act_into(&mut self, obs: &[f32], out: &mut Distribution) -> Result<(), GuestError> {
+        self.mlp.distribution_into(obs, out);
+        Ok(())
+    }
     fn observe(&mut self, _: f32, _: Option<&Action>, _: bool) -> Result<(), GuestError> {
         Ok(())
     }
@@ -78,6 +82,10 @@ impl Player for FixedPlayer {
     }
     fn act(&mut self, _obs: &[f32]) -> Result<Distribution, GuestError> {
         Ok(self.distribution.clone())
+    }
+    fn act_into(&mut self, _obs: &[f32], out: &mut Distribution) -> Result<(), GuestError> {
+        out.clone_from(&self.distribution);
+        Ok(())
     }
     fn observe(&mut self, _: f32, _: Option<&Action>, _: bool) -> Result<(), GuestError> {
         Ok(())

@@ -102,6 +102,14 @@ impl Player for MixturePlayer {
             .1
             .distribution(obs))
     }
+    fn act_into(&mut self, obs: &[f32], out: &mut Distribution) -> Result<(), GuestError> {
+        if self.current.is_none() {
+            self.reset(0)?;
+        }
+        let mlp = &mut self.current.as_mut().expect("reset above").1;
+        mlp.distribution_into(obs, out);
+        Ok(())
+    }
     fn observe(&mut self, _: f32, _: Option<&Action>, _: bool) -> Result<(), GuestError> {
         Ok(())
     }
