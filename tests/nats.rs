@@ -549,8 +549,10 @@ fn a_coordinator_killed_mid_tournament_resumes_from_its_store_on_the_workers() {
         .collect();
     let remote = d.path().join("remote");
     let mut first = tournament(&e, &cfg, &remote, Some(&server.url));
-    // Killed once some windows are committed, before the end.
-    let deadline = Instant::now() + Duration::from_secs(60);
+    // Killed once some windows are committed, before the end. The deadline is generous: on
+    // a fresh machine's first run (the first nats-server start after its install, beside
+    // the other tests) no chunk was stored within 60 s once, where it takes about 2 s alone.
+    let deadline = Instant::now() + Duration::from_secs(180);
     loop {
         // Opened only once the tournament made it (opening makes an empty store).
         let stored = if remote.join(patrol_arena::store::DB_FILE).exists() {
