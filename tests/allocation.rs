@@ -1,7 +1,8 @@
 //! The episode loop allocates nothing per step: players act into and games step into
 //! buffers the loop keeps (`Player::act_into`, `Game::step_into`). What a physics step
-//! still allocates is rapier's own (its contact and island lists); the macro RTS allocates
-//! nothing at all. Counted with a per-thread counting allocator, for this binary only.
+//! still allocates is rapier's own (its contact and island lists); the macro RTS steps
+//! without allocating at all. Counted with a per-thread counting allocator, for this binary
+//! only.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
