@@ -71,17 +71,41 @@ impl Drop for Server {
     }
 }
 
-/// A `patrol worker` logging to `log`.
+/// A `patrol worker` process, killed when dropped: a test that fails leaves none running.
+struct Worker(Child);
+
+impl std::ops::Deref for Worker {
+    type Target = Child;
+    fn deref(&self) -> &Child {
+        &self.0
+    }
+}
+
+impl std::ops::DerefMut for Worker {
+    fn deref_mut(&mut self) -> &mut Child {
+        &mut self.0
+    }
+}
+
+impl Drop for Worker {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 /// A `patrol worker` logging to `log`, with `env` (credentials) set.
-fn worker(url: &str, log: &Path, extra: &[&str], env: &[(&str, &str)]) -> Child {
-    patrol()
-        .args(["worker", "--nats", url, "--threads", "1", "--ack-wait", "2"])
-        .args(extra)
-        .envs(env.iter().copied())
-        .stdout(Stdio::null())
-        .stderr(std::fs::File::create(log).unwrap())
-        .spawn()
-        .unwrap()
+fn worker(url: &str, log: &Path, extra: &[&str], env: &[(&str, &str)]) -> Worker {
+    Worker(
+        patrol()
+            .args(["worker", "--nats", url, "--threads", "1", "--ack-wait", "2"])
+            .args(extra)
+            .envs(env.iter().copied())
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(log).unwrap())
+            .spawn()
+            .unwrap(),
+    )
 }
 
 /// How many items of `kind` the workers logging to `logs` ran.
@@ -220,7 +244,7 @@ fn three_workers_give_the_local_report_even_when_one_is_killed_mid_item() {
         "the first worker finished an item before it was killed:\n{}",
         read(&logs[0])
     );
-    let mut others: Vec<Child> = (1..3)
+    let mut others: Vec<Worker> = (1..3)
         .map(|i| worker(&server.url, &logs[i], &[], &[]))
         .collect();
     finish(run);
@@ -389,7 +413,7 @@ fn training_certifying_and_matches_on_two_workers_give_the_local_results() {
     let d = tempdir();
     let server = Server::start(d.path(), None);
     let logs: Vec<PathBuf> = (0..2).map(|i| d.path().join(format!("w{i}.log"))).collect();
-    let mut workers: Vec<Child> = logs
+    let mut workers: Vec<Worker> = logs
         .iter()
         .map(|l| worker(&server.url, l, &[], &[]))
         .collect();
@@ -543,7 +567,7 @@ fn a_coordinator_killed_mid_tournament_resumes_from_its_store_on_the_workers() {
     // 12 pairs in chunks of 100 episodes: many windows of items, committed one by one.
     let (cfg, local) = local_tournament(d.path(), &e, 40000, 100);
     let logs: Vec<PathBuf> = (0..2).map(|i| d.path().join(format!("w{i}.log"))).collect();
-    let mut workers: Vec<Child> = logs
+    let mut workers: Vec<Worker> = logs
         .iter()
         .map(|l| worker(&server.url, l, &[], &[]))
         .collect();
