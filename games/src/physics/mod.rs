@@ -804,9 +804,9 @@ impl PhysicsGame {
     }
 
     /// Both actions checked against their spaces, as the boxes they are.
-    /// Appends both players' checked actions to [`Self::actions`]; on an error nothing is
-    /// appended.
-    fn append_checked(&mut self, actions: &[Action; 2]) -> Result<(), GameError> {
+    /// Appends both players' checked actions to [`Self::actions`] and returns where they
+    /// start; on an error nothing is appended.
+    fn append_checked(&mut self, actions: &[Action; 2]) -> Result<usize, GameError> {
         let start = self.actions.len();
         for (p, a) in actions.iter().enumerate() {
             let space = &self.spec.players[p].action_space;
@@ -815,7 +815,7 @@ impl PhysicsGame {
                 return Err(e);
             }
         }
-        Ok(())
+        Ok(start)
     }
 
     /// The shaping reward of the step just taken, `w · (φ_t − φ_{t−1})` (0 when off).
@@ -924,8 +924,7 @@ impl Game for PhysicsGame {
         if self.done {
             return Err(GameError::EpisodeOver);
         }
-        let start = self.actions.len();
-        self.append_checked(actions)?;
+        let start = self.append_checked(actions)?;
         let (a0, a1) = self.actions[start..].split_at(self.about.actions);
         let scene = self.scene.as_mut().expect("reset");
         self.rules.advance(scene, [a0, a1], &mut self.rng);

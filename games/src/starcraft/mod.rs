@@ -380,11 +380,9 @@ impl Game for StarCraft {
     fn step_into(&mut self, actions: &[Action; 2], out: &mut Step) -> Result<(), GameError> {
         let mut a = [0u32; 2];
         for p in 0..2 {
-            match (&self.spec.players[p].action_space, &actions[p]) {
-                (ActionSpace::Discrete { n }, Action::Discrete(x)) if x < n => a[p] = *x,
-                // Refused with the space's own reason.
-                _ => {
-                    self.spec.players[p].action_space.check(p, &actions[p])?;
+            match self.spec.players[p].action_space.check(p, &actions[p])? {
+                Action::Discrete(x) => a[p] = x,
+                Action::Box(_) => {
                     return Err(GameError::InvalidAction {
                         player: p,
                         reason: "the game expects a discrete action".into(),

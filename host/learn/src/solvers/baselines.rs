@@ -92,15 +92,9 @@ impl Player for MixturePlayer {
         Ok(())
     }
     fn act(&mut self, obs: &[f32]) -> Result<Distribution, GuestError> {
-        if self.current.is_none() {
-            self.reset(0)?;
-        }
-        Ok(self
-            .current
-            .as_mut()
-            .expect("reset above")
-            .1
-            .distribution(obs))
+        let mut out = Distribution::Categorical { logits: Vec::new() };
+        self.act_into(obs, &mut out)?;
+        Ok(out)
     }
     fn act_into(&mut self, obs: &[f32], out: &mut Distribution) -> Result<(), GuestError> {
         if self.current.is_none() {
