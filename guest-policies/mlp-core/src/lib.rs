@@ -42,7 +42,7 @@ use alloc::vec::Vec;
 use core::ops::Range;
 
 mod tanh;
-pub use tanh::tanhf;
+pub use tanh::{tanh_all, tanhf};
 
 /// The number of independent accumulators of a dot product.
 pub const LANES: usize = 8;
@@ -83,23 +83,7 @@ impl Activation {
     pub fn apply_all(self, xs: &mut [f32]) {
         match self {
             Activation::Identity => {}
-            Activation::Tanh => {
-                // Four at a time: in the sandbox, one loop check (fuel, epoch) and one round of
-                // spills around its cold path per four. Measured with epoch checks: ~0.3 µs
-                // less per `act` of a 380-64-64-17 MLP than one at a time; eight at a time
-                // was no better there and slower without checks. Natively the same speed.
-                let mut quads = xs.chunks_exact_mut(4);
-                for q in &mut quads {
-                    q[0] = tanhf(q[0]);
-                    q[1] = tanhf(q[1]);
-                    q[2] = tanhf(q[2]);
-                    q[3] = tanhf(q[3]);
-                }
-                quads
-                    .into_remainder()
-                    .iter_mut()
-                    .for_each(|x| *x = tanhf(*x));
-            }
+            Activation::Tanh => tanh_all(xs),
             Activation::Relu => xs.iter_mut().for_each(|x| *x = self.apply(*x)),
         }
     }

@@ -155,6 +155,307 @@ fn expm1f(mut x: f32) -> f32 {
     }
 }
 
+/// [`tanhf`] of every value of `xs` in place, four at a time where the target has 4-lane
+/// vectors (SSE2 on x86_64, simd128 on wasm32), the rest one by one: the same bits as
+/// [`tanhf`] for every input.
+///
+/// [`tanhf`] branches on the input's range (five ways, and `expm1f` five more): on a layer's
+/// mixed values those branches are mispredicted about as often as not, which made the scalar
+/// activation most of a small network's forward pass (23% of a Pong training run against 7%
+/// for its dot products). The four-lane version computes every branch's formula in every lane
+/// and keeps each lane's own: each formula is the scalar one, operation for operation (IEEE
+/// `+ - * /`, exact sign flips and bit moves, truncation of a value below 2^31), so each lane
+/// rounds exactly as the scalar code does. The two divisions of the scalar code become one
+/// each: the numerator (and quotient's use) is chosen per lane before dividing.
+#[inline(always)]
+pub fn tanh_all(xs: &mut [f32]) {
+    #[cfg(any(
+        all(target_arch = "x86_64", target_feature = "sse2"),
+        all(target_arch = "wasm32", target_feature = "simd128"),
+    ))]
+    let xs = {
+        let mut quads = xs.chunks_exact_mut(4);
+        for q in &mut quads {
+            let q: &mut [f32; 4] = q.try_into().expect("chunks of 4");
+            lanes::store(tanh4(lanes::load(q)), q);
+        }
+        quads.into_remainder()
+    };
+    for x in xs {
+        *x = tanhf(*x);
+    }
+}
+
+/// [`tanhf`] of four lanes (see [`tanh_all`]). The arguments it gives `expm1f` are
+/// `2|x|` in `(0.51, 20]` and `-2|x|` in `[-0.52, -2^-125]`: there `expm1f`'s reduction has
+/// `k` in `-1..=29` and its filters of huge, infinite and NaN arguments never apply (lanes
+/// whose tanh is constant or NaN take that result, whatever their `expm1f` lane computed).
+///
+/// The scalar code tests ranges on the bits of `|x|`; for a non-negative, non-NaN float that
+/// is the same order as the float compare with the bound's float, and the lanes compare as
+/// floats (NaN lanes are the `!(|x| <= 10)` ones). Cranelift, the sandbox's compiler, turns a
+/// select on a float compare into one blend instruction, and one on an integer compare into
+/// three.
+#[cfg(any(
+    all(target_arch = "x86_64", target_feature = "sse2"),
+    all(target_arch = "wasm32", target_feature = "simd128"),
+))]
+#[inline(always)]
+fn tanh4(x: lanes::V) -> lanes::V {
+    use lanes::*;
+    let sign = and(x, int(i32::MIN));
+    let ax = and(x, int(i32::MAX));
+    let bound = |bits: u32| f(f32::from_bits(bits));
+    let finite = le(ax, f(10.)); // |x| <= 10 (and not NaN)
+    let high = lt(bound(0x3f0c_9f54), ax); // |x| > log(3)/2
+    let mid = lt(bound(0x3e82_c578), ax); // |x| > log(5/3)/2
+    let normal = le(bound(0x0080_0000), ax); // |x| >= 0x1p-126
+    let t = expm1_4(sel(mid, mul(f(2.), ax), mul(f(-2.), ax)));
+    // 1 - 2 / (t + 2), t / (t + 2) and -t / (t + 2): one division.
+    let num = sel(high, f(2.), sel(mid, t, xor(t, int(i32::MIN))));
+    let q = div(num, add(t, f(2.)));
+    let tt = sel(high, sub(f(1.), q), q);
+    let tt = sel(finite, sel(normal, tt, ax), add(f(1.), div(f(0.), ax)));
+    xor(tt, sign)
+}
+
+/// `expm1f` of four lanes, for the arguments [`tanh4`] gives it (none NaN; `-0` is tiny).
+#[cfg(any(
+    all(target_arch = "x86_64", target_feature = "sse2"),
+    all(target_arch = "wasm32", target_feature = "simd128"),
+))]
+#[inline(always)]
+fn expm1_4(u: lanes::V) -> lanes::V {
+    use lanes::*;
+    let bound = |bits: u32| f(f32::from_bits(bits));
+    let hx = and(u, int(i32::MAX));
+    let negative = lt(u, f(0.));
+    let reduce = lt(bound(0x3eb1_7218), hx); // |u| > 0.5 ln2
+    let tiny = lt(hx, bound(0x3300_0000)); // |u| < 2^-25 (and not reduced)
+    // k = ±1 below 1.5 ln2, else (INV_LN2 * u ± 0.5) truncated; then hi = u - k LN2_HI
+    // (exact) and lo = k LN2_LO, as in both of the scalar code's reductions.
+    let near = lt(hx, bound(0x3f85_1592));
+    let half = sel(negative, f(-0.5), f(0.5));
+    let far = trunc(add(mul(f(INV_LN2), u), half));
+    let kf = sel(reduce, sel(near, sel(negative, f(-1.), f(1.)), far), f(0.));
+    let hi = sub(u, mul(kf, f(LN2_HI)));
+    let lo = mul(kf, f(LN2_LO));
+    let reduced = sub(hi, lo);
+    let x = sel(reduce, reduced, u);
+    let c = sel(reduce, sub(sub(hi, reduced), lo), f(0.));
+    // The primary range.
+    let hfx = mul(f(0.5), x);
+    let hxs = mul(x, hfx);
+    let r1 = add(f(1.), mul(hxs, add(f(Q1), mul(hxs, f(Q2)))));
+    let t = sub(f(3.), mul(r1, hfx));
+    let e = mul(hxs, div(sub(r1, t), sub(f(6.), mul(x, t))));
+    let k0 = sub(x, sub(mul(x, e), hxs));
+    let e = sub(sub(mul(x, sub(e, c)), c), hxs);
+    let km1 = sub(mul(f(0.5), sub(x, e)), f(0.5));
+    let k1 = sel(
+        lt(x, f(-0.25)),
+        mul(f(-2.), sub(e, add(x, f(0.5)))),
+        add(f(1.), mul(f(2.), sub(x, e))),
+    );
+    let k = int_of(kf);
+    let twopk = shl23(add_i(int(0x7f), k));
+    let uf = shl23(sub_i(int(0x7f), k));
+    let below23 = mul(add(sub(x, e), sub(f(1.), uf)), twopk);
+    let above23 = mul(add(sub(x, add(e, uf)), f(1.)), twopk);
+    let general = sel(lt(kf, f(23.)), below23, above23);
+    let by_k = sel(
+        eq(kf, f(0.)),
+        k0,
+        sel(eq(kf, f(-1.)), km1, sel(eq(kf, f(1.)), k1, general)),
+    );
+    sel(tiny, u, by_k)
+}
+
+/// Four `f32` lanes and the lane-wise operations [`tanh4`] needs; integer operations read and
+/// write the lanes' bits as `i32`.
+#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+mod lanes {
+    use core::arch::x86_64::*;
+    pub type V = __m128;
+
+    // SAFETY (every `unsafe` below): SSE2 is enabled at compile time (the module's `cfg`), and
+    // the loads and stores go through references to 4 `f32`s (unaligned access).
+    #[inline(always)]
+    pub fn load(q: &[f32; 4]) -> V {
+        unsafe { _mm_loadu_ps(q.as_ptr()) }
+    }
+    #[inline(always)]
+    pub fn store(v: V, q: &mut [f32; 4]) {
+        unsafe { _mm_storeu_ps(q.as_mut_ptr(), v) }
+    }
+    #[inline(always)]
+    pub fn f(c: f32) -> V {
+        unsafe { _mm_set1_ps(c) }
+    }
+    #[inline(always)]
+    pub fn int(c: i32) -> V {
+        unsafe { _mm_castsi128_ps(_mm_set1_epi32(c)) }
+    }
+    #[inline(always)]
+    pub fn add(a: V, b: V) -> V {
+        unsafe { _mm_add_ps(a, b) }
+    }
+    #[inline(always)]
+    pub fn sub(a: V, b: V) -> V {
+        unsafe { _mm_sub_ps(a, b) }
+    }
+    #[inline(always)]
+    pub fn mul(a: V, b: V) -> V {
+        unsafe { _mm_mul_ps(a, b) }
+    }
+    #[inline(always)]
+    pub fn div(a: V, b: V) -> V {
+        unsafe { _mm_div_ps(a, b) }
+    }
+    #[inline(always)]
+    pub fn and(a: V, b: V) -> V {
+        unsafe { _mm_and_ps(a, b) }
+    }
+    #[inline(always)]
+    pub fn xor(a: V, b: V) -> V {
+        unsafe { _mm_xor_ps(a, b) }
+    }
+    /// `m ? a : b` per lane (`m` all ones or all zeros).
+    #[inline(always)]
+    pub fn sel(m: V, a: V, b: V) -> V {
+        unsafe { _mm_or_ps(_mm_and_ps(m, a), _mm_andnot_ps(m, b)) }
+    }
+    #[inline(always)]
+    pub fn lt(a: V, b: V) -> V {
+        unsafe { _mm_cmplt_ps(a, b) }
+    }
+    #[inline(always)]
+    pub fn le(a: V, b: V) -> V {
+        unsafe { _mm_cmple_ps(a, b) }
+    }
+    #[inline(always)]
+    pub fn eq(a: V, b: V) -> V {
+        unsafe { _mm_cmpeq_ps(a, b) }
+    }
+    #[inline(always)]
+    pub fn add_i(a: V, b: V) -> V {
+        unsafe { _mm_castsi128_ps(_mm_add_epi32(_mm_castps_si128(a), _mm_castps_si128(b))) }
+    }
+    #[inline(always)]
+    pub fn sub_i(a: V, b: V) -> V {
+        unsafe { _mm_castsi128_ps(_mm_sub_epi32(_mm_castps_si128(a), _mm_castps_si128(b))) }
+    }
+    #[inline(always)]
+    pub fn shl23(a: V) -> V {
+        unsafe { _mm_castsi128_ps(_mm_slli_epi32::<23>(_mm_castps_si128(a))) }
+    }
+    /// Truncated toward zero (a float), as `f32 as i32` then back for the values below 2^31
+    /// it is used on.
+    #[inline(always)]
+    pub fn trunc(a: V) -> V {
+        unsafe { _mm_cvtepi32_ps(_mm_cvttps_epi32(a)) }
+    }
+    /// The `i32` of an integral float below 2^31.
+    #[inline(always)]
+    pub fn int_of(a: V) -> V {
+        unsafe { _mm_castsi128_ps(_mm_cvttps_epi32(a)) }
+    }
+}
+
+/// As the SSE2 module, in wasm's simd128.
+#[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+mod lanes {
+    use core::arch::wasm32::*;
+    pub type V = v128;
+
+    #[inline(always)]
+    pub fn load(q: &[f32; 4]) -> V {
+        // SAFETY: a reference to 16 bytes; `v128_load` needs no alignment.
+        unsafe { v128_load(q.as_ptr().cast()) }
+    }
+    #[inline(always)]
+    pub fn store(v: V, q: &mut [f32; 4]) {
+        // SAFETY: as in `load`.
+        unsafe { v128_store(q.as_mut_ptr().cast(), v) }
+    }
+    #[inline(always)]
+    pub fn f(c: f32) -> V {
+        f32x4_splat(c)
+    }
+    #[inline(always)]
+    pub fn int(c: i32) -> V {
+        i32x4_splat(c)
+    }
+    #[inline(always)]
+    pub fn add(a: V, b: V) -> V {
+        f32x4_add(a, b)
+    }
+    #[inline(always)]
+    pub fn sub(a: V, b: V) -> V {
+        f32x4_sub(a, b)
+    }
+    #[inline(always)]
+    pub fn mul(a: V, b: V) -> V {
+        f32x4_mul(a, b)
+    }
+    #[inline(always)]
+    pub fn div(a: V, b: V) -> V {
+        f32x4_div(a, b)
+    }
+    #[inline(always)]
+    pub fn and(a: V, b: V) -> V {
+        v128_and(a, b)
+    }
+    #[inline(always)]
+    pub fn xor(a: V, b: V) -> V {
+        v128_xor(a, b)
+    }
+    /// `m ? a : b` per lane (`m` all ones or all zeros).
+    #[inline(always)]
+    pub fn sel(m: V, a: V, b: V) -> V {
+        v128_bitselect(a, b, m)
+    }
+    #[inline(always)]
+    pub fn lt(a: V, b: V) -> V {
+        f32x4_lt(a, b)
+    }
+    #[inline(always)]
+    pub fn le(a: V, b: V) -> V {
+        f32x4_le(a, b)
+    }
+    #[inline(always)]
+    pub fn eq(a: V, b: V) -> V {
+        f32x4_eq(a, b)
+    }
+    #[inline(always)]
+    pub fn add_i(a: V, b: V) -> V {
+        i32x4_add(a, b)
+    }
+    #[inline(always)]
+    pub fn sub_i(a: V, b: V) -> V {
+        i32x4_sub(a, b)
+    }
+    #[inline(always)]
+    pub fn shl23(a: V) -> V {
+        i32x4_shl(a, 23)
+    }
+    /// Truncated toward zero (a float): `f32x4.trunc`, one instruction (`roundps`) where the
+    /// conversion to integers with wasm's saturation is seven.
+    #[inline(always)]
+    pub fn trunc(a: V) -> V {
+        f32x4_trunc(a)
+    }
+    /// The `i32` of an integral float of magnitude at most 2^22: its bits after adding
+    /// 1.5 * 2^23, where floats are one apart, less that number's bits.
+    #[inline(always)]
+    pub fn int_of(a: V) -> V {
+        i32x4_sub(
+            f32x4_add(a, f32x4_splat(12_582_912.0)),
+            i32x4_splat(0x4b40_0000),
+        )
+    }
+}
+
 #[cfg(test)]
 mod tests {
     /// Every 61st `f32` bit pattern (odd, so every mantissa bit varies) against
@@ -185,5 +486,29 @@ mod tests {
             b += step;
         }
         assert_eq!(bad, 0, "first mismatch (x, ours, libm): {first:?}");
+    }
+
+    /// Every 61st `f32` bit pattern (every 509th in a debug build) through the four lanes,
+    /// against the scalar [`super::tanhf`]; in blocks whose length is not a multiple of 4, so
+    /// the scalar tail runs too. (All 2^32 patterns agree as well: ~55 s in release.)
+    #[test]
+    fn the_four_lane_tanh_is_the_scalar_one() {
+        let step: u64 = if cfg!(debug_assertions) { 509 } else { 61 };
+        let mut block = alloc::vec::Vec::with_capacity(4099);
+        let mut bad = 0u64;
+        let mut b: u64 = 0;
+        while b <= u64::from(u32::MAX) {
+            block.clear();
+            while block.len() < 4099 && b <= u64::from(u32::MAX) {
+                block.push(f32::from_bits(b as u32));
+                b += step;
+            }
+            let mut out = block.clone();
+            super::tanh_all(&mut out);
+            for (x, y) in block.iter().zip(&out) {
+                bad += u64::from(super::tanhf(*x).to_bits() != y.to_bits());
+            }
+        }
+        assert_eq!(bad, 0);
     }
 }

@@ -13,6 +13,8 @@ use patrol_learn::native::NativeMlp;
 use patrol_runtime::{
     ActionSpace, Activation, Head, Instance, Layout, Limits, Mode, Runtime, RuntimeConfig,
 };
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use serde_json::{Value, json};
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -318,10 +320,18 @@ fn learn_suite(python: Option<&Path>, rounds: u32, json_only: bool) -> Result<()
                     .unwrap_or_else(|| "-".into()),
                 r.threads,
                 r.per_sec,
-                match (r.ratio_to_pytorch, r.ratio_to_pytorch_alongside) {
-                    (_, Some(x)) => format!("{x:.2}× PyTorch run alongside (paired median)"),
-                    (Some(x), None) => format!("{x:.2}× PyTorch's recorded figure"),
-                    (None, None) => String::new(),
+                match (
+                    r.ratio_to_pytorch,
+                    r.ratio_to_pytorch_alongside,
+                    &r.vs_baseline
+                ) {
+                    (_, Some(x), _) => format!("{x:.2}× PyTorch run alongside (paired median)"),
+                    (Some(x), None, _) => format!("{x:.2}× PyTorch's recorded figure"),
+                    (None, None, Some(b)) => format!(
+                        "{:.2}× as fast as {} alongside (paired median)",
+                        b.paired_speedup, b.baseline
+                    ),
+                    (None, None, None) => String::new(),
                 }
             );
         }
@@ -366,6 +376,7 @@ fn pytorch_alongside(python: &Path, rounds: u32, quiet: bool) -> Result<Vec<Benc
             per_sec: best(&ours[i]),
             ratio_to_pytorch: None,
             ratio_to_pytorch_alongside: Some(median(&mut ratios)),
+            vs_baseline: None,
         });
         rows.push(BenchRow {
             what: "ppo update (PyTorch, CleanRL's loop), samples/s".into(),
@@ -374,6 +385,7 @@ fn pytorch_alongside(python: &Path, rounds: u32, quiet: bool) -> Result<Vec<Benc
             per_sec: best(&theirs[i]),
             ratio_to_pytorch: None,
             ratio_to_pytorch_alongside: None,
+            vs_baseline: None,
         });
     }
     Ok(rows)
@@ -599,6 +611,9 @@ struct ActTimings {
     /// Trusted, fuel, deterministic, timed: the best round and the paired median ratio.
     modes: [(f64, f64); 4],
     boundary: f64,
+    /// Native, fuel and epoch again, each call on the next of 1,024 different observations
+    /// (as in play) instead of one repeated: (best round, paired median ratio to native).
+    varied: [(f64, f64); 3],
 }
 
 /// The sandbox modes in [`ActTimings::modes`]' order, with their report names and lines.
@@ -646,10 +661,22 @@ fn act_timings(iters: u32, rounds: u32) -> Result<ActTimings> {
     let mut c = constant.instantiate()?;
     c.fit(380, &ActionSpace::Discrete { n: 17 })?;
     let obs = &obs;
-    let act = |inst: &mut Instance, n: u32| -> Result<f64> {
+    // Play's observations differ from step to step; one repeated observation lets the branch
+    // predictor learn every branch taken inside the network.
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let many: Vec<Vec<f32>> = (0..1024)
+        .map(|_| {
+            (0..380)
+                .map(|_| rng.sample::<f32, _>(rand_distr::StandardNormal))
+                .collect()
+        })
+        .collect();
+    // `n` calls of `inst.act`, each on the next of `all` (in turn from `at`).
+    let act_on = |all: &[Vec<f32>], inst: &mut Instance, n: u32, at: &mut usize| -> Result<f64> {
         let mut failed = None;
         let ns = per_call_ns(n, || {
-            if let Err(e) = inst.act(std::hint::black_box(obs)) {
+            *at = (*at + 1) % all.len();
+            if let Err(e) = inst.act(std::hint::black_box(&all[*at])) {
                 failed = Some(e);
             }
         });
@@ -658,6 +685,8 @@ fn act_timings(iters: u32, rounds: u32) -> Result<ActTimings> {
             None => Ok(ns),
         }
     };
+    let act = |inst: &mut Instance, n: u32| act_on(std::slice::from_ref(obs), inst, n, &mut 0);
+    let act_varied = |inst: &mut Instance, n: u32, at: &mut usize| act_on(&many, inst, n, at);
     let [trusted, fuel, deterministic, epoch] = &mut sandboxed[..] else {
         unreachable!("four modes")
     };
@@ -681,10 +710,26 @@ fn act_timings(iters: u32, rounds: u32) -> Result<ActTimings> {
             }),
         ],
     )?;
+    let (mut at_native, mut at_fuel, mut at_epoch) = (0, 0, 0);
+    let varied = interleaved(
+        rounds,
+        iters,
+        &mut [
+            Box::new(|n| {
+                Ok(per_call_ns(n, || {
+                    at_native = (at_native + 1) % many.len();
+                    std::hint::black_box(native.forward(std::hint::black_box(&many[at_native])));
+                }))
+            }),
+            Box::new(|n| act_varied(fuel, n, &mut at_fuel)),
+            Box::new(|n| act_varied(epoch, n, &mut at_epoch)),
+        ],
+    )?;
     Ok(ActTimings {
         native: timed.best[0],
         modes: [1, 2, 3, 4].map(|k| (timed.best[k], timed.median_ratio[k])),
         boundary: timed.best[5],
+        varied: [0, 1, 2].map(|k| (varied.best[k], varied.median_ratio[k])),
     })
 }
 
@@ -746,6 +791,10 @@ fn runtime_report(acts: &ActTimings, loads: &LoadTimings, iters: u32, rounds: u3
             "instantiate_us": "<= 20",
         },
     });
+    for (name, (ns, paired)) in ["native", "fuel", "epoch"].iter().zip(acts.varied) {
+        report[format!("varied_obs_{name}_us")] = json!(us(ns));
+        report[format!("paired_median_ratio_varied_obs_{name}_vs_native")] = json!(paired);
+    }
     for ((_, name, _), (ns, paired)) in MODES.iter().zip(acts.modes) {
         report[format!("act_{name}_us")] = json!(us(ns));
         report[format!("ratio_{name}_vs_native")] = json!(ns / acts.native);
@@ -773,6 +822,19 @@ fn print_runtime(acts: &ActTimings, loads: &LoadTimings, iters: u32, rounds: u32
             "  {line:<31}{}   {:.2}× native, paired {paired:.2}×{goal}",
             d(ns),
             ns / acts.native
+        );
+    }
+    println!("  on 1,024 different observations in turn:");
+    let [(native, _), fuel, epoch] = acts.varied;
+    println!("  native forward (same code)     {}", d(native));
+    for (line, (ns, paired)) in [
+        ("act, sandbox, fuel", fuel),
+        ("act, sandbox, epoch deadline", epoch),
+    ] {
+        println!(
+            "  {line:<31}{}   {:.2}× native, paired {paired:.2}×",
+            d(ns),
+            ns / native
         );
     }
     println!(

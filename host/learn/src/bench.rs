@@ -1,6 +1,7 @@
 //! Learning benchmarks (wired into `patrol bench learn`): PPO update throughput of a
 //! 380-64-64-17 categorical actor with a 380-64-64-1 critic, fused path and candle autograd
-//! path, and rollout throughput on a toy game, each at a given thread count.
+//! path, rollout throughput on a toy game, each at a given thread count, and the policy forward
+//! of each game's network against the scalar activation it had before (one thread).
 //!
 //! "Samples per second" counts minibatch rows through one gradient step (forward, loss,
 //! backward, global-norm clip, Adam on actor and critic), as CleanRL's update loop does.
@@ -244,6 +245,17 @@ pub struct BenchRow {
     /// of this figure over PyTorch's in the same round.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub ratio_to_pytorch_alongside: Option<f64>,
+    /// Against a baseline run in the same invocation: how many times faster than it this
+    /// figure is (the median over interleaved rounds of the baseline's time over this one's).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vs_baseline: Option<VsBaseline>,
+}
+
+/// A speed-up over a baseline measured alongside ([`BenchRow::vs_baseline`]).
+#[derive(Clone, Debug, Serialize)]
+pub struct VsBaseline {
+    pub baseline: String,
+    pub paired_speedup: f64,
 }
 
 /// Every learning benchmark, at minibatches 512 and 2048 and 1 and 2 threads.
@@ -258,6 +270,7 @@ pub fn bench_learn() -> Vec<BenchRow> {
             per_sec: fused,
             ratio_to_pytorch: Some(fused / peer),
             ratio_to_pytorch_alongside: None,
+            vs_baseline: None,
         });
         let candle = bench_candle_ppo_update(mb, threads);
         rows.push(BenchRow {
@@ -267,6 +280,7 @@ pub fn bench_learn() -> Vec<BenchRow> {
             per_sec: candle,
             ratio_to_pytorch: Some(candle / peer),
             ratio_to_pytorch_alongside: None,
+            vs_baseline: None,
         });
     }
     for threads in [1, 2] {
@@ -277,13 +291,191 @@ pub fn bench_learn() -> Vec<BenchRow> {
             per_sec: bench_rollout(threads),
             ratio_to_pytorch: None,
             ratio_to_pytorch_alongside: None,
+            vs_baseline: None,
+        });
+    }
+    for (game, layout) in forward_layouts() {
+        let f = bench_forward(&layout, 15);
+        rows.push(BenchRow {
+            what: format!("policy forward ({game}, {}), forwards/s", net_name(&layout)),
+            minibatch: None,
+            threads: 1,
+            per_sec: 1e9 / f.four_lane_ns,
+            ratio_to_pytorch: None,
+            ratio_to_pytorch_alongside: None,
+            vs_baseline: Some(VsBaseline {
+                baseline: "the scalar tanh".into(),
+                paired_speedup: f.paired_speedup,
+            }),
         });
     }
     rows
 }
 
+/// The policy networks rollouts forward, by game: 64-64 tanh MLPs with each game's
+/// observation and action sizes, and the 380-64-64-17 network of the other benchmarks.
+pub fn forward_layouts() -> Vec<(&'static str, Layout)> {
+    let gaussian = |dim: usize| Head::Gaussian {
+        low: vec![-1.0; dim],
+        high: vec![1.0; dim],
+    };
+    vec![
+        (
+            "pong",
+            Layout::mlp(15, &[64, 64], Activation::Tanh, gaussian(2)),
+        ),
+        (
+            "sumo-ants",
+            Layout::mlp(39, &[64, 64], Activation::Tanh, gaussian(8)),
+        ),
+        (
+            "starcraft",
+            Layout::mlp(
+                137,
+                &[64, 64],
+                Activation::Tanh,
+                Head::Categorical { n: 30 },
+            ),
+        ),
+        ("benchmark", bench_layout()),
+    ]
+}
+
+fn net_name(layout: &Layout) -> String {
+    let core = layout.to_core();
+    let mut parts = vec![core.obs_size.to_string()];
+    parts.extend(core.layers.iter().map(|l| l.outputs.to_string()));
+    parts.join("-")
+}
+
+/// The forward pass as mlp-core computed it before its four-lane activation: the same dot
+/// products ([`patrol_mlp_core::affine`]), then [`patrol_mlp_core::tanhf`] value by value.
+/// The same bits as [`crate::native::NativeMlp::forward`] (tested): the baseline of
+/// [`bench_forward`]. Layouts without observation normalisation only.
+pub struct ScalarForward {
+    layout: patrol_mlp_core::Layout,
+    segments: patrol_mlp_core::Segments,
+    params: Vec<f32>,
+    bufs: [Vec<f32>; 2],
+}
+
+impl ScalarForward {
+    pub fn new(layout: &Layout, params: &[f32]) -> Self {
+        let layout = layout.to_core();
+        assert!(!layout.obs_normalization, "layouts without normalisation");
+        let width = layout.max_width();
+        ScalarForward {
+            segments: layout.segments(),
+            layout,
+            params: params.to_vec(),
+            bufs: [vec![0.0; width], vec![0.0; width]],
+        }
+    }
+
+    pub fn forward(&mut self, obs: &[f32]) -> &[f32] {
+        let [a, b] = &mut self.bufs;
+        let (mut src, mut dst) = (a, b);
+        let mut width = 0;
+        for (i, (layer, seg)) in self
+            .layout
+            .layers
+            .iter()
+            .zip(&self.segments.layers)
+            .enumerate()
+        {
+            let n = layer.outputs as usize;
+            let input = if i == 0 { obs } else { &src[..width] };
+            patrol_mlp_core::affine(
+                &self.params[seg.weights.clone()],
+                &self.params[seg.bias.clone()],
+                input,
+                &mut dst[..n],
+            );
+            if layer.activation == patrol_mlp_core::Activation::Tanh {
+                for y in &mut dst[..n] {
+                    *y = patrol_mlp_core::tanhf(*y);
+                }
+            }
+            width = n;
+            std::mem::swap(&mut src, &mut dst);
+        }
+        &src[..width]
+    }
+}
+
+/// [`bench_forward`]'s figures.
+#[derive(Clone, Copy, Debug)]
+pub struct ForwardTimes {
+    /// The best round's time per forward, ns: [`crate::native::NativeMlp`] (the four-lane
+    /// activation) and [`ScalarForward`].
+    pub four_lane_ns: f64,
+    pub scalar_ns: f64,
+    /// The median over rounds of the scalar time over the four-lane time in the same round.
+    pub paired_speedup: f64,
+}
+
+/// Forwards of `layout` (its initial parameters) over 1,024 different observations drawn from
+/// the standard normal, as a rollout's observations differ from step to step (one repeated
+/// observation lets the branch predictor learn every branch of the scalar `tanhf`), in
+/// `rounds` interleaved rounds of both versions.
+pub fn bench_forward(layout: &Layout, rounds: usize) -> ForwardTimes {
+    let params = init_params(layout, 1, ACTOR_OUTPUT_GAIN);
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let n = layout.obs_size as usize;
+    let obs: Vec<f32> = (0..1024 * n)
+        .map(|_| rng.sample::<f32, _>(rand_distr::StandardNormal))
+        .collect();
+    let mut four = crate::native::NativeMlp::new(layout, &params).expect("a valid layout");
+    let mut scalar = ScalarForward::new(layout, &params);
+    let time = |f: &mut dyn FnMut(&[f32]) -> f32| {
+        let t = Instant::now();
+        let mut sink = 0.0;
+        for _ in 0..4 {
+            for o in obs.chunks_exact(n) {
+                sink += f(std::hint::black_box(o));
+            }
+        }
+        std::hint::black_box(sink);
+        t.elapsed().as_secs_f64() * 1e9 / (4 * 1024) as f64
+    };
+    let (mut best, mut ratios) = ([f64::INFINITY; 2], Vec::new());
+    for _ in 0..rounds.max(1) {
+        let a = time(&mut |o| four.forward(o)[0]);
+        let b = time(&mut |o| scalar.forward(o)[0]);
+        best = [best[0].min(a), best[1].min(b)];
+        ratios.push(b / a);
+    }
+    ratios.sort_by(f64::total_cmp);
+    ForwardTimes {
+        four_lane_ns: best[0],
+        scalar_ns: best[1],
+        paired_speedup: ratios[ratios.len() / 2],
+    }
+}
+
 #[cfg(test)]
 mod tests {
+    use super::*;
+
+    /// The forward benchmark's baseline computes what the network computes, bit for bit.
+    #[test]
+    fn the_scalar_forward_is_the_networks_forward() {
+        for (game, layout) in forward_layouts() {
+            let params = init_params(&layout, 3, ACTOR_OUTPUT_GAIN);
+            let mut net = crate::native::NativeMlp::new(&layout, &params).unwrap();
+            let mut scalar = ScalarForward::new(&layout, &params);
+            let mut rng = ChaCha8Rng::seed_from_u64(9);
+            for _ in 0..200 {
+                let obs: Vec<f32> = (0..layout.obs_size)
+                    .map(|_| 3.0 * rng.sample::<f32, _>(rand_distr::StandardNormal))
+                    .collect();
+                let (a, b) = (net.forward(&obs).to_vec(), scalar.forward(&obs));
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&a), bits(b), "{game}");
+            }
+        }
+    }
+
     /// `cargo test --release -p patrol-learn -- --ignored bench --nocapture`
     #[test]
     #[ignore]

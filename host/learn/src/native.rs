@@ -224,6 +224,72 @@ mod tests {
         let e = check_guest(&mut inst, 8, 1).unwrap_err();
         assert!(format!("{e:#}").contains("bad-set-params"), "{e:#}");
     }
+    /// The four-lane activation (SSE2 here) is the scalar `tanhf` on every 61st f32 bit
+    /// pattern, NaNs and infinities included, in blocks whose tails run the scalar code.
+    #[test]
+    fn mlp_cores_four_lane_tanh_is_its_scalar_tanh() {
+        let step = if cfg!(debug_assertions) { 509 } else { 61 };
+        let (mut b, mut bad) = (0u64, 0usize);
+        let mut block = Vec::with_capacity(4099);
+        while b <= u64::from(u32::MAX) {
+            block.clear();
+            while block.len() < 4099 && b <= u64::from(u32::MAX) {
+                block.push(f32::from_bits(b as u32));
+                b += step;
+            }
+            let mut out = block.clone();
+            patrol_mlp_core::tanh_all(&mut out);
+            bad += block
+                .iter()
+                .zip(&out)
+                .filter(|(x, y)| patrol_mlp_core::tanhf(**x).to_bits() != y.to_bits())
+                .count();
+        }
+        assert_eq!(bad, 0);
+    }
+
+    /// The same inside the sandbox (simd128 compiled by Cranelift): a guest whose network is
+    /// two identity layers, the first with tanh, returns `tanhf` of each of its 64 inputs as
+    /// its logits, bit for bit, on every 40,009th finite f32 bit pattern.
+    #[test]
+    fn the_guests_activation_is_libms_tanh_bit_for_bit() {
+        let n = 64;
+        let mut inst = instance("mlp");
+        let layout = Layout::mlp(n, &[n], Activation::Tanh, Head::Categorical { n });
+        inst.configure("tanh", &layout).unwrap();
+        let identity: Vec<f32> = (0..n * n)
+            .map(|i| if i % (n + 1) == 0 { 1.0 } else { 0.0 })
+            .collect();
+        let zeros = vec![0.0; n as usize];
+        let params = [&identity[..], &zeros, &identity, &zeros].concat();
+        inst.set_params(&params).unwrap();
+        let xs: Vec<f32> = (0..=u32::MAX)
+            .step_by(40_009)
+            .map(f32::from_bits)
+            .filter(|x| x.is_finite())
+            .collect();
+        let mut bad = Vec::new();
+        for obs in xs.chunks_exact(n as usize) {
+            let Distribution::Categorical { logits } = inst.act(obs).unwrap() else {
+                panic!("a categorical network")
+            };
+            for (x, y) in obs.iter().zip(&logits) {
+                // The identity's dot product sums `x` with zeros: -0 becomes +0.
+                let want = libm::tanhf(*x + 0.0);
+                if want.to_bits() != y.to_bits() {
+                    bad.push((*x, *y, want));
+                }
+            }
+        }
+        assert!(xs.len() > 100_000, "{}", xs.len());
+        assert!(
+            bad.is_empty(),
+            "{} differ, e.g. (x, guest, libm) {:?}",
+            bad.len(),
+            bad[0]
+        );
+    }
+
     /// The guest's inlined tanh is a port of `libm::tanhf`: the same bits on a sweep of every
     /// 61st f32 bit pattern (70M inputs, NaNs and infinities included). mlp-core has the same
     /// test, but it is not a member of this workspace, so this is the one the test command
