@@ -34,6 +34,8 @@
 #![no_std]
 
 extern crate alloc;
+#[cfg(test)]
+extern crate std;
 
 use alloc::format;
 use alloc::string::String;
@@ -42,6 +44,8 @@ use alloc::vec::Vec;
 use core::ops::Range;
 
 mod tanh;
+#[cfg(target_arch = "x86_64")]
+pub use tanh::tanh_all_avx2;
 pub use tanh::{tanh_all, tanhf};
 
 /// The number of independent accumulators of a dot product.
@@ -686,6 +690,78 @@ pub fn affine(w: &[f32], b: &[f32], x: &[f32], y: &mut [f32]) {
     }
 }
 
+/// [`affine`] with AVX2: the same bits. Each row's eight lanes are one 256-bit accumulator
+/// (lane `l` of inputs `l, l + 8, ...`, added in the same order), summed as [`hsum`] does
+/// (high half onto low half, then [`hsum4`]), then the tail and the bias as in [`dot`]; four
+/// rows at a time, with each 8-input chunk of `x` loaded once for the four.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+pub unsafe fn affine_avx2(w: &[f32], b: &[f32], x: &[f32], y: &mut [f32]) {
+    let (n_in, n_out) = (x.len(), y.len());
+    assert_eq!(w.len(), n_in * n_out, "affine: W has the wrong size");
+    assert_eq!(b.len(), n_out, "affine: b has the wrong size");
+    if n_in == 0 {
+        y.copy_from_slice(b);
+        return;
+    }
+    let mut groups = w.chunks_exact(4 * n_in);
+    let mut o = 0;
+    for g in &mut groups {
+        let (r0, g) = g.split_at(n_in);
+        let (r1, g) = g.split_at(n_in);
+        let (r2, r3) = g.split_at(n_in);
+        let s = dot_rows_avx2([r0, r1, r2, r3], x);
+        for k in 0..4 {
+            y[o + k] = s[k] + b[o + k];
+        }
+        o += 4;
+    }
+    for row in groups.remainder().chunks_exact(n_in) {
+        y[o] = dot_rows_avx2([row], x)[0] + b[o];
+        o += 1;
+    }
+}
+
+/// [`dot_rows`] with 256-bit accumulators (see [`affine_avx2`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn dot_rows_avx2<const R: usize>(w: [&[f32]; R], x: &[f32]) -> [f32; R] {
+    use core::arch::x86_64::*;
+    let n = x.len();
+    for row in &w {
+        assert_eq!(row.len(), n, "dot of vectors of different lengths");
+    }
+    let whole = n / LANES * LANES;
+    let mut acc = [_mm256_setzero_ps(); R];
+    let mut k = 0;
+    while k < whole {
+        // SAFETY: `k + 8 <= whole <= n`, the length of `x` and of every row (asserted).
+        let xv = unsafe { _mm256_loadu_ps(x.as_ptr().add(k)) };
+        for r in 0..R {
+            // SAFETY: as above.
+            let wv = unsafe { _mm256_loadu_ps(w[r].as_ptr().add(k)) };
+            acc[r] = _mm256_add_ps(acc[r], _mm256_mul_ps(wv, xv));
+        }
+        k += LANES;
+    }
+    let mut out = [0.0; R];
+    for r in 0..R {
+        let h = _mm_add_ps(
+            _mm256_castps256_ps128(acc[r]),
+            _mm256_extractf128_ps::<1>(acc[r]),
+        );
+        let mut lanes = [0.0f32; 4];
+        // SAFETY: 4 floats into a 4-float array.
+        unsafe { _mm_storeu_ps(lanes.as_mut_ptr(), h) };
+        out[r] = tail_dot(hsum4(lanes), &w[r][whole..], &x[whole..]);
+    }
+    out
+}
+
 /// A `[f32]` whose first value is at a multiple of 16 bytes. In wasm32 the allocator aligns a
 /// `Vec<f32>` only to 8 bytes; then every fourth 16-byte load of a dot product straddles two
 /// cache lines (an x86 split load). Aligned, rows whose offsets are multiples of 4 values (all
@@ -742,6 +818,8 @@ pub struct Mlp {
     params: Aligned,
     normalized: Aligned,
     buf: [Aligned; 2],
+    /// Whether the forward pass runs its AVX2 kernels ([`Mlp::use_avx2`]).
+    avx2: bool,
 }
 
 impl Mlp {
@@ -773,7 +851,28 @@ impl Mlp {
             normalized,
             buf: [Aligned::zeros(width), Aligned::zeros(width)],
             layout,
+            avx2: false,
         }
+    }
+
+    /// Runs the forward pass with AVX2 from now on ([`affine_avx2`], [`tanh_all_avx2`]): the
+    /// same bits, eight lanes at a time (the host's native network; the guest has no AVX).
+    ///
+    /// # Safety
+    /// The CPU must support AVX2 (`is_x86_feature_detected!("avx2")`).
+    #[cfg(target_arch = "x86_64")]
+    pub unsafe fn use_avx2(&mut self) {
+        self.avx2 = true;
+    }
+
+    /// Runs the forward pass with the baseline code again (SSE2 on x86_64).
+    pub fn use_baseline(&mut self) {
+        self.avx2 = false;
+    }
+
+    /// Whether the forward pass runs the AVX2 kernels.
+    pub fn uses_avx2(&self) -> bool {
+        self.avx2
     }
 
     pub fn layout(&self) -> &Layout {
@@ -813,7 +912,10 @@ impl Mlp {
             params,
             normalized,
             buf,
+            avx2,
         } = self;
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = avx2; // no AVX2 kernels on this target
         let params = params.as_slice();
         let normalized = normalized.as_mut_slice();
         assert_eq!(
@@ -842,12 +944,23 @@ impl Mlp {
         for (i, (layer, seg)) in layout.layers.iter().zip(&segments.layers).enumerate() {
             let out = &mut dst[..layer.outputs as usize];
             let input = if i == 0 { x } else { &src[..width] };
-            affine(
-                &params[seg.weights.clone()],
-                &params[seg.bias.clone()],
-                input,
-                out,
-            );
+            let (w, b) = (&params[seg.weights.clone()], &params[seg.bias.clone()]);
+            #[cfg(target_arch = "x86_64")]
+            if *avx2 {
+                // SAFETY: `avx2` is set only by `use_avx2`, whose caller vouched for AVX2.
+                unsafe {
+                    affine_avx2(w, b, input, out);
+                    if layer.activation == Activation::Tanh {
+                        tanh_all_avx2(out);
+                    } else {
+                        layer.activation.apply_all(out);
+                    }
+                }
+                width = layer.outputs as usize;
+                core::mem::swap(&mut src, &mut dst);
+                continue;
+            }
+            affine(w, b, input, out);
             layer.activation.apply_all(out);
             width = layer.outputs as usize;
             core::mem::swap(&mut src, &mut dst);

@@ -162,73 +162,82 @@ fn expm1f(mut x: f32) -> f32 {
 /// [`tanhf`] branches on the input's range (five ways, and `expm1f` five more): on a layer's
 /// mixed values those branches are mispredicted about as often as not, which made the scalar
 /// activation most of a small network's forward pass (23% of a Pong training run against 7%
-/// for its dot products). The four-lane version computes every branch's formula in every lane
+/// for its dot products). The vector version computes every branch's formula in every lane
 /// and keeps each lane's own: each formula is the scalar one, operation for operation (IEEE
 /// `+ - * /`, exact sign flips and bit moves, truncation of a value below 2^31), so each lane
 /// rounds exactly as the scalar code does. The two divisions of the scalar code become one
 /// each: the numerator (and quotient's use) is chosen per lane before dividing.
 #[inline(always)]
 pub fn tanh_all(xs: &mut [f32]) {
-    #[cfg(any(
-        all(target_arch = "x86_64", target_feature = "sse2"),
-        all(target_arch = "wasm32", target_feature = "simd128"),
-    ))]
-    let xs = {
-        let mut quads = xs.chunks_exact_mut(4);
-        for q in &mut quads {
-            let q: &mut [f32; 4] = q.try_into().expect("chunks of 4");
-            lanes::store(tanh4(lanes::load(q)), q);
-        }
-        quads.into_remainder()
-    };
+    #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+    let xs = by_lanes::<Sse2>(xs);
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    let xs = by_lanes::<Simd128>(xs);
     for x in xs {
         *x = tanhf(*x);
     }
 }
 
-/// [`tanhf`] of four lanes (see [`tanh_all`]). The arguments it gives `expm1f` are
-/// `2|x|` in `(0.51, 20]` and `-2|x|` in `[-0.52, -2^-125]`: there `expm1f`'s reduction has
-/// `k` in `-1..=29` and its filters of huge, infinite and NaN arguments never apply (lanes
-/// whose tanh is constant or NaN take that result, whatever their `expm1f` lane computed).
+/// [`tanh_all`] eight at a time with AVX2 (then four, then one by one): the same bits.
+///
+/// # Safety
+/// The CPU must support AVX2 (`is_x86_feature_detected!("avx2")`).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+pub unsafe fn tanh_all_avx2(xs: &mut [f32]) {
+    // The lanes' operations are inlined here, where AVX2 is enabled.
+    tanh_all(by_lanes::<Avx2>(xs))
+}
+
+/// [`tanh_lanes`] over the whole `L::N`-value chunks of `xs`; returns the rest.
+#[inline(always)]
+fn by_lanes<L: Lanes>(xs: &mut [f32]) -> &mut [f32] {
+    let mut chunks = xs.chunks_exact_mut(L::N);
+    for q in &mut chunks {
+        L::store(tanh_lanes::<L>(L::load(q)), q);
+    }
+    chunks.into_remainder()
+}
+
+/// [`tanhf`] of each lane (see [`tanh_all`]). The arguments it gives `expm1f` are `2|x|` in
+/// `(0.51, 20]` and `-2|x|` in `[-0.52, -2^-125]`: there `expm1f`'s reduction has `k` in
+/// `-1..=29` and its filters of huge, infinite and NaN arguments never apply (lanes whose tanh
+/// is constant or NaN take that result, whatever their `expm1f` lane computed).
 ///
 /// The scalar code tests ranges on the bits of `|x|`; for a non-negative, non-NaN float that
 /// is the same order as the float compare with the bound's float, and the lanes compare as
 /// floats (NaN lanes are the `!(|x| <= 10)` ones). Cranelift, the sandbox's compiler, turns a
 /// select on a float compare into one blend instruction, and one on an integer compare into
 /// three.
-#[cfg(any(
-    all(target_arch = "x86_64", target_feature = "sse2"),
-    all(target_arch = "wasm32", target_feature = "simd128"),
-))]
 #[inline(always)]
-fn tanh4(x: lanes::V) -> lanes::V {
-    use lanes::*;
-    let sign = and(x, int(i32::MIN));
-    let ax = and(x, int(i32::MAX));
+fn tanh_lanes<L: Lanes>(x: L::V) -> L::V {
+    let (f, and, xor, sel, lt) = (L::f, L::and, L::xor, L::sel, L::lt);
     let bound = |bits: u32| f(f32::from_bits(bits));
-    let finite = le(ax, f(10.)); // |x| <= 10 (and not NaN)
+    let sign = and(x, L::int(i32::MIN));
+    let ax = and(x, L::int(i32::MAX));
+    let finite = L::le(ax, f(10.)); // |x| <= 10 (and not NaN)
     let high = lt(bound(0x3f0c_9f54), ax); // |x| > log(3)/2
     let mid = lt(bound(0x3e82_c578), ax); // |x| > log(5/3)/2
-    let normal = le(bound(0x0080_0000), ax); // |x| >= 0x1p-126
-    let t = expm1_4(sel(mid, mul(f(2.), ax), mul(f(-2.), ax)));
+    let normal = L::le(bound(0x0080_0000), ax); // |x| >= 0x1p-126
+    let t = expm1_lanes::<L>(sel(mid, L::mul(f(2.), ax), L::mul(f(-2.), ax)));
     // 1 - 2 / (t + 2), t / (t + 2) and -t / (t + 2): one division.
-    let num = sel(high, f(2.), sel(mid, t, xor(t, int(i32::MIN))));
-    let q = div(num, add(t, f(2.)));
-    let tt = sel(high, sub(f(1.), q), q);
-    let tt = sel(finite, sel(normal, tt, ax), add(f(1.), div(f(0.), ax)));
+    let num = sel(high, f(2.), sel(mid, t, xor(t, L::int(i32::MIN))));
+    let q = L::div(num, L::add(t, f(2.)));
+    let tt = sel(high, L::sub(f(1.), q), q);
+    let tt = sel(
+        finite,
+        sel(normal, tt, ax),
+        L::add(f(1.), L::div(f(0.), ax)),
+    );
     xor(tt, sign)
 }
 
-/// `expm1f` of four lanes, for the arguments [`tanh4`] gives it (none NaN; `-0` is tiny).
-#[cfg(any(
-    all(target_arch = "x86_64", target_feature = "sse2"),
-    all(target_arch = "wasm32", target_feature = "simd128"),
-))]
+/// `expm1f` of each lane, for the arguments [`tanh_lanes`] gives it (none NaN; `-0` is tiny).
 #[inline(always)]
-fn expm1_4(u: lanes::V) -> lanes::V {
-    use lanes::*;
+fn expm1_lanes<L: Lanes>(u: L::V) -> L::V {
+    let (f, add, sub, mul, sel, lt, eq) = (L::f, L::add, L::sub, L::mul, L::sel, L::lt, L::eq);
     let bound = |bits: u32| f(f32::from_bits(bits));
-    let hx = and(u, int(i32::MAX));
+    let hx = L::and(u, L::int(i32::MAX));
     let negative = lt(u, f(0.));
     let reduce = lt(bound(0x3eb1_7218), hx); // |u| > 0.5 ln2
     let tiny = lt(hx, bound(0x3300_0000)); // |u| < 2^-25 (and not reduced)
@@ -236,7 +245,7 @@ fn expm1_4(u: lanes::V) -> lanes::V {
     // (exact) and lo = k LN2_LO, as in both of the scalar code's reductions.
     let near = lt(hx, bound(0x3f85_1592));
     let half = sel(negative, f(-0.5), f(0.5));
-    let far = trunc(add(mul(f(INV_LN2), u), half));
+    let far = L::trunc(add(mul(f(INV_LN2), u), half));
     let kf = sel(reduce, sel(near, sel(negative, f(-1.), f(1.)), far), f(0.));
     let hi = sub(u, mul(kf, f(LN2_HI)));
     let lo = mul(kf, f(LN2_LO));
@@ -248,7 +257,7 @@ fn expm1_4(u: lanes::V) -> lanes::V {
     let hxs = mul(x, hfx);
     let r1 = add(f(1.), mul(hxs, add(f(Q1), mul(hxs, f(Q2)))));
     let t = sub(f(3.), mul(r1, hfx));
-    let e = mul(hxs, div(sub(r1, t), sub(f(6.), mul(x, t))));
+    let e = mul(hxs, L::div(sub(r1, t), sub(f(6.), mul(x, t))));
     let k0 = sub(x, sub(mul(x, e), hxs));
     let e = sub(sub(mul(x, sub(e, c)), c), hxs);
     let km1 = sub(mul(f(0.5), sub(x, e)), f(0.5));
@@ -257,9 +266,9 @@ fn expm1_4(u: lanes::V) -> lanes::V {
         mul(f(-2.), sub(e, add(x, f(0.5)))),
         add(f(1.), mul(f(2.), sub(x, e))),
     );
-    let k = int_of(kf);
-    let twopk = shl23(add_i(int(0x7f), k));
-    let uf = shl23(sub_i(int(0x7f), k));
+    let k = L::int_of(kf);
+    let twopk = L::shl23(L::add_i(L::int(0x7f), k));
+    let uf = L::shl23(L::sub_i(L::int(0x7f), k));
     let below23 = mul(add(sub(x, e), sub(f(1.), uf)), twopk);
     let above23 = mul(add(sub(x, add(e, uf)), f(1.)), twopk);
     let general = sel(lt(kf, f(23.)), below23, above23);
@@ -271,184 +280,335 @@ fn expm1_4(u: lanes::V) -> lanes::V {
     sel(tiny, u, by_k)
 }
 
-/// Four `f32` lanes and the lane-wise operations [`tanh4`] needs; integer operations read and
-/// write the lanes' bits as `i32`.
-#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
-mod lanes {
-    use core::arch::x86_64::*;
-    pub type V = __m128;
+/// `N` `f32` lanes and the lane-wise operations [`tanh_lanes`] needs: IEEE arithmetic,
+/// ordered compares giving all-ones or all-zero lanes, and integer operations on the lanes'
+/// bits as `i32`.
+trait Lanes {
+    type V: Copy;
+    const N: usize;
+    /// The first `N` values of `q` (at least `N` long).
+    fn load(q: &[f32]) -> Self::V;
+    fn store(v: Self::V, q: &mut [f32]);
+    fn f(c: f32) -> Self::V;
+    fn int(c: i32) -> Self::V;
+    fn add(a: Self::V, b: Self::V) -> Self::V;
+    fn sub(a: Self::V, b: Self::V) -> Self::V;
+    fn mul(a: Self::V, b: Self::V) -> Self::V;
+    fn div(a: Self::V, b: Self::V) -> Self::V;
+    fn and(a: Self::V, b: Self::V) -> Self::V;
+    fn xor(a: Self::V, b: Self::V) -> Self::V;
+    /// `m ? a : b` per lane (`m` all ones or all zeros).
+    fn sel(m: Self::V, a: Self::V, b: Self::V) -> Self::V;
+    fn lt(a: Self::V, b: Self::V) -> Self::V;
+    fn le(a: Self::V, b: Self::V) -> Self::V;
+    fn eq(a: Self::V, b: Self::V) -> Self::V;
+    fn add_i(a: Self::V, b: Self::V) -> Self::V;
+    fn sub_i(a: Self::V, b: Self::V) -> Self::V;
+    fn shl23(a: Self::V) -> Self::V;
+    /// Truncated toward zero (a float), as `f32 as i32` and back for the values below 2^31
+    /// it is used on.
+    fn trunc(a: Self::V) -> Self::V;
+    /// The `i32` of an integral float of magnitude at most 2^22.
+    fn int_of(a: Self::V) -> Self::V;
+}
 
-    // SAFETY (every `unsafe` below): SSE2 is enabled at compile time (the module's `cfg`), and
-    // the loads and stores go through references to 4 `f32`s (unaligned access).
+/// SSE2, part of every x86_64.
+#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+struct Sse2;
+
+// SAFETY (every `unsafe` in this impl): SSE2 is enabled at compile time (the `cfg`), and the
+// loads and stores are of 4 values of slices asserted to hold them (unaligned access).
+#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+impl Lanes for Sse2 {
+    type V = core::arch::x86_64::__m128;
+    const N: usize = 4;
     #[inline(always)]
-    pub fn load(q: &[f32; 4]) -> V {
-        unsafe { _mm_loadu_ps(q.as_ptr()) }
+    fn load(q: &[f32]) -> Self::V {
+        assert!(q.len() >= 4);
+        unsafe { core::arch::x86_64::_mm_loadu_ps(q.as_ptr()) }
     }
     #[inline(always)]
-    pub fn store(v: V, q: &mut [f32; 4]) {
-        unsafe { _mm_storeu_ps(q.as_mut_ptr(), v) }
+    fn store(v: Self::V, q: &mut [f32]) {
+        assert!(q.len() >= 4);
+        unsafe { core::arch::x86_64::_mm_storeu_ps(q.as_mut_ptr(), v) }
     }
     #[inline(always)]
-    pub fn f(c: f32) -> V {
-        unsafe { _mm_set1_ps(c) }
+    fn f(c: f32) -> Self::V {
+        unsafe { core::arch::x86_64::_mm_set1_ps(c) }
     }
     #[inline(always)]
-    pub fn int(c: i32) -> V {
+    fn int(c: i32) -> Self::V {
+        use core::arch::x86_64::*;
         unsafe { _mm_castsi128_ps(_mm_set1_epi32(c)) }
     }
     #[inline(always)]
-    pub fn add(a: V, b: V) -> V {
-        unsafe { _mm_add_ps(a, b) }
+    fn add(a: Self::V, b: Self::V) -> Self::V {
+        unsafe { core::arch::x86_64::_mm_add_ps(a, b) }
     }
     #[inline(always)]
-    pub fn sub(a: V, b: V) -> V {
-        unsafe { _mm_sub_ps(a, b) }
+    fn sub(a: Self::V, b: Self::V) -> Self::V {
+        unsafe { core::arch::x86_64::_mm_sub_ps(a, b) }
     }
     #[inline(always)]
-    pub fn mul(a: V, b: V) -> V {
-        unsafe { _mm_mul_ps(a, b) }
+    fn mul(a: Self::V, b: Self::V) -> Self::V {
+        unsafe { core::arch::x86_64::_mm_mul_ps(a, b) }
     }
     #[inline(always)]
-    pub fn div(a: V, b: V) -> V {
-        unsafe { _mm_div_ps(a, b) }
+    fn div(a: Self::V, b: Self::V) -> Self::V {
+        unsafe { core::arch::x86_64::_mm_div_ps(a, b) }
     }
     #[inline(always)]
-    pub fn and(a: V, b: V) -> V {
-        unsafe { _mm_and_ps(a, b) }
+    fn and(a: Self::V, b: Self::V) -> Self::V {
+        unsafe { core::arch::x86_64::_mm_and_ps(a, b) }
     }
     #[inline(always)]
-    pub fn xor(a: V, b: V) -> V {
-        unsafe { _mm_xor_ps(a, b) }
+    fn xor(a: Self::V, b: Self::V) -> Self::V {
+        unsafe { core::arch::x86_64::_mm_xor_ps(a, b) }
     }
-    /// `m ? a : b` per lane (`m` all ones or all zeros).
     #[inline(always)]
-    pub fn sel(m: V, a: V, b: V) -> V {
+    fn sel(m: Self::V, a: Self::V, b: Self::V) -> Self::V {
+        use core::arch::x86_64::*;
         unsafe { _mm_or_ps(_mm_and_ps(m, a), _mm_andnot_ps(m, b)) }
     }
     #[inline(always)]
-    pub fn lt(a: V, b: V) -> V {
-        unsafe { _mm_cmplt_ps(a, b) }
+    fn lt(a: Self::V, b: Self::V) -> Self::V {
+        unsafe { core::arch::x86_64::_mm_cmplt_ps(a, b) }
     }
     #[inline(always)]
-    pub fn le(a: V, b: V) -> V {
-        unsafe { _mm_cmple_ps(a, b) }
+    fn le(a: Self::V, b: Self::V) -> Self::V {
+        unsafe { core::arch::x86_64::_mm_cmple_ps(a, b) }
     }
     #[inline(always)]
-    pub fn eq(a: V, b: V) -> V {
-        unsafe { _mm_cmpeq_ps(a, b) }
+    fn eq(a: Self::V, b: Self::V) -> Self::V {
+        unsafe { core::arch::x86_64::_mm_cmpeq_ps(a, b) }
     }
     #[inline(always)]
-    pub fn add_i(a: V, b: V) -> V {
+    fn add_i(a: Self::V, b: Self::V) -> Self::V {
+        use core::arch::x86_64::*;
         unsafe { _mm_castsi128_ps(_mm_add_epi32(_mm_castps_si128(a), _mm_castps_si128(b))) }
     }
     #[inline(always)]
-    pub fn sub_i(a: V, b: V) -> V {
+    fn sub_i(a: Self::V, b: Self::V) -> Self::V {
+        use core::arch::x86_64::*;
         unsafe { _mm_castsi128_ps(_mm_sub_epi32(_mm_castps_si128(a), _mm_castps_si128(b))) }
     }
     #[inline(always)]
-    pub fn shl23(a: V) -> V {
+    fn shl23(a: Self::V) -> Self::V {
+        use core::arch::x86_64::*;
         unsafe { _mm_castsi128_ps(_mm_slli_epi32::<23>(_mm_castps_si128(a))) }
     }
-    /// Truncated toward zero (a float), as `f32 as i32` then back for the values below 2^31
-    /// it is used on.
     #[inline(always)]
-    pub fn trunc(a: V) -> V {
+    fn trunc(a: Self::V) -> Self::V {
+        use core::arch::x86_64::*;
         unsafe { _mm_cvtepi32_ps(_mm_cvttps_epi32(a)) }
     }
-    /// The `i32` of an integral float below 2^31.
     #[inline(always)]
-    pub fn int_of(a: V) -> V {
+    fn int_of(a: Self::V) -> Self::V {
+        use core::arch::x86_64::*;
         unsafe { _mm_castsi128_ps(_mm_cvttps_epi32(a)) }
     }
 }
 
-/// As the SSE2 module, in wasm's simd128.
-#[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
-mod lanes {
-    use core::arch::wasm32::*;
-    pub type V = v128;
+/// AVX2, eight lanes. Only [`tanh_all_avx2`] (which requires AVX2 of its caller) uses it:
+/// its operations are AVX instructions whatever function they are inlined into.
+#[cfg(target_arch = "x86_64")]
+struct Avx2;
 
+// SAFETY (every `unsafe` in this impl): reached only from `tanh_all_avx2`, whose caller
+// guarantees AVX2; the loads and stores are of 8 values of slices asserted to hold them.
+#[cfg(target_arch = "x86_64")]
+impl Lanes for Avx2 {
+    type V = core::arch::x86_64::__m256;
+    const N: usize = 8;
     #[inline(always)]
-    pub fn load(q: &[f32; 4]) -> V {
-        // SAFETY: a reference to 16 bytes; `v128_load` needs no alignment.
-        unsafe { v128_load(q.as_ptr().cast()) }
+    fn load(q: &[f32]) -> Self::V {
+        assert!(q.len() >= 8);
+        unsafe { core::arch::x86_64::_mm256_loadu_ps(q.as_ptr()) }
     }
     #[inline(always)]
-    pub fn store(v: V, q: &mut [f32; 4]) {
+    fn store(v: Self::V, q: &mut [f32]) {
+        assert!(q.len() >= 8);
+        unsafe { core::arch::x86_64::_mm256_storeu_ps(q.as_mut_ptr(), v) }
+    }
+    #[inline(always)]
+    fn f(c: f32) -> Self::V {
+        unsafe { core::arch::x86_64::_mm256_set1_ps(c) }
+    }
+    #[inline(always)]
+    fn int(c: i32) -> Self::V {
+        use core::arch::x86_64::*;
+        unsafe { _mm256_castsi256_ps(_mm256_set1_epi32(c)) }
+    }
+    #[inline(always)]
+    fn add(a: Self::V, b: Self::V) -> Self::V {
+        unsafe { core::arch::x86_64::_mm256_add_ps(a, b) }
+    }
+    #[inline(always)]
+    fn sub(a: Self::V, b: Self::V) -> Self::V {
+        unsafe { core::arch::x86_64::_mm256_sub_ps(a, b) }
+    }
+    #[inline(always)]
+    fn mul(a: Self::V, b: Self::V) -> Self::V {
+        unsafe { core::arch::x86_64::_mm256_mul_ps(a, b) }
+    }
+    #[inline(always)]
+    fn div(a: Self::V, b: Self::V) -> Self::V {
+        unsafe { core::arch::x86_64::_mm256_div_ps(a, b) }
+    }
+    #[inline(always)]
+    fn and(a: Self::V, b: Self::V) -> Self::V {
+        unsafe { core::arch::x86_64::_mm256_and_ps(a, b) }
+    }
+    #[inline(always)]
+    fn xor(a: Self::V, b: Self::V) -> Self::V {
+        unsafe { core::arch::x86_64::_mm256_xor_ps(a, b) }
+    }
+    #[inline(always)]
+    fn sel(m: Self::V, a: Self::V, b: Self::V) -> Self::V {
+        unsafe { core::arch::x86_64::_mm256_blendv_ps(b, a, m) }
+    }
+    #[inline(always)]
+    fn lt(a: Self::V, b: Self::V) -> Self::V {
+        use core::arch::x86_64::*;
+        unsafe { _mm256_cmp_ps::<_CMP_LT_OQ>(a, b) }
+    }
+    #[inline(always)]
+    fn le(a: Self::V, b: Self::V) -> Self::V {
+        use core::arch::x86_64::*;
+        unsafe { _mm256_cmp_ps::<_CMP_LE_OQ>(a, b) }
+    }
+    #[inline(always)]
+    fn eq(a: Self::V, b: Self::V) -> Self::V {
+        use core::arch::x86_64::*;
+        unsafe { _mm256_cmp_ps::<_CMP_EQ_OQ>(a, b) }
+    }
+    #[inline(always)]
+    fn add_i(a: Self::V, b: Self::V) -> Self::V {
+        use core::arch::x86_64::*;
+        unsafe {
+            _mm256_castsi256_ps(_mm256_add_epi32(
+                _mm256_castps_si256(a),
+                _mm256_castps_si256(b),
+            ))
+        }
+    }
+    #[inline(always)]
+    fn sub_i(a: Self::V, b: Self::V) -> Self::V {
+        use core::arch::x86_64::*;
+        unsafe {
+            _mm256_castsi256_ps(_mm256_sub_epi32(
+                _mm256_castps_si256(a),
+                _mm256_castps_si256(b),
+            ))
+        }
+    }
+    #[inline(always)]
+    fn shl23(a: Self::V) -> Self::V {
+        use core::arch::x86_64::*;
+        unsafe { _mm256_castsi256_ps(_mm256_slli_epi32::<23>(_mm256_castps_si256(a))) }
+    }
+    #[inline(always)]
+    fn trunc(a: Self::V) -> Self::V {
+        use core::arch::x86_64::*;
+        unsafe { _mm256_round_ps::<{ _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC }>(a) }
+    }
+    #[inline(always)]
+    fn int_of(a: Self::V) -> Self::V {
+        use core::arch::x86_64::*;
+        unsafe { _mm256_castsi256_ps(_mm256_cvttps_epi32(a)) }
+    }
+}
+
+/// wasm's simd128.
+#[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+struct Simd128;
+
+#[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+impl Lanes for Simd128 {
+    type V = core::arch::wasm32::v128;
+    const N: usize = 4;
+    #[inline(always)]
+    fn load(q: &[f32]) -> Self::V {
+        assert!(q.len() >= 4);
+        // SAFETY: 16 bytes of `q` (asserted); `v128_load` needs no alignment.
+        unsafe { core::arch::wasm32::v128_load(q.as_ptr().cast()) }
+    }
+    #[inline(always)]
+    fn store(v: Self::V, q: &mut [f32]) {
+        assert!(q.len() >= 4);
         // SAFETY: as in `load`.
-        unsafe { v128_store(q.as_mut_ptr().cast(), v) }
+        unsafe { core::arch::wasm32::v128_store(q.as_mut_ptr().cast(), v) }
     }
     #[inline(always)]
-    pub fn f(c: f32) -> V {
-        f32x4_splat(c)
+    fn f(c: f32) -> Self::V {
+        core::arch::wasm32::f32x4_splat(c)
     }
     #[inline(always)]
-    pub fn int(c: i32) -> V {
-        i32x4_splat(c)
+    fn int(c: i32) -> Self::V {
+        core::arch::wasm32::i32x4_splat(c)
     }
     #[inline(always)]
-    pub fn add(a: V, b: V) -> V {
-        f32x4_add(a, b)
+    fn add(a: Self::V, b: Self::V) -> Self::V {
+        core::arch::wasm32::f32x4_add(a, b)
     }
     #[inline(always)]
-    pub fn sub(a: V, b: V) -> V {
-        f32x4_sub(a, b)
+    fn sub(a: Self::V, b: Self::V) -> Self::V {
+        core::arch::wasm32::f32x4_sub(a, b)
     }
     #[inline(always)]
-    pub fn mul(a: V, b: V) -> V {
-        f32x4_mul(a, b)
+    fn mul(a: Self::V, b: Self::V) -> Self::V {
+        core::arch::wasm32::f32x4_mul(a, b)
     }
     #[inline(always)]
-    pub fn div(a: V, b: V) -> V {
-        f32x4_div(a, b)
+    fn div(a: Self::V, b: Self::V) -> Self::V {
+        core::arch::wasm32::f32x4_div(a, b)
     }
     #[inline(always)]
-    pub fn and(a: V, b: V) -> V {
-        v128_and(a, b)
+    fn and(a: Self::V, b: Self::V) -> Self::V {
+        core::arch::wasm32::v128_and(a, b)
     }
     #[inline(always)]
-    pub fn xor(a: V, b: V) -> V {
-        v128_xor(a, b)
-    }
-    /// `m ? a : b` per lane (`m` all ones or all zeros).
-    #[inline(always)]
-    pub fn sel(m: V, a: V, b: V) -> V {
-        v128_bitselect(a, b, m)
+    fn xor(a: Self::V, b: Self::V) -> Self::V {
+        core::arch::wasm32::v128_xor(a, b)
     }
     #[inline(always)]
-    pub fn lt(a: V, b: V) -> V {
-        f32x4_lt(a, b)
+    fn sel(m: Self::V, a: Self::V, b: Self::V) -> Self::V {
+        core::arch::wasm32::v128_bitselect(a, b, m)
     }
     #[inline(always)]
-    pub fn le(a: V, b: V) -> V {
-        f32x4_le(a, b)
+    fn lt(a: Self::V, b: Self::V) -> Self::V {
+        core::arch::wasm32::f32x4_lt(a, b)
     }
     #[inline(always)]
-    pub fn eq(a: V, b: V) -> V {
-        f32x4_eq(a, b)
+    fn le(a: Self::V, b: Self::V) -> Self::V {
+        core::arch::wasm32::f32x4_le(a, b)
     }
     #[inline(always)]
-    pub fn add_i(a: V, b: V) -> V {
-        i32x4_add(a, b)
+    fn eq(a: Self::V, b: Self::V) -> Self::V {
+        core::arch::wasm32::f32x4_eq(a, b)
     }
     #[inline(always)]
-    pub fn sub_i(a: V, b: V) -> V {
-        i32x4_sub(a, b)
+    fn add_i(a: Self::V, b: Self::V) -> Self::V {
+        core::arch::wasm32::i32x4_add(a, b)
     }
     #[inline(always)]
-    pub fn shl23(a: V) -> V {
-        i32x4_shl(a, 23)
+    fn sub_i(a: Self::V, b: Self::V) -> Self::V {
+        core::arch::wasm32::i32x4_sub(a, b)
     }
-    /// Truncated toward zero (a float): `f32x4.trunc`, one instruction (`roundps`) where the
-    /// conversion to integers with wasm's saturation is seven.
     #[inline(always)]
-    pub fn trunc(a: V) -> V {
-        f32x4_trunc(a)
+    fn shl23(a: Self::V) -> Self::V {
+        core::arch::wasm32::i32x4_shl(a, 23)
     }
-    /// The `i32` of an integral float of magnitude at most 2^22: its bits after adding
-    /// 1.5 * 2^23, where floats are one apart, less that number's bits.
+    /// `f32x4.trunc`: one instruction (`roundps`) where the conversion to integers with
+    /// wasm's saturation is seven.
     #[inline(always)]
-    pub fn int_of(a: V) -> V {
+    fn trunc(a: Self::V) -> Self::V {
+        core::arch::wasm32::f32x4_trunc(a)
+    }
+    /// Its bits after adding 1.5 * 2^23, where floats are one apart, less that number's bits.
+    #[inline(always)]
+    fn int_of(a: Self::V) -> Self::V {
+        use core::arch::wasm32::*;
         i32x4_sub(
             f32x4_add(a, f32x4_splat(12_582_912.0)),
             i32x4_splat(0x4b40_0000),
@@ -507,6 +667,15 @@ mod tests {
             super::tanh_all(&mut out);
             for (x, y) in block.iter().zip(&out) {
                 bad += u64::from(super::tanhf(*x).to_bits() != y.to_bits());
+            }
+            #[cfg(target_arch = "x86_64")]
+            if std::is_x86_feature_detected!("avx2") {
+                let mut out = block.clone();
+                // SAFETY: the CPU has AVX2 (detected).
+                unsafe { super::tanh_all_avx2(&mut out) };
+                for (x, y) in block.iter().zip(&out) {
+                    bad += u64::from(super::tanhf(*x).to_bits() != y.to_bits());
+                }
             }
         }
         assert_eq!(bad, 0);

@@ -320,18 +320,15 @@ fn learn_suite(python: Option<&Path>, rounds: u32, json_only: bool) -> Result<()
                     .unwrap_or_else(|| "-".into()),
                 r.threads,
                 r.per_sec,
-                match (
-                    r.ratio_to_pytorch,
-                    r.ratio_to_pytorch_alongside,
-                    &r.vs_baseline
-                ) {
-                    (_, Some(x), _) => format!("{x:.2}× PyTorch run alongside (paired median)"),
-                    (Some(x), None, _) => format!("{x:.2}× PyTorch's recorded figure"),
-                    (None, None, Some(b)) => format!(
-                        "{:.2}× as fast as {} alongside (paired median)",
-                        b.paired_speedup, b.baseline
-                    ),
-                    (None, None, None) => String::new(),
+                match (r.ratio_to_pytorch, r.ratio_to_pytorch_alongside) {
+                    (_, Some(x)) => format!("{x:.2}× PyTorch run alongside (paired median)"),
+                    (Some(x), None) => format!("{x:.2}× PyTorch's recorded figure"),
+                    (None, None) => r
+                        .vs_baseline
+                        .iter()
+                        .map(|b| format!("{:.2}× {} (paired median)", b.paired_speedup, b.baseline))
+                        .collect::<Vec<_>>()
+                        .join(", "),
                 }
             );
         }
@@ -376,7 +373,7 @@ fn pytorch_alongside(python: &Path, rounds: u32, quiet: bool) -> Result<Vec<Benc
             per_sec: best(&ours[i]),
             ratio_to_pytorch: None,
             ratio_to_pytorch_alongside: Some(median(&mut ratios)),
-            vs_baseline: None,
+            vs_baseline: vec![],
         });
         rows.push(BenchRow {
             what: "ppo update (PyTorch, CleanRL's loop), samples/s".into(),
@@ -385,7 +382,7 @@ fn pytorch_alongside(python: &Path, rounds: u32, quiet: bool) -> Result<Vec<Benc
             per_sec: best(&theirs[i]),
             ratio_to_pytorch: None,
             ratio_to_pytorch_alongside: None,
-            vs_baseline: None,
+            vs_baseline: vec![],
         });
     }
     Ok(rows)
@@ -633,8 +630,12 @@ fn act_timings(iters: u32, rounds: u32) -> Result<ActTimings> {
     let layout = bench_layout();
     let params = init_params(&layout, 1, 1.0);
     let obs: Vec<f32> = (0..380).map(|i| ((i as f32) * 0.37).sin()).collect();
-    // Native: the guest's own forward code compiled for the host.
-    let mut native = NativeMlp::new(&layout, &params).map_err(|e| anyhow!(e))?;
+    // Native: the guest's own forward code compiled for the host, on the same baseline
+    // kernels as the guest (training's native network adds AVX2 where the CPU has it: see
+    // `patrol bench learn`).
+    let mut native = NativeMlp::new(&layout, &params)
+        .map_err(|e| anyhow!(e))?
+        .baseline();
     let mlp_in = |mode: Mode| -> Result<Instance> {
         let runtime = Runtime::new(RuntimeConfig {
             mode,

@@ -247,8 +247,8 @@ pub struct BenchRow {
     pub ratio_to_pytorch_alongside: Option<f64>,
     /// Against a baseline run in the same invocation: how many times faster than it this
     /// figure is (the median over interleaved rounds of the baseline's time over this one's).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub vs_baseline: Option<VsBaseline>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub vs_baseline: Vec<VsBaseline>,
 }
 
 /// A speed-up over a baseline measured alongside ([`BenchRow::vs_baseline`]).
@@ -270,7 +270,7 @@ pub fn bench_learn() -> Vec<BenchRow> {
             per_sec: fused,
             ratio_to_pytorch: Some(fused / peer),
             ratio_to_pytorch_alongside: None,
-            vs_baseline: None,
+            vs_baseline: vec![],
         });
         let candle = bench_candle_ppo_update(mb, threads);
         rows.push(BenchRow {
@@ -280,7 +280,7 @@ pub fn bench_learn() -> Vec<BenchRow> {
             per_sec: candle,
             ratio_to_pytorch: Some(candle / peer),
             ratio_to_pytorch_alongside: None,
-            vs_baseline: None,
+            vs_baseline: vec![],
         });
     }
     for threads in [1, 2] {
@@ -291,22 +291,32 @@ pub fn bench_learn() -> Vec<BenchRow> {
             per_sec: bench_rollout(threads),
             ratio_to_pytorch: None,
             ratio_to_pytorch_alongside: None,
-            vs_baseline: None,
+            vs_baseline: vec![],
         });
     }
     for (game, layout) in forward_layouts() {
         let f = bench_forward(&layout, 15);
+        let kernels = if f.avx2 { "AVX2" } else { "baseline" };
         rows.push(BenchRow {
-            what: format!("policy forward ({game}, {}), forwards/s", net_name(&layout)),
+            what: format!(
+                "policy forward ({game}, {}, {kernels}), forwards/s",
+                net_name(&layout)
+            ),
             minibatch: None,
             threads: 1,
-            per_sec: 1e9 / f.four_lane_ns,
+            per_sec: 1e9 / f.native_ns,
             ratio_to_pytorch: None,
             ratio_to_pytorch_alongside: None,
-            vs_baseline: Some(VsBaseline {
-                baseline: "the scalar tanh".into(),
-                paired_speedup: f.paired_speedup,
-            }),
+            vs_baseline: vec![
+                VsBaseline {
+                    baseline: "the SSE2 code (the guest's)".into(),
+                    paired_speedup: f.speedup_over_baseline,
+                },
+                VsBaseline {
+                    baseline: "the scalar tanh".into(),
+                    paired_speedup: f.speedup_over_scalar,
+                },
+            ],
         });
     }
     rows
@@ -403,21 +413,24 @@ impl ScalarForward {
     }
 }
 
-/// [`bench_forward`]'s figures.
+/// [`bench_forward`]'s figures: the best round's time per forward (ns) of
+/// [`crate::native::NativeMlp`] as training runs it (AVX2 where the CPU has it), of its
+/// baseline code (four-lane activation, SSE2: what the guest runs) and of [`ScalarForward`],
+/// and the medians over rounds of each baseline's time over the first's in the same round.
 #[derive(Clone, Copy, Debug)]
 pub struct ForwardTimes {
-    /// The best round's time per forward, ns: [`crate::native::NativeMlp`] (the four-lane
-    /// activation) and [`ScalarForward`].
-    pub four_lane_ns: f64,
+    pub native_ns: f64,
+    pub baseline_ns: f64,
     pub scalar_ns: f64,
-    /// The median over rounds of the scalar time over the four-lane time in the same round.
-    pub paired_speedup: f64,
+    pub speedup_over_baseline: f64,
+    pub speedup_over_scalar: f64,
+    pub avx2: bool,
 }
 
 /// Forwards of `layout` (its initial parameters) over 1,024 different observations drawn from
 /// the standard normal, as a rollout's observations differ from step to step (one repeated
 /// observation lets the branch predictor learn every branch of the scalar `tanhf`), in
-/// `rounds` interleaved rounds of both versions.
+/// `rounds` interleaved rounds of the three versions.
 pub fn bench_forward(layout: &Layout, rounds: usize) -> ForwardTimes {
     let params = init_params(layout, 1, ACTOR_OUTPUT_GAIN);
     let mut rng = ChaCha8Rng::seed_from_u64(5);
@@ -425,7 +438,9 @@ pub fn bench_forward(layout: &Layout, rounds: usize) -> ForwardTimes {
     let obs: Vec<f32> = (0..1024 * n)
         .map(|_| rng.sample::<f32, _>(rand_distr::StandardNormal))
         .collect();
-    let mut four = crate::native::NativeMlp::new(layout, &params).expect("a valid layout");
+    let native = || crate::native::NativeMlp::new(layout, &params).expect("a valid layout");
+    let (mut fast, mut base) = (native(), native().baseline());
+    let avx2 = fast.uses_avx2();
     let mut scalar = ScalarForward::new(layout, &params);
     let time = |f: &mut dyn FnMut(&[f32]) -> f32| {
         let t = Instant::now();
@@ -438,18 +453,26 @@ pub fn bench_forward(layout: &Layout, rounds: usize) -> ForwardTimes {
         std::hint::black_box(sink);
         t.elapsed().as_secs_f64() * 1e9 / (4 * 1024) as f64
     };
-    let (mut best, mut ratios) = ([f64::INFINITY; 2], Vec::new());
+    let (mut best, mut over_base, mut over_scalar) = ([f64::INFINITY; 3], vec![], vec![]);
     for _ in 0..rounds.max(1) {
-        let a = time(&mut |o| four.forward(o)[0]);
-        let b = time(&mut |o| scalar.forward(o)[0]);
-        best = [best[0].min(a), best[1].min(b)];
-        ratios.push(b / a);
+        let a = time(&mut |o| fast.forward(o)[0]);
+        let b = time(&mut |o| base.forward(o)[0]);
+        let c = time(&mut |o| scalar.forward(o)[0]);
+        best = [best[0].min(a), best[1].min(b), best[2].min(c)];
+        over_base.push(b / a);
+        over_scalar.push(c / a);
     }
-    ratios.sort_by(f64::total_cmp);
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
     ForwardTimes {
-        four_lane_ns: best[0],
-        scalar_ns: best[1],
-        paired_speedup: ratios[ratios.len() / 2],
+        native_ns: best[0],
+        baseline_ns: best[1],
+        scalar_ns: best[2],
+        speedup_over_baseline: median(over_base),
+        speedup_over_scalar: median(over_scalar),
+        avx2,
     }
 }
 

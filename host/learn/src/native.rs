@@ -20,14 +20,32 @@ pub struct NativeMlp {
 }
 
 impl NativeMlp {
-    /// A network of `layout` with `params`.
+    /// A network of `layout` with `params`, running mlp-core's AVX2 kernels where the CPU has
+    /// AVX2 (the same bits as its baseline code, which the guest runs).
     pub fn new(layout: &Layout, params: &[f32]) -> Result<Self, String> {
         let mut mlp = core::Mlp::new(core_layout(layout))?;
         mlp.set_params(params)?;
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (detected just now).
+            unsafe { mlp.use_avx2() };
+        }
         Ok(NativeMlp {
             mlp,
             gaussian: matches!(layout.head, Head::Gaussian { .. }),
         })
+    }
+
+    /// The same network on mlp-core's baseline code (SSE2 on x86_64, as the guest's simd128):
+    /// the baseline of benchmarks and parity tests.
+    pub fn baseline(mut self) -> Self {
+        self.mlp.use_baseline();
+        self
+    }
+
+    /// Whether this network runs the AVX2 kernels.
+    pub fn uses_avx2(&self) -> bool {
+        self.mlp.uses_avx2()
     }
 
     /// The raw outputs (logits or mean).
@@ -239,13 +257,64 @@ mod tests {
             }
             let mut out = block.clone();
             patrol_mlp_core::tanh_all(&mut out);
-            bad += block
-                .iter()
-                .zip(&out)
-                .filter(|(x, y)| patrol_mlp_core::tanhf(**x).to_bits() != y.to_bits())
-                .count();
+            let mut wrong = |out: &[f32]| {
+                bad += block
+                    .iter()
+                    .zip(out)
+                    .filter(|(x, y)| patrol_mlp_core::tanhf(**x).to_bits() != y.to_bits())
+                    .count()
+            };
+            wrong(&out);
+            #[cfg(target_arch = "x86_64")]
+            if std::is_x86_feature_detected!("avx2") {
+                let mut out = block.clone();
+                // SAFETY: the CPU has AVX2 (detected).
+                unsafe { patrol_mlp_core::tanh_all_avx2(&mut out) };
+                wrong(&out);
+            }
         }
         assert_eq!(bad, 0);
+    }
+
+    /// The AVX2 forward pass is the baseline one bit for bit, on layouts whose widths leave
+    /// every remainder (rows not a multiple of 4, inputs not a multiple of 8), with and without
+    /// normalisation, and with identity, tanh and relu layers.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_avx2_forward_is_the_baseline_bit_for_bit() {
+        if !std::is_x86_feature_detected!("avx2") {
+            eprintln!("no AVX2 here: nothing to compare");
+            return;
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        for (obs, hidden, act) in [
+            (15, vec![64, 64], Activation::Tanh),
+            (137, vec![64, 64], Activation::Tanh),
+            (7, vec![13, 5], Activation::Relu),
+            (9, vec![3], Activation::Tanh),
+            (380, vec![], Activation::Identity),
+        ] {
+            for head in [
+                Head::Categorical { n: 5 },
+                Head::Gaussian {
+                    low: vec![-1.0; 3],
+                    high: vec![1.0; 3],
+                },
+            ] {
+                let mut layout = Layout::mlp(obs, &hidden, act, head);
+                layout.obs_normalization = obs % 2 == 1;
+                let params = probe_params(&layout, rng.random());
+                let mut fast = NativeMlp::new(&layout, &params).unwrap();
+                assert!(fast.uses_avx2());
+                let mut base = NativeMlp::new(&layout, &params).unwrap().baseline();
+                for _ in 0..50 {
+                    let o: Vec<f32> = (0..obs).map(|_| rng.random_range(-6.0..6.0)).collect();
+                    let (a, b) = (fast.forward(&o).to_vec(), base.forward(&o).to_vec());
+                    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(bits(&a), bits(&b), "{obs} {hidden:?} {act:?}");
+                }
+            }
+        }
     }
 
     /// The same inside the sandbox (simd128 compiled by Cranelift): a guest whose network is
