@@ -665,29 +665,7 @@ pub fn dot(w: &[f32], x: &[f32]) -> f32 {
 /// test per group, not four).
 #[inline(never)]
 pub fn affine(w: &[f32], b: &[f32], x: &[f32], y: &mut [f32]) {
-    let (n_in, n_out) = (x.len(), y.len());
-    assert_eq!(w.len(), n_in * n_out, "affine: W has the wrong size");
-    assert_eq!(b.len(), n_out, "affine: b has the wrong size");
-    if n_in == 0 {
-        y.copy_from_slice(b);
-        return;
-    }
-    let mut groups = w.chunks_exact(4 * n_in);
-    let mut o = 0;
-    for g in &mut groups {
-        let (r0, g) = g.split_at(n_in);
-        let (r1, g) = g.split_at(n_in);
-        let (r2, r3) = g.split_at(n_in);
-        let s = dot_rows([r0, r1, r2, r3], x);
-        for k in 0..4 {
-            y[o + k] = s[k] + b[o + k];
-        }
-        o += 4;
-    }
-    for row in groups.remainder().chunks_exact(n_in) {
-        y[o] = dot(row, x) + b[o];
-        o += 1;
-    }
+    affine_by::<Baseline>(w, b, x, y)
 }
 
 /// [`affine`] with AVX2: the same bits. Each row's eight lanes are one 256-bit accumulator
@@ -700,6 +678,50 @@ pub fn affine(w: &[f32], b: &[f32], x: &[f32], y: &mut [f32]) {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 pub unsafe fn affine_avx2(w: &[f32], b: &[f32], x: &[f32], y: &mut [f32]) {
+    affine_by::<Avx2Dots>(w, b, x, y)
+}
+
+/// Dot products of one row, or four, with one input, each exactly as [`dot`] computes it.
+trait Dots {
+    fn four(w: [&[f32]; 4], x: &[f32]) -> [f32; 4];
+    fn one(w: &[f32], x: &[f32]) -> f32;
+}
+
+/// [`dot_rows`]: 4-lane vectors (SSE2, simd128, NEON or scalar).
+struct Baseline;
+
+impl Dots for Baseline {
+    #[inline(always)]
+    fn four(w: [&[f32]; 4], x: &[f32]) -> [f32; 4] {
+        dot_rows(w, x)
+    }
+    #[inline(always)]
+    fn one(w: &[f32], x: &[f32]) -> f32 {
+        dot(w, x)
+    }
+}
+
+/// [`dot_rows_avx2`]; only [`affine_avx2`] (AVX2 by its caller's contract) uses it.
+#[cfg(target_arch = "x86_64")]
+struct Avx2Dots;
+
+#[cfg(target_arch = "x86_64")]
+impl Dots for Avx2Dots {
+    #[inline(always)]
+    fn four(w: [&[f32]; 4], x: &[f32]) -> [f32; 4] {
+        // SAFETY: reached only from `affine_avx2`, whose caller guarantees AVX2.
+        unsafe { dot_rows_avx2(w, x) }
+    }
+    #[inline(always)]
+    fn one(w: &[f32], x: &[f32]) -> f32 {
+        // SAFETY: as above.
+        unsafe { dot_rows_avx2([w], x)[0] }
+    }
+}
+
+/// The body of [`affine`] and [`affine_avx2`], with their dot products.
+#[inline(always)]
+fn affine_by<D: Dots>(w: &[f32], b: &[f32], x: &[f32], y: &mut [f32]) {
     let (n_in, n_out) = (x.len(), y.len());
     assert_eq!(w.len(), n_in * n_out, "affine: W has the wrong size");
     assert_eq!(b.len(), n_out, "affine: b has the wrong size");
@@ -713,14 +735,14 @@ pub unsafe fn affine_avx2(w: &[f32], b: &[f32], x: &[f32], y: &mut [f32]) {
         let (r0, g) = g.split_at(n_in);
         let (r1, g) = g.split_at(n_in);
         let (r2, r3) = g.split_at(n_in);
-        let s = dot_rows_avx2([r0, r1, r2, r3], x);
+        let s = D::four([r0, r1, r2, r3], x);
         for k in 0..4 {
             y[o + k] = s[k] + b[o + k];
         }
         o += 4;
     }
     for row in groups.remainder().chunks_exact(n_in) {
-        y[o] = dot_rows_avx2([row], x)[0] + b[o];
+        y[o] = D::one(row, x) + b[o];
         o += 1;
     }
 }
