@@ -778,8 +778,16 @@ impl Adam {
         }
     }
 
-    /// One step over `params[range]` with `grad[range]` (full-length vectors).
-    pub fn step(&mut self, params: &mut [f32], grad: &[f32], range: Range<usize>, lr: f64) {
+    /// One step over `params[range]` with `grad[range]` (full-length vectors), in parallel
+    /// over chunks if `parallel` (the same bits either way).
+    pub fn step(
+        &mut self,
+        params: &mut [f32],
+        grad: &[f32],
+        range: Range<usize>,
+        lr: f64,
+        parallel: bool,
+    ) {
         self.step += 1;
         let t = self.step as i32;
         let step_size = (lr / (1.0 - self.beta1.powi(t))) as f32;
@@ -793,9 +801,16 @@ impl Adam {
         };
         // In parallel over fixed chunks (each element's arithmetic is the same whatever the
         // split): on two threads a serial Adam was a visible share of a 512-row minibatch.
+        // Not for small minibatches, whose gradient is one thread's: there the parallel step
+        // woke the pool's sleeping threads for a few microseconds of work, 320 times an
+        // update, and they spun on the cores the update needed.
         const CHUNK: usize = 8192;
         let (m, v) = (&mut self.m[range.clone()], &mut self.v[range.clone()]);
         let (p, g) = (&mut params[range.clone()], &grad[range]);
+        if !parallel {
+            adam_chunk(p, g, m, v, k);
+            return;
+        }
         p.par_chunks_mut(CHUNK)
             .zip(g.par_chunks(CHUNK))
             .zip(m.par_chunks_mut(CHUNK).zip(v.par_chunks_mut(CHUNK)))
@@ -1023,7 +1038,7 @@ mod tests {
         // First step of bias-corrected Adam moves by ~lr * sign(g).
         let mut adam = Adam::new(2, 1e-8);
         let mut p = vec![1.0f32, -1.0];
-        adam.step(&mut p, &[0.5, -2.0], 0..2, 0.1);
+        adam.step(&mut p, &[0.5, -2.0], 0..2, 0.1, false);
         assert!(
             (p[0] - 0.9).abs() < 1e-6 && (p[1] + 0.9).abs() < 1e-6,
             "{p:?}"

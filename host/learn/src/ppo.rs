@@ -415,6 +415,12 @@ pub fn shard_rows(rows: usize) -> usize {
 
 const SHARD_ROWS_BIG: usize = 2 * SHARD_ROWS;
 
+/// Whether a `rows`-row minibatch's gradient is split over shards (threads); the steps over
+/// its parameter vectors (the shard sum, Adam) run in parallel only then.
+pub fn sharded(rows: usize) -> bool {
+    rows > shard_rows(rows)
+}
+
 /// The buffers of one shard, reused across minibatches.
 #[derive(Clone, Debug, Default)]
 pub struct Shard {
@@ -551,6 +557,11 @@ const PAR_CHUNK: usize = 8192;
 
 /// `out = Σ grad(shard)`, in shard order, in parallel over chunks of the vector.
 fn sum_shards(out: &mut [f32], shards: &[Shard], grad: impl Fn(&Shard) -> &Vec<f32> + Sync) {
+    if let [one] = shards {
+        // One thread's gradient: a copy, without waking the pool.
+        out.copy_from_slice(&grad(one)[..out.len()]);
+        return;
+    }
     out.par_chunks_mut(PAR_CHUNK)
         .enumerate()
         .for_each(|(c, out)| {
@@ -1041,7 +1052,14 @@ pub fn run_epochs(
                 &mut [&mut buf.actor_grad[..], &mut buf.critic_grad[..]],
                 s.max_grad_norm,
             );
-            actor_adam.step(actor_params, &buf.actor_grad, actor.trainable.clone(), s.lr);
+            let parallel = sharded(chunk.len());
+            actor_adam.step(
+                actor_params,
+                &buf.actor_grad,
+                actor.trainable.clone(),
+                s.lr,
+                parallel,
+            );
             if let (Some(min), Some(r)) = (s.log_std_min, &actor.log_std) {
                 for x in &mut actor_params[r.clone()] {
                     *x = x.max(min);
@@ -1052,6 +1070,7 @@ pub fn run_epochs(
                 &buf.critic_grad,
                 critic.trainable.clone(),
                 s.lr,
+                parallel,
             );
             st.sums.add(&sums);
             st.rows += chunk.len() as u64;

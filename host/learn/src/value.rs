@@ -303,8 +303,9 @@ impl ValueFunction {
                 d.extend(c.iter().zip(v).map(|(&i, v)| 2.0 * (v - returns[i]) * inv));
                 grad.iter_mut().for_each(|g| *g = 0.0);
                 net.backward(&self.params, &x, &mut ws, &d, &mut grad);
+                let parallel = crate::ppo::sharded(c.len());
                 self.adam
-                    .step(&mut self.params, &grad, net.trainable.clone(), lr);
+                    .step(&mut self.params, &grad, net.trainable.clone(), lr, parallel);
             }
         }
         let v = self.predict(obs);
