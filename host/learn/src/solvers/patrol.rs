@@ -261,46 +261,57 @@ pub fn patrol(
             let j_star = table.strongest_opponent_of_p1(k);
             let i_star = table.strongest_opponent_of_p2(k);
             opponents.push([j_star, i_star]);
-            // (2) l PPO iterations of each side against a frozen copy of it.
-            for (side, opp) in [(0usize, j_star), (1, i_star)] {
+            // (2) l PPO iterations of each side against a frozen copy of it. The two sides
+            // are independent (each trains against the other side's frozen policy, with its
+            // own seed), so here they train at once: one side's PPO update, serial for small
+            // minibatches, then shares the cores with the other's rollouts and update. On
+            // workers they train one after the other (one remote batch at a time).
+            let (g, shaping) = train_game.at(game, progress_frac)?;
+            let workers = problem.workers;
+            let pops_now = &pops;
+            let averages_now = &averages;
+            let train_side = |side: usize,
+                              learner: &mut Learner,
+                              g: &dyn patrol_games::Game,
+                              workers: Option<super::Workers>|
+             -> Result<crate::learner::TrainStats> {
+                let opp = if side == 0 { j_star } else { i_star };
                 let seat = 1 - side;
-                let layout = &problem.layouts[seat];
+                let layout = &layouts[seat];
                 // Indices from K on are the anchors (module docs).
                 let fixed = opp.checked_sub(k_pairs);
                 let share = cfg.anchor_share;
                 let mixed = fixed.is_none() && share > 0.0;
                 let factory: Box<PlayerFactory> = match fixed {
                     Some(a) => Box::new(move || anchor(a, seat)),
-                    None if mixed => Box::new(|| {
+                    None if mixed => Box::new(move || {
                         let others = (0..anchors.len())
                             .map(|a| anchor(a, seat))
                             .collect::<Result<Vec<_>>>()?;
-                        let main = native(seat, &pops[seat][opp])?;
+                        let main = native(seat, &pops_now[seat][opp])?;
                         Ok(Box::new(ShareMix::new(main, others, share)) as Box<dyn Player>)
                     }),
-                    None => Box::new(|| native(seat, &pops[seat][opp])),
+                    None => Box::new(move || native(seat, &pops_now[seat][opp])),
                 };
-                let learner = &mut learners[side][k];
-                let (g, shaping) = train_game.at(game, progress_frac)?;
                 // An anchor is a guest here: its opponent's rollouts stay on this machine.
                 let remote = match fixed {
                     Some(_) => None,
                     None if mixed => None,
-                    None => problem.workers.map(|workers| RemoteRollouts {
+                    None => workers.map(|workers| RemoteRollouts {
                         workers,
                         shaping,
                         opponent: OpponentSpec::Native {
                             layout: layout.clone(),
-                            params: Params(pops[seat][opp].clone()),
+                            params: Params(pops_now[seat][opp].clone()),
                         },
                     }),
                 };
                 let learner_seed = derive_seed(seed ^ LEARNER_STREAM, (side * k_pairs + k) as u64);
-                let mut magnet = match &averages {
+                let mut magnet = match averages_now {
                     None => None,
                     Some(m) => Some(
                         Magnet::new(
-                            &problem.layouts[side],
+                            &layouts[side],
                             std::slice::from_ref(&m.magnets[side]),
                             cfg.magnet_weight,
                         )?
@@ -309,7 +320,7 @@ pub fn patrol(
                         .with_floor(cfg.magnet_floor() * (1.0 - progress_frac)),
                     ),
                 };
-                let stats = learner.train_against_on(
+                learner.train_against_on(
                     remote.as_ref(),
                     g,
                     side,
@@ -321,9 +332,28 @@ pub fn patrol(
                     magnet
                         .as_mut()
                         .map(|m| m as &mut dyn crate::learner::BatchLoss),
-                )?;
-                meter.train += stats.samples;
-                returns[side] += stats.last_mean_return / k_pairs as f64;
+                )
+            };
+            let [first, second] = &mut learners;
+            let (l0, l1) = (&mut first[k], &mut second[k]);
+            let stats = match workers {
+                None => {
+                    let (g0, g1) = (g.boxed_clone(), g.boxed_clone());
+                    let run = &train_side;
+                    let (a, b) = rayon::join(
+                        move || run(0, l0, g0.as_ref(), None),
+                        move || run(1, l1, g1.as_ref(), None),
+                    );
+                    [a?, b?]
+                }
+                Some(w) => [
+                    train_side(0, l0, g, Some(w))?,
+                    train_side(1, l1, g, Some(w))?,
+                ],
+            };
+            for (side, st) in stats.iter().enumerate() {
+                meter.train += st.samples;
+                returns[side] += st.last_mean_return / k_pairs as f64;
             }
             // (3) refit the value estimates with pair k's new policies (only pair k changed).
             for (pop, side) in pops.iter_mut().zip(&learners) {
