@@ -573,3 +573,57 @@ fn solvers_single_output_files_are_not_replaced_without_force() {
 fn strs(a: &[String]) -> Vec<&str> {
     a.iter().map(String::as_str).collect()
 }
+
+/// PATROL trains the two sides of a pair at once (`rayon::join`): on one thread or two, a run
+/// gives the same curve and the same bots, bit for bit.
+#[test]
+fn solvers_patrol_gives_the_same_run_on_one_thread_or_two() {
+    let dir = tempdir();
+    let policy = small_bot(dir.path(), "matching-pennies", "mlp.wasm");
+    let run = |threads: usize| {
+        let cfg = QUICK.replace(
+            r#""envs": 4,"#,
+            &format!(r#""envs": 4, "threads": {threads},"#),
+        );
+        let cfg = write(dir.path(), &format!("cfg{threads}.json"), cfg.as_bytes());
+        let out = dir.path().join(format!("run{threads}"));
+        let policy = policy.to_str().unwrap();
+        ok(&[
+            "train",
+            "--game",
+            "matching-pennies",
+            "--method",
+            "patrol",
+            "--iterations",
+            "4",
+            "--policy",
+            policy,
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let curve: Vec<serde_json::Value> = std::fs::read_to_string(out.join("curve.jsonl"))
+            .unwrap()
+            .lines()
+            .map(|l| {
+                let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+                let o = v.as_object_mut().unwrap();
+                o.retain(|k, _| !k.contains("seconds"));
+                v
+            })
+            .collect();
+        // The bots' bytes, but for the time they were written.
+        let bots = ["p1.wasm", "p2.wasm"].map(|b| {
+            let mut bytes = std::fs::read(out.join(b)).unwrap();
+            let key = b"\"created\":\"";
+            let at = bytes.windows(key.len()).position(|w| w == key).unwrap() + key.len();
+            bytes[at..at + 20].fill(b'_');
+            bytes
+        });
+        (curve, bots)
+    };
+    let (one, two) = (run(1), run(2));
+    assert_eq!(one.0.len(), 5, "{:?}", one.0);
+    assert_eq!(one, two);
+}
