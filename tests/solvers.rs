@@ -574,10 +574,17 @@ fn strs(a: &[String]) -> Vec<&str> {
     a.iter().map(String::as_str).collect()
 }
 
-/// PATROL trains the two sides of a pair at once (`rayon::join`): on one thread or two, a run
-/// gives the same curve and the same bots, bit for bit.
+/// PATROL trains the two sides of a pair at once (`rayon::join`), and so do the baselines
+/// that train both sides each round: on one thread or two, a run gives the same curve and the
+/// same bots, bit for bit.
 #[test]
-fn solvers_patrol_gives_the_same_run_on_one_thread_or_two() {
+fn solvers_patrol_and_self_play_give_the_same_run_on_one_thread_or_two() {
+    for method in ["patrol", "self-play", "self-play-va"] {
+        same_run_on_one_thread_or_two(method);
+    }
+}
+
+fn same_run_on_one_thread_or_two(method: &str) {
     let dir = tempdir();
     let policy = small_bot(dir.path(), "matching-pennies", "mlp.wasm");
     let run = |threads: usize| {
@@ -586,14 +593,14 @@ fn solvers_patrol_gives_the_same_run_on_one_thread_or_two() {
             &format!(r#""envs": 4, "threads": {threads},"#),
         );
         let cfg = write(dir.path(), &format!("cfg{threads}.json"), cfg.as_bytes());
-        let out = dir.path().join(format!("run{threads}"));
+        let out = dir.path().join(format!("{method}-{threads}"));
         let policy = policy.to_str().unwrap();
         ok(&[
             "train",
             "--game",
             "matching-pennies",
             "--method",
-            "patrol",
+            method,
             "--iterations",
             "4",
             "--policy",
@@ -624,6 +631,6 @@ fn solvers_patrol_gives_the_same_run_on_one_thread_or_two() {
         (curve, bots)
     };
     let (one, two) = (run(1), run(2));
-    assert_eq!(one.0.len(), 5, "{:?}", one.0);
-    assert_eq!(one, two);
+    assert_eq!(one.0.len(), 5, "{method}: {:?}", one.0);
+    assert!(one == two, "{method}: the runs differ");
 }

@@ -317,63 +317,34 @@ impl<'a> Run<'a> {
         game: &dyn patrol_games::Game,
         shaping: Option<f32>,
     ) -> Result<()> {
-        let layout = &self.problem.layouts[1 - side];
-        let factory = || -> Result<Box<dyn Player>> {
-            Ok(match opp {
-                Opponent::Fixed(p, _) => Box::new(NativePolicy::new("opponent", layout, p)?),
-                Opponent::Mixture(pool) => {
-                    Box::new(MixturePlayer::new(layout.clone(), pool.clone())?)
-                }
-            })
-        };
-        let remote = self.problem.workers.map(|workers| RemoteRollouts {
-            workers,
+        let how = self.how();
+        let stats = how.train(
+            &mut self.learners[side],
+            side,
+            opp,
+            iters,
+            game,
             shaping,
-            opponent: match opp {
-                Opponent::Fixed(p, _) => OpponentSpec::Native {
-                    layout: layout.clone(),
-                    params: Params(p.clone()),
-                },
-                Opponent::Mixture(pool) => OpponentSpec::Pool {
-                    layout: layout.clone(),
-                    members: pool.iter().map(|p| Params(p.to_vec())).collect(),
-                },
-            },
-        });
-        let remote = remote.as_ref();
-        let seed = Self::learner_seed(self.seed, side);
-        let cfg = self.cfg;
-        let learner = &mut self.learners[side];
-        let stats: TrainStats = if self.method == Method::SelfPlayVb {
-            let mut a2c = cfg.a2c.clone();
-            a2c.envs = cfg.ppo.envs;
-            a2c.steps_per_env = cfg.ppo.steps_per_env;
-            learner.train_a2c_against_on(
-                remote,
-                game,
-                side,
-                &factory,
-                iters,
-                &a2c,
-                seed,
-                &mut |_| {},
-            )?
-        } else {
-            learner.train_against_on(
-                remote,
-                game,
-                side,
-                &factory,
-                iters,
-                &cfg.ppo,
-                seed,
-                &mut |_| {},
-                None,
-            )?
-        };
+            self.problem.workers,
+        )?;
+        self.record(side, &stats);
+        Ok(())
+    }
+
+    /// What training a side needs of the run, apart from the run (so both sides can train
+    /// at once).
+    fn how(&self) -> HowToTrain<'a> {
+        HowToTrain {
+            method: self.method,
+            layouts: &self.problem.layouts,
+            cfg: self.cfg,
+            seed: self.seed,
+        }
+    }
+
+    fn record(&mut self, side: usize, stats: &TrainStats) {
         self.meter.train += stats.samples;
         self.returns[side] = stats.last_mean_return;
-        Ok(())
     }
 
     /// Iterated adversarial retraining: chunks of `l` iterations of the side in its
@@ -429,13 +400,38 @@ impl<'a> Run<'a> {
             let snap = self.params();
             let mut chosen = [0usize; 2];
             let sides: &[usize] = if self.symmetric { &[0] } else { &[0, 1] };
+            // Each side's opponent comes from the round's snapshots and the histories, never
+            // from the other side's training this round: pick both (in side order, as the
+            // choices draw from one generator), then train them, at once when local.
+            let mut opps = Vec::with_capacity(2);
             for &side in sides {
                 let opp = self.opponent(side, r, &snap)?;
                 if let Opponent::Fixed(_, i) = &opp {
                     chosen[side] = *i;
                 }
-                let (g, w) = train_game.at(game, r as f64 / rounds as f64)?;
-                self.train(side, &opp, cfg.inner_iterations, g, w)?;
+                opps.push(opp);
+            }
+            let (g, w) = train_game.at(game, r as f64 / rounds as f64)?;
+            let iters = cfg.inner_iterations;
+            match (&opps[..], self.problem.workers) {
+                ([o0, o1], None) => {
+                    let how = self.how();
+                    let [l0, l1] = &mut self.learners;
+                    let (g0, g1) = (g.boxed_clone(), g.boxed_clone());
+                    let (a, b) = rayon::join(
+                        move || how.train(l0, 0, o0, iters, g0.as_ref(), w, None),
+                        move || how.train(l1, 1, o1, iters, g1.as_ref(), w, None),
+                    );
+                    let stats = [a?, b?];
+                    for (side, st) in stats.iter().enumerate() {
+                        self.record(side, st);
+                    }
+                }
+                _ => {
+                    for (&side, opp) in sides.iter().zip(&opps) {
+                        self.train(side, opp, iters, g, w)?;
+                    }
+                }
             }
             if self.symmetric {
                 self.returns[1] = -self.returns[0];
@@ -543,6 +539,85 @@ impl<'a> Run<'a> {
             seconds: meter.seconds(),
             eval_seconds: meter.eval_seconds,
             log: self.log,
+        }
+    }
+}
+
+/// The settings a side's training reads ([`Run::how`]).
+#[derive(Clone, Copy)]
+struct HowToTrain<'a> {
+    method: Method,
+    layouts: &'a [Layout; 2],
+    cfg: &'a SolverConfig,
+    seed: u64,
+}
+
+impl HowToTrain<'_> {
+    /// `iters` training iterations of `learner` (side `side`) against `opp` on `game`: PPO,
+    /// or A2C for self-play-VB; the rollouts on `workers` if given.
+    #[allow(clippy::too_many_arguments)]
+    fn train(
+        &self,
+        learner: &mut Learner,
+        side: usize,
+        opp: &Opponent,
+        iters: u32,
+        game: &dyn patrol_games::Game,
+        shaping: Option<f32>,
+        workers: Option<super::Workers>,
+    ) -> Result<TrainStats> {
+        let layout = &self.layouts[1 - side];
+        let factory = || -> Result<Box<dyn Player>> {
+            Ok(match opp {
+                Opponent::Fixed(p, _) => Box::new(NativePolicy::new("opponent", layout, p)?),
+                Opponent::Mixture(pool) => {
+                    Box::new(MixturePlayer::new(layout.clone(), pool.clone())?)
+                }
+            })
+        };
+        let remote = workers.map(|workers| RemoteRollouts {
+            workers,
+            shaping,
+            opponent: match opp {
+                Opponent::Fixed(p, _) => OpponentSpec::Native {
+                    layout: layout.clone(),
+                    params: Params(p.clone()),
+                },
+                Opponent::Mixture(pool) => OpponentSpec::Pool {
+                    layout: layout.clone(),
+                    members: pool.iter().map(|p| Params(p.to_vec())).collect(),
+                },
+            },
+        });
+        let remote = remote.as_ref();
+        let seed = Run::learner_seed(self.seed, side);
+        let cfg = self.cfg;
+        if self.method == Method::SelfPlayVb {
+            let mut a2c = cfg.a2c.clone();
+            a2c.envs = cfg.ppo.envs;
+            a2c.steps_per_env = cfg.ppo.steps_per_env;
+            learner.train_a2c_against_on(
+                remote,
+                game,
+                side,
+                &factory,
+                iters,
+                &a2c,
+                seed,
+                &mut |_| {},
+            )
+        } else {
+            learner.train_against_on(
+                remote,
+                game,
+                side,
+                &factory,
+                iters,
+                &cfg.ppo,
+                seed,
+                &mut |_| {},
+                None,
+            )
         }
     }
 }
