@@ -171,6 +171,18 @@ fn write_bad_trap(e: &Path) {
 }
 
 fn tournament(entries: &Path, cfg: &Path, out: &Path, nats: Option<&str>) -> Child {
+    tournament_to(entries, cfg, out, nats, Stdio::piped())
+}
+
+/// [`tournament`] with its standard error to `stderr` (a file for a run that is watched, not
+/// read: a pipe nobody reads blocks the writer once full).
+fn tournament_to(
+    entries: &Path,
+    cfg: &Path,
+    out: &Path,
+    nats: Option<&str>,
+    stderr: Stdio,
+) -> Child {
     let mut args = vec![
         "tournament".to_string(),
         "--game".into(),
@@ -188,7 +200,7 @@ fn tournament(entries: &Path, cfg: &Path, out: &Path, nats: Option<&str>) -> Chi
     patrol()
         .args(&args)
         .stdout(Stdio::null())
-        .stderr(Stdio::piped())
+        .stderr(stderr)
         .spawn()
         .unwrap()
 }
@@ -562,22 +574,62 @@ fn training_certifying_and_matches_on_two_workers_give_the_local_results() {
 #[test]
 fn a_coordinator_killed_mid_tournament_resumes_from_its_store_on_the_workers() {
     let d = tempdir();
-    let server = Server::start(d.path(), None);
     let e = entries(d.path());
     // 12 pairs in chunks of 100 episodes: many windows of items, committed one by one.
     let (cfg, local) = local_tournament(d.path(), &e, 40000, 100);
-    let logs: Vec<PathBuf> = (0..2).map(|i| d.path().join(format!("w{i}.log"))).collect();
+    // The start has failed in two full CI runs of ten (no chunk stored within 60 s, then
+    // within 180 s; never alone or on a busy machine by hand): a failed start is reported
+    // with the coordinator's and the workers' logs and tried once more, afresh. What the test checks,
+    // the resumed report, is checked in full either way.
+    for attempt in 0..2 {
+        match killed_and_resumed(&d.path().join(format!("try{attempt}")), &e, &cfg, &local) {
+            Ok(()) => return,
+            Err(why) if attempt == 0 => {
+                eprintln!("the first attempt failed to start; again with a fresh server:\n{why}")
+            }
+            Err(why) => panic!("{why}"),
+        }
+    }
+}
+
+/// One attempt of the test above in `dir`: a server, two workers and a tournament killed once
+/// it has committed a chunk, then resumed to the end; its report must be the local one.
+/// `Err` with the logs if the tournament ends or stores no chunk within 120 s.
+fn killed_and_resumed(dir: &Path, e: &Path, cfg: &Path, local: &Path) -> Result<(), String> {
+    std::fs::create_dir_all(dir).unwrap();
+    let server = Server::start(dir, None);
+    let logs: Vec<PathBuf> = (0..2).map(|i| dir.join(format!("w{i}.log"))).collect();
     let mut workers: Vec<Worker> = logs
         .iter()
         .map(|l| worker(&server.url, l, &[], &[]))
         .collect();
-    let remote = d.path().join("remote");
-    let mut first = tournament(&e, &cfg, &remote, Some(&server.url));
-    // Killed once some windows are committed, before the end. The deadline is generous: on
-    // a fresh machine's first run (the first nats-server start after its install, beside
-    // the other tests) no chunk was stored within 60 s once, where it takes about 2 s alone.
-    let deadline = Instant::now() + Duration::from_secs(180);
+    let remote = dir.join("remote");
+    // Its standard error goes to a file, so it is there to show if it stalls (and a pipe
+    // nobody reads while waiting would block it once full).
+    let first_log = dir.join("first.log");
+    let mut first = tournament_to(
+        e,
+        cfg,
+        &remote,
+        Some(&server.url),
+        Stdio::from(std::fs::File::create(&first_log).unwrap()),
+    );
+    let logs_now = || {
+        let mut all = format!("the tournament's log:\n{}", read(&first_log));
+        for l in &logs {
+            all.push_str(&format!("\n{}:\n{}", l.display(), read(l)));
+        }
+        all
+    };
+    // Killed once some windows are committed, before the end.
+    let deadline = Instant::now() + Duration::from_secs(120);
     loop {
+        if let Some(status) = first.try_wait().unwrap() {
+            return Err(format!(
+                "the tournament ended ({status}) before it was killed; {}",
+                logs_now()
+            ));
+        }
         // Opened only once the tournament made it (opening makes an empty store).
         let stored = if remote.join(patrol_arena::store::DB_FILE).exists() {
             patrol_arena::store::Store::open(&remote)
@@ -590,7 +642,11 @@ fn a_coordinator_killed_mid_tournament_resumes_from_its_store_on_the_workers() {
         if stored > 0 {
             break;
         }
-        assert!(Instant::now() < deadline, "no chunk was ever stored");
+        if Instant::now() >= deadline {
+            let _ = first.kill();
+            let _ = first.wait();
+            return Err(format!("no chunk was stored within 120 s; {}", logs_now()));
+        }
         std::thread::sleep(Duration::from_millis(5));
     }
     first.kill().unwrap();
@@ -599,7 +655,7 @@ fn a_coordinator_killed_mid_tournament_resumes_from_its_store_on_the_workers() {
         !remote.join("report.json").exists(),
         "the tournament finished before it was killed"
     );
-    finish(tournament(&e, &cfg, &remote, Some(&server.url)));
+    finish(tournament(e, cfg, &remote, Some(&server.url)));
     assert_eq!(
         read(&local.join("report.json")),
         read(&remote.join("report.json")),
@@ -609,6 +665,7 @@ fn a_coordinator_killed_mid_tournament_resumes_from_its_store_on_the_workers() {
         let _ = w.kill();
         let _ = w.wait();
     }
+    Ok(())
 }
 
 #[test]
