@@ -169,7 +169,13 @@ pub(crate) async fn connect(o: &NatsOptions, name: &str) -> Result<Conn> {
     })?;
     let js = jetstream::new(client);
     let l = &o.limits;
-    let stream = js
+    // Workers and coordinators start in any order and each makes what is missing; two that
+    // find a stream or the consumer missing at once both create it, and the second creation
+    // can fail (nats-server 2.9: "subjects overlap with an existing stream"; a consumer whose
+    // settings differ, such as a worker's `--ack-wait` against a coordinator's default).
+    // Then the first one's is there to take. (Without this a worker could exit at its start
+    // while its coordinator waited for it: seen in CI, and by three workers started at once.)
+    let made = js
         .get_or_create_stream(stream::Config {
             name: STREAM.into(),
             subjects: vec![SUBJECT.into()],
@@ -179,9 +185,15 @@ pub(crate) async fn connect(o: &NatsOptions, name: &str) -> Result<Conn> {
             storage: stream::StorageType::File,
             ..Default::default()
         })
-        .await
-        .map_err(|e| anyhow!("cannot make the work stream {STREAM}: {e} (is JetStream on?)"))?;
-    let consumer = stream
+        .await;
+    let stream = match made {
+        Ok(st) => st,
+        Err(e) => js
+            .get_stream(STREAM)
+            .await
+            .map_err(|_| anyhow!("cannot make the work stream {STREAM}: {e} (is JetStream on?)"))?,
+    };
+    let consumer = match stream
         .get_or_create_consumer(
             CONSUMER,
             consumer::pull::Config {
@@ -193,43 +205,64 @@ pub(crate) async fn connect(o: &NatsOptions, name: &str) -> Result<Conn> {
             },
         )
         .await
-        .map_err(|e| anyhow!("cannot make the workers' consumer {CONSUMER}: {e}"))?;
+    {
+        Ok(c) => c,
+        Err(e) => stream
+            .get_consumer(CONSUMER)
+            .await
+            .map_err(|_| anyhow!("cannot make the workers' consumer {CONSUMER}: {e}"))?,
+    };
     // The bucket's stream made by hand, as the client's `create_key_value` would make it:
     // that call first reads the account's info, whose shape nats-server 2.9 (Debian's)
     // answers in a form this client does not parse.
     let results = match js.get_key_value(RESULTS).await {
         Ok(kv) => kv,
         Err(_) => {
-            js.get_or_create_stream(stream::Config {
-                name: format!("KV_{RESULTS}"),
-                subjects: vec![format!("$KV.{RESULTS}.>")],
-                max_messages_per_subject: 1,
-                max_age: RESULT_AGE,
-                max_message_size: i32::try_from(l.max_answer_bytes).unwrap_or(i32::MAX),
-                storage: stream::StorageType::File,
-                allow_rollup: true,
-                deny_delete: true,
-                allow_direct: true,
-                discard: stream::DiscardPolicy::New,
-                ..Default::default()
-            })
-            .await
-            .map_err(|e| anyhow!("cannot make the results bucket {RESULTS}: {e}"))?;
-            js.get_key_value(RESULTS)
-                .await
-                .map_err(|e| anyhow!("cannot open the results bucket {RESULTS}: {e}"))?
+            let made = js
+                .get_or_create_stream(stream::Config {
+                    name: format!("KV_{RESULTS}"),
+                    subjects: vec![format!("$KV.{RESULTS}.>")],
+                    max_messages_per_subject: 1,
+                    max_age: RESULT_AGE,
+                    max_message_size: i32::try_from(l.max_answer_bytes).unwrap_or(i32::MAX),
+                    storage: stream::StorageType::File,
+                    allow_rollup: true,
+                    deny_delete: true,
+                    allow_direct: true,
+                    discard: stream::DiscardPolicy::New,
+                    ..Default::default()
+                })
+                .await;
+            // A failed creation may be another process's at the same moment (above): the
+            // bucket is then there to open.
+            match (made, js.get_key_value(RESULTS).await) {
+                (_, Ok(kv)) => kv,
+                (Err(e), Err(_)) => {
+                    return Err(anyhow!("cannot make the results bucket {RESULTS}: {e}"));
+                }
+                (Ok(_), Err(e)) => {
+                    return Err(anyhow!("cannot open the results bucket {RESULTS}: {e}"));
+                }
+            }
         }
     };
     let guests = match js.get_object_store(GUESTS).await {
         Ok(s) => s,
-        Err(_) => js
+        Err(_) => match js
             .create_object_store(object_store::Config {
                 bucket: GUESTS.into(),
                 storage: stream::StorageType::File,
                 ..Default::default()
             })
             .await
-            .map_err(|e| anyhow!("cannot make the guests' object store {GUESTS}: {e}"))?,
+        {
+            Ok(s) => s,
+            // Made at the same moment by another process (above).
+            Err(e) => js
+                .get_object_store(GUESTS)
+                .await
+                .map_err(|_| anyhow!("cannot make the guests' object store {GUESTS}: {e}"))?,
+        },
     };
     Ok(Conn {
         js,
