@@ -668,6 +668,29 @@ pub fn affine(w: &[f32], b: &[f32], x: &[f32], y: &mut [f32]) {
     affine_by::<Baseline>(w, b, x, y)
 }
 
+/// One layer, `y = act(W x + b)`: with the AVX2 kernels if `avx2` (set only by
+/// [`Mlp::use_avx2`], whose caller vouched for AVX2; there are none off x86_64).
+#[inline(always)]
+fn layer_forward(avx2: bool, w: &[f32], b: &[f32], x: &[f32], y: &mut [f32], act: Activation) {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        // SAFETY: see above.
+        unsafe {
+            affine_avx2(w, b, x, y);
+            if act == Activation::Tanh {
+                tanh_all_avx2(y);
+            } else {
+                act.apply_all(y);
+            }
+        }
+        return;
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = avx2;
+    affine(w, b, x, y);
+    act.apply_all(y);
+}
+
 /// [`affine`] with AVX2: the same bits. Each row's eight lanes are one 256-bit accumulator
 /// (lane `l` of inputs `l, l + 8, ...`, added in the same order), summed as [`hsum`] does
 /// (high half onto low half, then [`hsum4`]), then the tail and the bias as in [`dot`]; four
@@ -936,8 +959,6 @@ impl Mlp {
             buf,
             avx2,
         } = self;
-        #[cfg(not(target_arch = "x86_64"))]
-        let _ = avx2; // no AVX2 kernels on this target
         let params = params.as_slice();
         let normalized = normalized.as_mut_slice();
         assert_eq!(
@@ -967,23 +988,7 @@ impl Mlp {
             let out = &mut dst[..layer.outputs as usize];
             let input = if i == 0 { x } else { &src[..width] };
             let (w, b) = (&params[seg.weights.clone()], &params[seg.bias.clone()]);
-            #[cfg(target_arch = "x86_64")]
-            if *avx2 {
-                // SAFETY: `avx2` is set only by `use_avx2`, whose caller vouched for AVX2.
-                unsafe {
-                    affine_avx2(w, b, input, out);
-                    if layer.activation == Activation::Tanh {
-                        tanh_all_avx2(out);
-                    } else {
-                        layer.activation.apply_all(out);
-                    }
-                }
-                width = layer.outputs as usize;
-                core::mem::swap(&mut src, &mut dst);
-                continue;
-            }
-            affine(w, b, input, out);
-            layer.activation.apply_all(out);
+            layer_forward(*avx2, w, b, input, out, layer.activation);
             width = layer.outputs as usize;
             core::mem::swap(&mut src, &mut dst);
         }

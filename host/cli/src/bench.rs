@@ -686,6 +686,13 @@ fn act_timings(iters: u32, rounds: u32) -> Result<ActTimings> {
             None => Ok(ns),
         }
     };
+    // The same, natively.
+    let mut forward_on = |all: &[Vec<f32>], n: u32, at: &mut usize| -> Result<f64> {
+        Ok(per_call_ns(n, || {
+            *at = (*at + 1) % all.len();
+            std::hint::black_box(native.forward(std::hint::black_box(&all[*at])));
+        }))
+    };
     let act = |inst: &mut Instance, n: u32| act_on(std::slice::from_ref(obs), inst, n, &mut 0);
     let act_varied = |inst: &mut Instance, n: u32, at: &mut usize| act_on(&many, inst, n, at);
     let [trusted, fuel, deterministic, epoch] = &mut sandboxed[..] else {
@@ -695,11 +702,7 @@ fn act_timings(iters: u32, rounds: u32) -> Result<ActTimings> {
         rounds,
         iters,
         &mut [
-            Box::new(|n| {
-                Ok(per_call_ns(n, || {
-                    std::hint::black_box(native.forward(std::hint::black_box(obs)));
-                }))
-            }),
+            Box::new(|n| forward_on(std::slice::from_ref(obs), n, &mut 0)),
             Box::new(|n| act(trusted, n)),
             Box::new(|n| act(fuel, n)),
             Box::new(|n| act(deterministic, n)),
@@ -716,12 +719,7 @@ fn act_timings(iters: u32, rounds: u32) -> Result<ActTimings> {
         rounds,
         iters,
         &mut [
-            Box::new(|n| {
-                Ok(per_call_ns(n, || {
-                    at_native = (at_native + 1) % many.len();
-                    std::hint::black_box(native.forward(std::hint::black_box(&many[at_native])));
-                }))
-            }),
+            Box::new(|n| forward_on(&many, n, &mut at_native)),
             Box::new(|n| act_varied(fuel, n, &mut at_fuel)),
             Box::new(|n| act_varied(epoch, n, &mut at_epoch)),
         ],

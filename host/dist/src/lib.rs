@@ -186,14 +186,11 @@ pub(crate) async fn connect(o: &NatsOptions, name: &str) -> Result<Conn> {
             ..Default::default()
         })
         .await;
-    let stream = match made {
-        Ok(st) => st,
-        Err(e) => js
-            .get_stream(STREAM)
-            .await
-            .map_err(|_| anyhow!("cannot make the work stream {STREAM}: {e} (is JetStream on?)"))?,
-    };
-    let consumer = match stream
+    let stream = made_or_there(made, js.get_stream(STREAM), |e| {
+        anyhow!("cannot make the work stream {STREAM}: {e} (is JetStream on?)")
+    })
+    .await?;
+    let made = stream
         .get_or_create_consumer(
             CONSUMER,
             consumer::pull::Config {
@@ -204,14 +201,11 @@ pub(crate) async fn connect(o: &NatsOptions, name: &str) -> Result<Conn> {
                 ..Default::default()
             },
         )
-        .await
-    {
-        Ok(c) => c,
-        Err(e) => stream
-            .get_consumer(CONSUMER)
-            .await
-            .map_err(|_| anyhow!("cannot make the workers' consumer {CONSUMER}: {e}"))?,
-    };
+        .await;
+    let consumer = made_or_there(made, stream.get_consumer(CONSUMER), |e| {
+        anyhow!("cannot make the workers' consumer {CONSUMER}: {e}")
+    })
+    .await?;
     // The bucket's stream made by hand, as the client's `create_key_value` would make it:
     // that call first reads the account's info, whose shape nats-server 2.9 (Debian's)
     // answers in a form this client does not parse.
@@ -235,34 +229,27 @@ pub(crate) async fn connect(o: &NatsOptions, name: &str) -> Result<Conn> {
                 .await;
             // A failed creation may be another process's at the same moment (above): the
             // bucket is then there to open.
-            match (made, js.get_key_value(RESULTS).await) {
-                (_, Ok(kv)) => kv,
-                (Err(e), Err(_)) => {
-                    return Err(anyhow!("cannot make the results bucket {RESULTS}: {e}"));
-                }
-                (Ok(_), Err(e)) => {
-                    return Err(anyhow!("cannot open the results bucket {RESULTS}: {e}"));
-                }
-            }
+            js.get_key_value(RESULTS).await.map_err(|open| match made {
+                Err(e) => anyhow!("cannot make the results bucket {RESULTS}: {e}"),
+                Ok(_) => anyhow!("cannot open the results bucket {RESULTS}: {open}"),
+            })?
         }
     };
     let guests = match js.get_object_store(GUESTS).await {
         Ok(s) => s,
-        Err(_) => match js
-            .create_object_store(object_store::Config {
-                bucket: GUESTS.into(),
-                storage: stream::StorageType::File,
-                ..Default::default()
+        Err(_) => {
+            let made = js
+                .create_object_store(object_store::Config {
+                    bucket: GUESTS.into(),
+                    storage: stream::StorageType::File,
+                    ..Default::default()
+                })
+                .await;
+            made_or_there(made, js.get_object_store(GUESTS), |e| {
+                anyhow!("cannot make the guests' object store {GUESTS}: {e}")
             })
-            .await
-        {
-            Ok(s) => s,
-            // Made at the same moment by another process (above).
-            Err(e) => js
-                .get_object_store(GUESTS)
-                .await
-                .map_err(|_| anyhow!("cannot make the guests' object store {GUESTS}: {e}"))?,
-        },
+            .await?
+        }
     };
     Ok(Conn {
         js,
@@ -270,6 +257,20 @@ pub(crate) async fn connect(o: &NatsOptions, name: &str) -> Result<Conn> {
         results,
         guests,
     })
+}
+
+/// What `made` made, or if making it failed, what `there` finds: the same thing, made at the
+/// same moment by another process (see `connect`). `why` words the creation's error if
+/// neither holds. `there` runs only after a failure.
+async fn made_or_there<T, E, F>(
+    made: std::result::Result<T, E>,
+    there: impl std::future::Future<Output = std::result::Result<T, F>>,
+    why: impl FnOnce(E) -> anyhow::Error,
+) -> Result<T> {
+    match made {
+        Ok(t) => Ok(t),
+        Err(e) => there.await.map_err(|_| why(e)),
+    }
 }
 
 /// A runtime for async work on the calling thread (the client's tasks run while it waits).
