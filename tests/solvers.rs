@@ -620,13 +620,13 @@ fn same_run_on_one_thread_or_two(method: &str) {
                 v
             })
             .collect();
-        // The bots' bytes, but for the time they were written.
+        // The bots' code and parameters (their metadata holds the time they were written,
+        // and a digest over it).
         let bots = ["p1.wasm", "p2.wasm"].map(|b| {
-            let mut bytes = std::fs::read(out.join(b)).unwrap();
-            let key = b"\"created\":\"";
-            let at = bytes.windows(key.len()).position(|w| w == key).unwrap() + key.len();
-            bytes[at..at + 20].fill(b'_');
-            bytes
+            let bytes = std::fs::read(out.join(b)).unwrap();
+            let (code, bot) = patrol_runtime::bot::read_bot(&bytes).unwrap();
+            let params: Vec<u32> = bot.unwrap().params.iter().map(|x| x.to_bits()).collect();
+            (code, params)
         });
         (curve, bots)
     };
