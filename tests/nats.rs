@@ -565,6 +565,33 @@ fn training_certifying_and_matches_on_two_workers_give_the_local_results() {
         &server.url,
     ]);
     assert!(msg.contains("cannot read"), "{msg}");
+    // `patrol bench nats` on these workers: both ways train the same run (it checks the
+    // policies itself), and it reports the ratio of their samples/s.
+    let out = crate::util::ok(&[
+        "bench",
+        "nats",
+        "--nats",
+        &server.url,
+        "--iters",
+        "1",
+        "--rounds",
+        "1",
+        "--json",
+    ]);
+    let report: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    let rows = report["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 2, "{report}");
+    assert_eq!(rows[0]["samples"], rows[1]["samples"], "{report}");
+    assert_ne!(
+        rows[0]["sides_at_once"], rows[1]["sides_at_once"],
+        "{report}"
+    );
+    let ratio = report["median_ratio"].as_f64().unwrap();
+    assert!(ratio.is_finite() && ratio > 0.0, "{report}");
+    let msg = crate::util::fails(&["bench", "nats"]);
+    assert!(msg.contains("--nats URL"), "{msg}");
+    let msg = crate::util::fails(&["bench", "runtime", "--workers", "1"]);
+    assert!(msg.contains("bench nats"), "{msg}");
     for w in &mut workers {
         let _ = w.kill();
         let _ = w.wait();

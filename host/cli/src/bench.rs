@@ -32,6 +32,10 @@ pub enum Suite {
     /// default mode), beside training against the same network run natively, and the share
     /// of the time spent in the victim's `act`.
     Attack,
+    /// PATROL training on `patrol worker`s (`--nats URL`, and `--workers N` to start some
+    /// here): the two sides of a pair at once against one after the other, in alternated
+    /// rounds; `--iters` PATROL iterations on Pong (default 2), `--rounds` rounds (default 3).
+    Nats,
 }
 
 #[derive(Args)]
@@ -61,6 +65,13 @@ pub struct BenchArgs {
     /// Print JSON only.
     #[arg(long)]
     pub json: bool,
+    /// For `nats`: the server the workers take their items from.
+    #[command(flatten)]
+    pub nats: crate::worker::NatsArgs,
+    /// For `nats`: start this many `patrol worker`s here (one thread each) for the
+    /// benchmark's time, beside any already running (default 0).
+    #[arg(long, value_name = "N")]
+    pub workers: Option<usize>,
 }
 
 pub fn run(a: BenchArgs) -> Result<()> {
@@ -74,14 +85,22 @@ pub fn run(a: BenchArgs) -> Result<()> {
             "--mujoco compares the physics simulators, so it goes with `patrol bench games` only"
         ));
     }
+    let nats = matches!(a.suite, Suite::Nats);
+    if (a.nats.nats.is_some() || a.workers.is_some()) && !nats {
+        return Err(anyhow!(
+            "--nats and --workers time training on workers, so they go with `patrol bench nats` \
+             only"
+        ));
+    }
     let rounds_apply = match a.suite {
-        Suite::Runtime => true,
+        Suite::Runtime | Suite::Nats => true,
         Suite::Learn => a.pytorch.is_some(),
         Suite::Games | Suite::Attack | Suite::Tournament => false,
     };
     if a.rounds.is_some() && !rounds_apply {
         return Err(anyhow!(
-            "--rounds goes with `patrol bench runtime` or `patrol bench learn --pytorch PYTHON`"
+            "--rounds goes with `patrol bench runtime`, `patrol bench nats` or `patrol bench \
+             learn --pytorch PYTHON`"
         ));
     }
     match a.suite {
@@ -100,6 +119,13 @@ pub fn run(a: BenchArgs) -> Result<()> {
         Suite::Tournament => {
             tournament_suite(a.iters.unwrap_or(10_000).clamp(100, 100_000), a.json)
         }
+        Suite::Nats => crate::bench_nats::run(
+            &a.nats,
+            a.workers.unwrap_or(0).min(64),
+            a.iters.unwrap_or(2).clamp(1, 100),
+            a.rounds.unwrap_or(3).clamp(1, 100),
+            a.json,
+        ),
     }
 }
 
@@ -538,7 +564,7 @@ struct Interleaved {
 }
 
 /// The middle value (the upper one of an even count; NaN for none). Sorts `v`.
-fn median(v: &mut [f64]) -> f64 {
+pub(crate) fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
     v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
 }

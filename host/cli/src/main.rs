@@ -3,6 +3,7 @@
 mod attack;
 mod bench;
 mod bench_games;
+mod bench_nats;
 mod commands;
 mod crossplay;
 mod matrix;

@@ -402,6 +402,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
         workers: coordinator.as_ref().map(|c| Workers {
             remote: c,
             game: &a.game,
+            sides_at_once: true,
         }),
         anchors: &anchors,
     };

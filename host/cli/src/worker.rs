@@ -148,6 +148,7 @@ pub fn remote_match<'a>(
         workers: patrol_learn::solvers::Workers {
             remote: coordinator,
             game,
+            sides_at_once: true,
         },
         players: [a?, b?],
         mode,

@@ -402,7 +402,8 @@ impl<'a> Run<'a> {
             let sides: &[usize] = if self.symmetric { &[0] } else { &[0, 1] };
             // Each side's opponent comes from the round's snapshots and the histories, never
             // from the other side's training this round: pick both (in side order, as the
-            // choices draw from one generator), then train them, at once when local.
+            // choices draw from one generator), then train them at once (with workers, one
+            // side's update runs here while the other side's batch is played there).
             let mut opps = Vec::with_capacity(2);
             for &side in sides {
                 let opp = self.opponent(side, r, &snap)?;
@@ -413,14 +414,15 @@ impl<'a> Run<'a> {
             }
             let (g, w) = train_game.at(game, r as f64 / rounds as f64)?;
             let iters = cfg.inner_iterations;
-            match (&opps[..], self.problem.workers) {
-                ([o0, o1], None) => {
-                    let how = self.how();
+            let at_once = self.problem.workers.is_none_or(|w| w.sides_at_once);
+            match &opps[..] {
+                [o0, o1] if at_once => {
+                    let (how, workers) = (self.how(), self.problem.workers);
                     let [l0, l1] = &mut self.learners;
                     let (g0, g1) = (g.boxed_clone(), g.boxed_clone());
                     let (a, b) = rayon::join(
-                        move || how.train(l0, 0, o0, iters, g0.as_ref(), w, None),
-                        move || how.train(l1, 1, o1, iters, g1.as_ref(), w, None),
+                        move || how.train(l0, 0, o0, iters, g0.as_ref(), w, workers),
+                        move || how.train(l1, 1, o1, iters, g1.as_ref(), w, workers),
                     );
                     let stats = [a?, b?];
                     for (side, st) in stats.iter().enumerate() {

@@ -558,6 +558,11 @@ pub struct Problem<'a> {
 pub struct Workers<'a> {
     pub remote: &'a dyn crate::work::Remote,
     pub game: &'a str,
+    /// Whether the two sides of a PATROL pair or a baseline's round train at once, one
+    /// side's update here while the other side's batch is played on the workers (`true`,
+    /// what every command does), or one side after the other (`false`: the baseline of
+    /// `patrol bench nats`). The same results either way.
+    pub sides_at_once: bool,
 }
 
 impl Problem<'_> {

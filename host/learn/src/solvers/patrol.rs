@@ -263,9 +263,9 @@ pub fn patrol(
             opponents.push([j_star, i_star]);
             // (2) l PPO iterations of each side against a frozen copy of it. The two sides
             // are independent (each trains against the other side's frozen policy, with its
-            // own seed), so here they train at once: one side's PPO update, serial for small
-            // minibatches, then shares the cores with the other's rollouts and update. On
-            // workers they train one after the other (one remote batch at a time).
+            // own seed), so they train at once: one side's PPO update, serial for small
+            // minibatches, then shares the cores with the other's rollouts and update, or,
+            // with workers, runs here while the other side's batch is played there.
             let (g, shaping) = train_game.at(game, progress_frac)?;
             let workers = problem.workers;
             let pops_now = &pops;
@@ -337,19 +337,19 @@ pub fn patrol(
             let [first, second] = &mut learners;
             let (l0, l1) = (&mut first[k], &mut second[k]);
             let stats = match workers {
-                None => {
-                    let (g0, g1) = (g.boxed_clone(), g.boxed_clone());
-                    let run = &train_side;
-                    let (a, b) = rayon::join(
-                        move || run(0, l0, g0.as_ref(), None),
-                        move || run(1, l1, g1.as_ref(), None),
-                    );
-                    [a?, b?]
-                }
-                Some(w) => [
+                Some(w) if !w.sides_at_once => [
                     train_side(0, l0, g, Some(w))?,
                     train_side(1, l1, g, Some(w))?,
                 ],
+                _ => {
+                    let (g0, g1) = (g.boxed_clone(), g.boxed_clone());
+                    let run = &train_side;
+                    let (a, b) = rayon::join(
+                        move || run(0, l0, g0.as_ref(), workers),
+                        move || run(1, l1, g1.as_ref(), workers),
+                    );
+                    [a?, b?]
+                }
             };
             for (side, st) in stats.iter().enumerate() {
                 meter.train += st.samples;
