@@ -137,7 +137,8 @@ fn matrix_a_magnet_floor_lets_an_abandoned_action_come_back() {
 }
 
 /// The benchmark's first settings (lr 3e-3 and I = 200; `solvers::matrix::benchmark_config`
-/// gives `patrol-proximal` 6e-3 and `average_rate` 0.03 now, and both methods I = 300), with
+/// gives `patrol-proximal` 6e-3, `average_rate` 0.02 and `anneal_to` 0.25 now, and both
+/// methods I = 300), with
 /// `patrol-proximal`'s defaults: the magnet floor 0.05 and the advantage std floor 0.2.
 const BENCH: &str = r#"{"iterations": 200, "inner_iterations": 5, "eval_episodes": 1024,
   "ppo": {"envs": 8, "steps_per_env": 128, "learning_rate": 0.003, "anneal_lr": true,
@@ -322,4 +323,49 @@ fn matrix_the_benchmark_budget_lets_the_last_slow_approach_finish() {
     assert_eq!(cfg["iterations"], 300, "{cfg}");
     assert!(!short_ok && short > eps, "at I = 200: {short} <= ε");
     assert!(long_ok && long <= 0.7 * eps, "at I = 300: {long} > 0.7 ε");
+}
+
+/// The 4×4 game of the fresh set's one miss at I = 300 (`--game-seed 1`): its NE leaves rows
+/// 3 and 4 and columns 2 and 4 out, ε = 1% of the payoff range 1.787.
+const FRESH_MISS: &str = "matrix(payoff=[[0.747,0.548,0.35,0.85],[-0.77,0.22,0.613,-0.897],\
+    [0.89,0.389,0.233,0.293],[0.46,-0.478,-0.264,0.333]])";
+
+#[test]
+fn matrix_a_learning_rate_that_ends_above_0_lets_dominated_actions_keep_fading() {
+    // From seed 2 at the third settings (I = 300, lr 6e-3 annealed to 0, `average_rate`
+    // 0.03) the column still plays its dominated columns 2 and 4 with 0.008 and 0.014 when
+    // the learning rate reaches 0, which moves the row's indifference point: 1.07 ε. With
+    // the learning rate ending at a quarter (`anneal_to` 0.25) they keep fading to the end,
+    // and the longer output average (`average_rate` 0.02) takes out the noise of the larger
+    // late steps: the benchmark's settings today.
+    let third = second_settings().replace(r#""iterations": 200"#, r#""iterations": 300"#);
+    let today = with(&third, r#""average_rate": 0.02"#, r#""anneal_to": 0.25"#).replacen(
+        r#""average_rate": 0.03, "#,
+        "",
+        1,
+    );
+    assert!(
+        !today.contains("0.03") && today.contains(r#""iterations": 300"#),
+        "{today}"
+    );
+    let runs = [
+        ("third", "patrol-proximal", third.as_str()),
+        ("today", "patrol-proximal", today.as_str()),
+    ];
+    let [(before, before_ok, eps, _), (after, after_ok, _, ref cfg)] =
+        train_all(FRESH_MISS, "2", &runs)[..]
+    else {
+        unreachable!()
+    };
+    assert!((eps - 0.01787).abs() < 1e-9, "{eps}");
+    assert_eq!(cfg["ppo"]["anneal_to"], 0.25, "{cfg}");
+    assert_eq!(cfg["average_rate"], 0.02, "{cfg}");
+    assert!(
+        !before_ok && before > eps,
+        "learning rate annealed to 0: {before} <= ε"
+    );
+    assert!(
+        after_ok && after <= 0.8 * eps,
+        "annealed to a quarter: {after} > 0.8 ε"
+    );
 }

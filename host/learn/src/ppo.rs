@@ -48,8 +48,15 @@ pub struct PpoConfig {
     pub steps_per_env: usize,
     /// Adam's learning rate (3e-4).
     pub learning_rate: f64,
-    /// Linear annealing of the learning rate to 0 over `total_iterations` (on).
+    /// Linear annealing of the learning rate to 0 over `total_iterations` (on), or to
+    /// [`Self::anneal_to`] of it.
     pub anneal_lr: bool,
+    /// With `anneal_lr`, the share of `learning_rate` the annealing ends at, in `[0, 1]`
+    /// (`None`, the default: 0, CleanRL's). Annealed to 0, a run's last iterations barely
+    /// move its policy, so a slow approach to the end point (a dominated action's
+    /// probability fading) is frozen where the budget leaves it. Not written when `None`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub anneal_to: Option<f64>,
     /// The run length annealing counts against (the learner's global iteration count). The
     /// solvers set it to each learner's budget ([`crate::solvers::SolverConfig::for_method`]).
     pub total_iterations: u64,
@@ -117,6 +124,7 @@ impl Default for PpoConfig {
             steps_per_env: 256,
             learning_rate: 3e-4,
             anneal_lr: true,
+            anneal_to: None,
             total_iterations: 488, // CleanRL: 1M steps / 2048
             gamma: 0.99,
             gae_lambda: 0.95,
@@ -152,7 +160,6 @@ impl PpoConfig {
         }
     }
 
-    /// The learning rate of global iteration `iteration` (0-based).
     /// Refuses settings PPO cannot run with, naming the field and its range.
     pub fn check(&self) -> anyhow::Result<()> {
         let mut c = Checks::new("ppo");
@@ -166,6 +173,15 @@ impl PpoConfig {
         c.unit("gae_lambda", self.gae_lambda);
         c.positive("clip_coef", self.clip_coef);
         c.non_negative("ent_coef", self.ent_coef);
+        if let Some(end) = self.anneal_to
+            && !(0.0..=1.0).contains(&end)
+        {
+            c.fail(
+                "anneal_to",
+                end,
+                "must be a share of learning_rate in [0, 1] (or absent to anneal to 0)",
+            );
+        }
         if let Some(floor) = self.adv_std_floor {
             c.non_negative("adv_std_floor", floor);
         }
@@ -197,10 +213,14 @@ impl PpoConfig {
         c.done()
     }
 
+    /// The learning rate of global iteration `iteration` (0-based).
     pub fn lr_at(&self, iteration: u64) -> f64 {
         if self.anneal_lr && self.total_iterations > 0 {
-            let frac = 1.0 - (iteration as f64 / self.total_iterations as f64);
-            self.learning_rate * frac.max(0.0)
+            let frac = (1.0 - (iteration as f64 / self.total_iterations as f64)).max(0.0);
+            match self.anneal_to {
+                None => self.learning_rate * frac,
+                Some(end) => self.learning_rate * (end + (1.0 - end) * frac),
+            }
         } else {
             self.learning_rate
         }

@@ -117,30 +117,33 @@ pub fn constructed_games() -> Vec<BenchGame> {
 ///
 /// The learning rate is each measured method's better one at this budget: 3e-3 for
 /// Algorithm 1 (and the benchmark's first rate for any other method, none measured at
-/// another), 6e-3 for `patrol-proximal`, which also outputs an average over about the last
-/// 33 iterations (`average_rate` 0.03). At 3e-3 the variant's last misses were not
-/// noise but a slow approach that the annealed learning rate froze: every seed of a game
-/// stopped at about the same point short of the NE, an action that overshot to a low
-/// probability early still climbing back at the end. Twice the learning rate finishes that
-/// approach, and the longer output average takes out the larger steps' noise. Algorithm 1
-/// at 6e-3 does worse (92 of the README's 340 runs at an ε-NE against 97, twice the mean
-/// NashConv). The budget was I = 200 until the variant's one run left short of the NE at
-/// those settings (a dominated action still decaying when the learning rate stopped it)
-/// finished at I = 300, with every other run of the README's benchmark (on a fresh set of
-/// games, one run of 320 still ends at 1.07 ε at I = 300: the README's "One and a half
-/// times the budget").
+/// another), 6e-3 for `patrol-proximal`, which also anneals it to a quarter of that instead
+/// of 0 (`anneal_to` 0.25) and outputs an average over about the last 50 iterations
+/// (`average_rate` 0.02). At 3e-3 the variant's last misses were not noise but a slow
+/// approach that the annealed learning rate froze: every seed of a game stopped at about
+/// the same point short of the NE, an action that overshot to a low probability early
+/// still climbing back at the end. Twice the learning rate finishes that approach, and the
+/// longer output average takes out the larger steps' noise. Algorithm 1 at 6e-3 does
+/// worse (92 of the README's 340 runs at an ε-NE against 97, twice the mean NashConv).
+/// The budget was I = 200 until the variant's one run left short of the NE at those
+/// settings (a dominated action still decaying when the learning rate stopped it) finished
+/// at I = 300. On a fresh set of games one run of 320 still ended at 1.07 ε there, a
+/// dominated action fading too slowly again; with the learning rate ending at a quarter,
+/// not 0, dominated actions keep fading to the end of the run, and the longer average
+/// takes out the noise of the larger late steps (the README's "Learning to the end").
 pub fn benchmark_config(method: Method) -> SolverConfig {
     let proximal = method == Method::PatrolProximal;
     SolverConfig {
         iterations: 300,
         inner_iterations: 5,
         eval_episodes: 1024,
-        average_rate: if proximal { 0.03 } else { super::AVERAGE_RATE },
+        average_rate: if proximal { 0.02 } else { super::AVERAGE_RATE },
         ppo: PpoConfig {
             envs: 8,
             steps_per_env: 128,
             learning_rate: if proximal { 6e-3 } else { 3e-3 },
             anneal_lr: true,
+            anneal_to: proximal.then_some(0.25),
             threads: None,
             ..PpoConfig::patrol_toy()
         },
@@ -306,8 +309,10 @@ mod tests {
         let proximal = benchmark_config(Method::PatrolProximal);
         assert_eq!(patrol.ppo.learning_rate, 3e-3);
         assert_eq!(proximal.ppo.learning_rate, 6e-3);
-        assert_eq!(proximal.average_rate, 0.03);
+        assert_eq!(proximal.average_rate, 0.02);
+        assert_eq!(proximal.ppo.anneal_to, Some(0.25));
         assert_eq!(patrol.average_rate, crate::solvers::AVERAGE_RATE);
+        assert_eq!(patrol.ppo.anneal_to, None);
         assert_eq!(patrol.iterations, 300);
         // One budget: every setting that sets the samples is the same.
         assert_eq!(

@@ -1081,6 +1081,26 @@ mod tests {
         let ppo = cfg.for_method(Method::Patrol).ppo;
         assert_eq!(ppo.lr_at(0), ppo.learning_rate);
         assert_eq!(ppo.lr_at(150), 0.0);
+        // Annealed to a quarter: the same start, a quarter at the end, linear between.
+        let quarter = PpoConfig {
+            anneal_to: Some(0.25),
+            ..ppo.clone()
+        };
+        assert_eq!(quarter.lr_at(0), ppo.learning_rate);
+        assert!((quarter.lr_at(75) - 0.625 * ppo.learning_rate).abs() < 1e-15);
+        assert_eq!(quarter.lr_at(150), 0.25 * ppo.learning_rate);
+        assert_eq!(quarter.lr_at(400), 0.25 * ppo.learning_rate);
+        assert!(quarter.check().is_ok());
+        let err = PpoConfig {
+            anneal_to: Some(1.5),
+            ..ppo.clone()
+        }
+        .check()
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("anneal_to") && err.contains("[0, 1]"), "{err}");
+        // Not written when absent: earlier runs' settings read and print as before.
+        assert!(!serde_json::to_string(&ppo).unwrap().contains("anneal_to"));
         // Without annealing nothing changes.
         cfg.ppo.anneal_lr = false;
         assert_eq!(cfg.for_method(Method::Patrol), cfg);
