@@ -264,7 +264,7 @@ fn tournament_suite(episodes: u32, json_only: bool) -> Result<()> {
 }
 
 /// A fresh temporary folder for a benchmark's files.
-fn tempfile_dir() -> Result<PathBuf> {
+pub(crate) fn tempfile_dir() -> Result<PathBuf> {
     let d = std::env::temp_dir().join(format!("patrol-bench-{}", std::process::id()));
     if d.exists() {
         std::fs::remove_dir_all(&d)?;

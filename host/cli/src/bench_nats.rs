@@ -1,14 +1,11 @@
 //! `patrol bench nats`: PATROL training on workers, the two sides of a pair at once against
 //! one after the other, alternated in one invocation.
 
-use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::Instant;
 
 use anyhow::{Context, Result, anyhow, bail};
-use patrol_learn::init::{ACTOR_OUTPUT_GAIN, init_params};
 use patrol_learn::player::builtin_layout;
-use patrol_learn::seed::derive_seed;
 use patrol_learn::solvers::{Method, Problem, SolverConfig, Workers, solve};
 use serde::Serialize;
 
@@ -93,8 +90,7 @@ pub fn run(
     let coordinator = nats
         .coordinator()?
         .ok_or_else(|| anyhow!("--nats gave no coordinator"))?;
-    let logs = std::env::temp_dir().join(format!("patrol-bench-nats-{}", std::process::id()));
-    std::fs::create_dir_all(&logs)?;
+    let logs = crate::bench::tempfile_dir()?;
     let _workers = spawn_workers(url, spawn, &logs)?;
     let game = patrol_games::load_game(GAME)?;
     let cfg = SolverConfig {
@@ -106,13 +102,7 @@ pub fn run(
     let layouts = [0, 1].map(|side| builtin_layout(spec, side, false, &[64, 64]));
     let starts = [0, 1].map(|side| {
         (0..cfg.pairs)
-            .map(|k| {
-                init_params(
-                    &layouts[side],
-                    derive_seed(0, ((side as u64) << 16) | k as u64),
-                    ACTOR_OUTPUT_GAIN,
-                )
-            })
+            .map(|k| crate::train::fresh_params(&layouts[side], 0, side, k))
             .collect::<Vec<_>>()
     });
     let train = |at_once: bool| -> Result<(f64, u64, [Vec<f32>; 2])> {
@@ -194,6 +184,6 @@ pub fn run(
         );
     }
     println!("{}", serde_json::to_string(&report)?);
-    let _ = std::fs::remove_dir_all(PathBuf::from(&logs));
+    let _ = std::fs::remove_dir_all(&logs);
     Ok(())
 }

@@ -139,6 +139,16 @@ struct PolicySource {
     starts: [Vec<Vec<f32>>; 2],
 }
 
+/// The freshly initialised parameters of learner `k` of `side` in a run of `seed` (orthogonal,
+/// seeded per side and learner).
+pub(crate) fn fresh_params(layout: &Layout, seed: u64, side: usize, k: usize) -> Vec<f32> {
+    init_params(
+        layout,
+        derive_seed(seed, ((side as u64) << 16) | k as u64),
+        ACTOR_OUTPUT_GAIN,
+    )
+}
+
 fn policy_source(
     a: &TrainArgs,
     runtime: &Runtime,
@@ -155,13 +165,7 @@ fn policy_source(
             _ => Ok(None),
         }
     };
-    let fresh = |layout: &Layout, side: usize, k: usize| {
-        init_params(
-            layout,
-            derive_seed(a.seed, ((side as u64) << 16) | k as u64),
-            ACTOR_OUTPUT_GAIN,
-        )
-    };
+    let fresh = |layout: &Layout, side: usize, k: usize| fresh_params(layout, a.seed, side, k);
     check_warm_all(a.warm_all, a.policy.is_some())?;
     if let Some(path) = &a.policy {
         if a.obs_normalization {

@@ -414,17 +414,16 @@ impl<'a> Run<'a> {
             }
             let (g, w) = train_game.at(game, r as f64 / rounds as f64)?;
             let iters = cfg.inner_iterations;
-            let at_once = self.problem.workers.is_none_or(|w| w.sides_at_once);
             match &opps[..] {
-                [o0, o1] if at_once => {
+                [o0, o1] => {
                     let (how, workers) = (self.how(), self.problem.workers);
                     let [l0, l1] = &mut self.learners;
                     let (g0, g1) = (g.boxed_clone(), g.boxed_clone());
-                    let (a, b) = rayon::join(
+                    let stats = super::train_both(
+                        workers,
                         move || how.train(l0, 0, o0, iters, g0.as_ref(), w, workers),
                         move || how.train(l1, 1, o1, iters, g1.as_ref(), w, workers),
-                    );
-                    let stats = [a?, b?];
+                    )?;
                     for (side, st) in stats.iter().enumerate() {
                         self.record(side, st);
                     }

@@ -565,6 +565,22 @@ pub struct Workers<'a> {
     pub sides_at_once: bool,
 }
 
+/// Trains both sides, `a` then `b`: at once (`rayon::join`) unless `workers` ask for one
+/// after the other ([`Workers::sides_at_once`]); one after the other, an error of `a` stops
+/// before `b` starts.
+fn train_both<T: Send>(
+    workers: Option<Workers>,
+    a: impl FnOnce() -> Result<T> + Send,
+    b: impl FnOnce() -> Result<T> + Send,
+) -> Result<[T; 2]> {
+    if workers.is_none_or(|w| w.sides_at_once) {
+        let (a, b) = rayon::join(a, b);
+        Ok([a?, b?])
+    } else {
+        Ok([a()?, b()?])
+    }
+}
+
 impl Problem<'_> {
     fn check(&self, pairs: usize) -> Result<()> {
         for side in 0..2 {

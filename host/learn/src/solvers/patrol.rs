@@ -272,8 +272,7 @@ pub fn patrol(
             let averages_now = &averages;
             let train_side = |side: usize,
                               learner: &mut Learner,
-                              g: &dyn patrol_games::Game,
-                              workers: Option<super::Workers>|
+                              g: &dyn patrol_games::Game|
              -> Result<crate::learner::TrainStats> {
                 let opp = if side == 0 { j_star } else { i_star };
                 let seat = 1 - side;
@@ -336,21 +335,13 @@ pub fn patrol(
             };
             let [first, second] = &mut learners;
             let (l0, l1) = (&mut first[k], &mut second[k]);
-            let stats = match workers {
-                Some(w) if !w.sides_at_once => [
-                    train_side(0, l0, g, Some(w))?,
-                    train_side(1, l1, g, Some(w))?,
-                ],
-                _ => {
-                    let (g0, g1) = (g.boxed_clone(), g.boxed_clone());
-                    let run = &train_side;
-                    let (a, b) = rayon::join(
-                        move || run(0, l0, g0.as_ref(), workers),
-                        move || run(1, l1, g1.as_ref(), workers),
-                    );
-                    [a?, b?]
-                }
-            };
+            let (g0, g1) = (g.boxed_clone(), g.boxed_clone());
+            let run = &train_side;
+            let stats = super::train_both(
+                workers,
+                move || run(0, l0, g0.as_ref()),
+                move || run(1, l1, g1.as_ref()),
+            )?;
             for (side, st) in stats.iter().enumerate() {
                 meter.train += st.samples;
                 returns[side] += st.last_mean_return / k_pairs as f64;
