@@ -124,6 +124,7 @@ pub fn bench_ppo_update(minibatch: usize, threads: usize) -> f64 {
         max_grad_norm: 0.5,
         target_kl: None,
         lr: 3e-4,
+        freeze_actor: false,
     };
     let mut rng = ChaCha8Rng::seed_from_u64(4);
     let mut buf = UpdateBuffers::default();

@@ -358,6 +358,7 @@ impl Learner {
             adam_eps: cfg.adam_eps,
             threads: cfg.threads,
             obs_norm_prior: cfg.obs_norm_prior,
+            critic_warmup: cfg.critic_warmup,
             settings: UpdateSettings {
                 coefs: LossCoefs {
                     objective: Objective::ClippedSurrogate,
@@ -374,6 +375,7 @@ impl Learner {
                 max_grad_norm: cfg.max_grad_norm,
                 target_kl: cfg.target_kl,
                 lr: cfg.learning_rate,
+                freeze_actor: false,
             },
             lr_at: &|t| cfg.lr_at(t),
         };
@@ -449,6 +451,7 @@ impl Learner {
             adam_eps: cfg.adam_eps,
             threads: cfg.threads,
             obs_norm_prior: None,
+            critic_warmup: None,
             settings: UpdateSettings {
                 coefs: LossCoefs {
                     objective: Objective::PolicyGradient,
@@ -465,6 +468,7 @@ impl Learner {
                 max_grad_norm: cfg.max_grad_norm,
                 target_kl: None,
                 lr: cfg.learning_rate,
+                freeze_actor: false,
             },
             lr_at: &|_| cfg.learning_rate,
         };
@@ -558,6 +562,7 @@ impl Learner {
             data.log_probs = ro.log_probs.clone();
             let mut settings = plan.settings.clone();
             settings.lr = (plan.lr_at)(self.iteration);
+            settings.freeze_actor = plan.critic_warmup.is_some_and(|n| self.iteration < n);
             if let Some(e) = extra.as_deref_mut() {
                 e.prepare(&ro, self.iteration)?;
             }
@@ -642,6 +647,8 @@ struct Plan<'a> {
     threads: Option<usize>,
     /// [`PpoConfig::obs_norm_prior`].
     obs_norm_prior: Option<f64>,
+    /// [`PpoConfig::critic_warmup`].
+    critic_warmup: Option<u64>,
     settings: UpdateSettings,
     lr_at: &'a dyn Fn(u64) -> f64,
 }

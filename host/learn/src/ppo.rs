@@ -99,6 +99,13 @@ pub struct PpoConfig {
     /// In `[0, 1e12]`. Not written when `None`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub obs_norm_prior: Option<f64>,
+    /// Iterations at a learner's start in which only the critic learns (`None`, the default:
+    /// none). A warm start brings its policy but not its critic, which starts fresh: its
+    /// first advantages are the untrained critic's errors, and PPO's first updates move the
+    /// policy by them. Counted on the learner's own iteration count (a resumed learner is
+    /// past them). At most 10^6. Not written when `None`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub critic_warmup: Option<u64>,
     /// The surrogate clip (0.2).
     pub clip_coef: f64,
     /// The clipped value loss (on).
@@ -134,6 +141,7 @@ impl Default for PpoConfig {
             adv_std_floor: None,
             log_std_min: None,
             obs_norm_prior: None,
+            critic_warmup: None,
             clip_coef: 0.2,
             clip_vloss: true,
             ent_coef: 0.0,
@@ -201,6 +209,15 @@ impl PpoConfig {
                 "obs_norm_prior",
                 n,
                 "must be a sample count in [0, 1e12] (or absent for CleanRL's)",
+            );
+        }
+        if let Some(n) = self.critic_warmup
+            && n > 1_000_000
+        {
+            c.fail(
+                "critic_warmup",
+                n,
+                "must be a number of iterations in 0..=1000000 (or absent for none)",
             );
         }
         c.non_negative("vf_coef", self.vf_coef);
@@ -1009,6 +1026,9 @@ pub struct UpdateSettings {
     pub max_grad_norm: f64,
     pub target_kl: Option<f64>,
     pub lr: f64,
+    /// Step the critic only ([`PpoConfig::critic_warmup`]): the actor's gradient is left
+    /// out of the norm clip and its parameters and Adam state are not touched.
+    pub freeze_actor: bool,
 }
 
 /// Reusable buffers of an update.
@@ -1068,21 +1088,26 @@ pub fn run_epochs(
                 &mut buf.actor_grad,
                 &mut buf.critic_grad,
             );
+            if s.freeze_actor {
+                buf.actor_grad.fill(0.0);
+            }
             let norm = clip_global_norm(
                 &mut [&mut buf.actor_grad[..], &mut buf.critic_grad[..]],
                 s.max_grad_norm,
             );
             let parallel = sharded(chunk.len());
-            actor_adam.step(
-                actor_params,
-                &buf.actor_grad,
-                actor.trainable.clone(),
-                s.lr,
-                parallel,
-            );
-            if let (Some(min), Some(r)) = (s.log_std_min, &actor.log_std) {
-                for x in &mut actor_params[r.clone()] {
-                    *x = x.max(min);
+            if !s.freeze_actor {
+                actor_adam.step(
+                    actor_params,
+                    &buf.actor_grad,
+                    actor.trainable.clone(),
+                    s.lr,
+                    parallel,
+                );
+                if let (Some(min), Some(r)) = (s.log_std_min, &actor.log_std) {
+                    for x in &mut actor_params[r.clone()] {
+                        *x = x.max(min);
+                    }
                 }
             }
             critic_adam.step(
@@ -1179,6 +1204,55 @@ mod tests {
         assert_eq!(a, b);
     }
 
+    /// A batch of `c`'s observations whose advantages reward the sampled actions less the
+    /// further they are from the policy's mean.
+    fn far_from_mean_batch(c: &Case, ap: &[f32], rng: &mut ChaCha8Rng) -> Prepared {
+        let mirror = Mirror::new(&c.actor, ap, DType::F32).unwrap();
+        let mut data = Prepared {
+            rows: c.mb.rows,
+            obs_size: 4,
+            action_size: 2,
+            obs: c.mb.obs.clone(),
+            ..Prepared::default()
+        };
+        for o in c.mb.obs.chunks(4) {
+            let d = mirror.distribution(o).unwrap();
+            let (a, lp) = crate::player::sample(&d, rng);
+            let (
+                patrol_runtime::Action::Box(a),
+                patrol_runtime::Distribution::Gaussian { mean, .. },
+            ) = (a, d)
+            else {
+                unreachable!("a Gaussian policy")
+            };
+            let far: f32 = a.iter().zip(&mean).map(|(x, m)| (x - m).abs()).sum();
+            data.actions.extend(&a);
+            data.log_probs.push(lp);
+            data.advantages.push(0.5 - far);
+            data.returns.push(0.0);
+            data.values.push(0.0);
+        }
+        data
+    }
+
+    fn gaussian_settings(log_std_min: Option<f32>, freeze_actor: bool) -> UpdateSettings {
+        UpdateSettings {
+            coefs: LossCoefs {
+                ent_coef: 0.0,
+                ..coefs(Objective::ClippedSurrogate)
+            },
+            epochs: 10,
+            num_minibatches: 4,
+            norm_adv: true,
+            adv_std_floor: 0.0,
+            log_std_min,
+            max_grad_norm: 0.5,
+            target_kl: None,
+            lr: 0.05,
+            freeze_actor,
+        }
+    }
+
     #[test]
     fn a_log_std_floor_holds_a_gaussian_policys_noise_up() {
         // Advantages that reward the sampled actions less the further they are from the
@@ -1189,46 +1263,9 @@ mod tests {
         let run = |floor: Option<f32>| {
             let (mut ap, mut cp) = (c.ap.clone(), c.cp.clone());
             ap[r.clone()].iter_mut().for_each(|x| *x = -0.9);
-            let mirror = Mirror::new(&c.actor, &ap, DType::F32).unwrap();
             let mut rng = ChaCha8Rng::seed_from_u64(3);
-            let mut data = Prepared {
-                rows: c.mb.rows,
-                obs_size: 4,
-                action_size: 2,
-                obs: c.mb.obs.clone(),
-                ..Prepared::default()
-            };
-            for o in c.mb.obs.chunks(4) {
-                let d = mirror.distribution(o).unwrap();
-                let (a, lp) = crate::player::sample(&d, &mut rng);
-                let (
-                    patrol_runtime::Action::Box(a),
-                    patrol_runtime::Distribution::Gaussian { mean, .. },
-                ) = (a, d)
-                else {
-                    unreachable!("a Gaussian policy")
-                };
-                let far: f32 = a.iter().zip(&mean).map(|(x, m)| (x - m).abs()).sum();
-                data.actions.extend(&a);
-                data.log_probs.push(lp);
-                data.advantages.push(0.5 - far);
-                data.returns.push(0.0);
-                data.values.push(0.0);
-            }
-            let s = UpdateSettings {
-                coefs: LossCoefs {
-                    ent_coef: 0.0,
-                    ..coefs(Objective::ClippedSurrogate)
-                },
-                epochs: 10,
-                num_minibatches: 4,
-                norm_adv: true,
-                adv_std_floor: 0.0,
-                log_std_min: floor,
-                max_grad_norm: 0.5,
-                target_kl: None,
-                lr: 0.05,
-            };
+            let data = far_from_mean_batch(&c, &ap, &mut rng);
+            let s = gaussian_settings(floor, false);
             let (mut aa, mut ca) = (Adam::new(ap.len(), 1e-5), Adam::new(cp.len(), 1e-5));
             let mut buf = UpdateBuffers::default();
             run_epochs(
@@ -1248,6 +1285,41 @@ mod tests {
     }
 
     #[test]
+    fn a_frozen_actor_leaves_the_policy_alone_and_the_critic_learns_as_alone() {
+        // The critic's steps with the actor frozen are those of an update whose actor
+        // gradient is zero: the actor's gradient neither moves the policy nor shrinks the
+        // critic's step through the shared norm clip.
+        let c = case(true, 64, 9);
+        let (actor, critic) = (NetLayout::new(&c.actor), NetLayout::new(&c.critic));
+        let run = |freeze: bool, adv_scale: f32| {
+            let (mut ap, mut cp) = (c.ap.clone(), c.cp.clone());
+            let mut rng = ChaCha8Rng::seed_from_u64(3);
+            let mut data = far_from_mean_batch(&c, &ap, &mut rng);
+            data.advantages.iter_mut().for_each(|a| *a *= adv_scale);
+            let s = UpdateSettings {
+                norm_adv: false,
+                ..gaussian_settings(None, freeze)
+            };
+            let (mut aa, mut ca) = (Adam::new(ap.len(), 1e-5), Adam::new(cp.len(), 1e-5));
+            let mut buf = UpdateBuffers::default();
+            run_epochs(
+                &actor, &mut ap, &mut aa, &critic, &mut cp, &mut ca, &data, &s, None, &mut rng,
+                &mut buf,
+            );
+            (ap, cp)
+        };
+        let (ap, cp) = run(true, 1.0);
+        assert_eq!(ap, c.ap, "the policy is untouched");
+        assert_ne!(cp, c.cp, "the critic learned");
+        let (moved, _) = run(false, 1.0);
+        assert_ne!(moved, c.ap, "unfrozen, the same batch moves the policy");
+        // Zero advantages give the actor no gradient (and no entropy term): the critic's
+        // steps are then the frozen run's, bit for bit.
+        let (_, alone) = run(false, 0.0);
+        assert_eq!(cp, alone);
+    }
+
+    #[test]
     fn configs_out_of_range_are_refused_field_by_field() {
         PpoConfig::default().check().unwrap();
         PpoConfig::patrol_toy().check().unwrap();
@@ -1261,6 +1333,7 @@ mod tests {
             threads: Some(0),
             log_std_min: Some(5.0),
             obs_norm_prior: Some(-1.0),
+            critic_warmup: Some(2_000_000),
             ..PpoConfig::default()
         };
         let e = bad.check().unwrap_err().to_string();
@@ -1272,6 +1345,7 @@ mod tests {
             "ppo.threads is 0",
             "ppo.log_std_min is 5, must be in [-20, 2]",
             "ppo.obs_norm_prior is -1, must be a sample count",
+            "ppo.critic_warmup is 2000000, must be a number of iterations in 0..=1000000",
         ] {
             assert!(e.contains(want), "{want} missing from: {e}");
         }
