@@ -275,3 +275,106 @@ fn folding_a_match_leaves_its_results_as_they_were() {
     );
     assert_eq!(r["mean_steps"], 1.0);
 }
+
+/// `patrol bench table` on matching pennies, uniform against the zero-action guest: an
+/// even-odds cell has an episode spread near 1, the zero-action guest against itself none,
+/// and two cells whose players are the same play the same episodes on the table's shared
+/// seeds (their difference has no spread), where independent seeds would give √2.
+#[test]
+fn bench_table_measures_cells_and_shared_seeds_cancel_identical_play() {
+    let out = ok(&[
+        "bench",
+        "table",
+        "--game",
+        "matching-pennies",
+        "--p1",
+        "builtin:uniform",
+        "--p2",
+        "builtin:constant",
+        "--iters",
+        "400",
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let g = &v["table"][0];
+    let f = |x: &serde_json::Value| x.as_f64().unwrap();
+    let cell = |name: &str| {
+        g["cells"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|c| c["cell"] == name)
+            .unwrap_or_else(|| panic!("no cell {name}: {g}"))
+            .clone()
+    };
+    let even = cell("A vs B");
+    assert!(f(&even["mean"]).abs() < 0.15, "{even}");
+    assert!((f(&even["episode_std"]) - 1.0).abs() < 0.05, "{even}");
+    let se = f(&even["std_error_at_m"]) * 32f64.sqrt();
+    assert!((se - f(&even["episode_std"])).abs() < 1e-12, "{even}");
+    let fixed = cell("zero-action vs B");
+    assert_eq!(f(&fixed["episode_std"]), 0.0, "{fixed}");
+    assert_eq!(f(&fixed["mean"]).abs(), 1.0, "{fixed}");
+    let pair = |a: &str, b: &str| {
+        g["pairs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|p| p["cells"][0] == a && p["cells"][1] == b)
+            .unwrap_or_else(|| panic!("no pair {a} - {b}: {g}"))
+            .clone()
+    };
+    let same = pair("A vs B", "A vs zero-action");
+    assert_eq!(f(&same["difference_std_shared_seeds"]), 0.0, "{same}");
+    assert!(
+        same["variance_ratio_independent_to_shared"].is_null(),
+        "{same}"
+    );
+    assert!(
+        (f(&same["difference_std_independent"]) - 2f64.sqrt()).abs() < 0.1,
+        "{same}"
+    );
+    let apart = pair("A vs B", "A vs uniform");
+    let ratio = f(&apart["variance_ratio_independent_to_shared"]);
+    assert!((0.7..1.4).contains(&ratio), "{apart}");
+    // Hoeffding's ε at M = 32 over a range of 2, p = 0.05; and the M that orders 0.2 at a
+    // spread of about 1.4 is about (1.645 · 1.4 / 0.2)² ≈ 130.
+    let eps = 2.0 * ((2.0f64 / 0.05).ln() / 64.0).sqrt();
+    assert!((f(&g["hoeffding_epsilon_at_m"]) - eps).abs() < 1e-12, "{g}");
+    let m = g["m_to_order_a_tenth_of_the_range"].as_u64().unwrap();
+    assert!((90..=180).contains(&m), "{g}");
+    for (args, want) in [
+        (
+            &["bench", "table", "--p1", "builtin:uniform"][..],
+            "--p1 and --p2 together",
+        ),
+        (
+            &[
+                "bench",
+                "table",
+                "--p1",
+                "builtin:uniform",
+                "--p2",
+                "builtin:uniform",
+            ][..],
+            "--game, --p1 and --p2 together",
+        ),
+        (&["bench", "games", "--game", "pong"][..], "go with it only"),
+        (
+            &[
+                "bench",
+                "table",
+                "--game",
+                "matrix(payoff=[[3,0],[0,1]])",
+                "--p1",
+                "builtin:uniform",
+                "--p2",
+                "builtin:uniform",
+            ][..],
+            "returned 3",
+        ),
+    ] {
+        let e = fails(args);
+        assert!(e.contains(want), "{args:?}: {e}");
+    }
+}

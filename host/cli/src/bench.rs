@@ -36,6 +36,12 @@ pub enum Suite {
     /// here): the two sides of a pair at once against one after the other, in alternated
     /// rounds; `--iters` PATROL iterations on Pong (default 2), `--rounds` rounds (default 3).
     Nats,
+    /// What a value table's M = 32 episodes per cell buy: episode standard deviations, the
+    /// differences two cells of a row show on the table's shared seeds against independent
+    /// ones, and the M that orders a tenth of the value range. `--iters` episodes per cell
+    /// (default 512); the bots committed in docs/bots/ (run from the repository's root), or
+    /// `--game G --p1 BOT --p2 BOT`.
+    Table,
 }
 
 #[derive(Args)]
@@ -72,6 +78,15 @@ pub struct BenchArgs {
     /// benchmark's time, beside any already running (default 0).
     #[arg(long, value_name = "N")]
     pub workers: Option<usize>,
+    /// For `table`: the game of `--p1` and `--p2` (default: the committed bots' games).
+    #[arg(long)]
+    pub game: Option<String>,
+    /// For `table`: the bot in player 1's seat (its row of the table).
+    #[arg(long)]
+    pub p1: Option<String>,
+    /// For `table`: the bot in player 2's seat (its column).
+    #[arg(long)]
+    pub p2: Option<String>,
 }
 
 pub fn run(a: BenchArgs) -> Result<()> {
@@ -92,10 +107,16 @@ pub fn run(a: BenchArgs) -> Result<()> {
              only"
         ));
     }
+    if (a.game.is_some() || a.p1.is_some() || a.p2.is_some()) && !matches!(a.suite, Suite::Table) {
+        return Err(anyhow!(
+            "--game, --p1 and --p2 name the bots `patrol bench table` plays, so they go with it \
+             only"
+        ));
+    }
     let rounds_apply = match a.suite {
         Suite::Runtime | Suite::Nats => true,
         Suite::Learn => a.pytorch.is_some(),
-        Suite::Games | Suite::Attack | Suite::Tournament => false,
+        Suite::Games | Suite::Attack | Suite::Tournament | Suite::Table => false,
     };
     if a.rounds.is_some() && !rounds_apply {
         return Err(anyhow!(
@@ -126,6 +147,23 @@ pub fn run(a: BenchArgs) -> Result<()> {
             a.rounds.unwrap_or(3).clamp(1, 100),
             a.json,
         ),
+        Suite::Table => {
+            let bots = match (&a.p1, &a.p2) {
+                (Some(x), Some(y)) => Some((x.as_str(), y.as_str())),
+                (None, None) => None,
+                _ => {
+                    return Err(anyhow!(
+                        "`patrol bench table` takes --p1 and --p2 together, with --game"
+                    ));
+                }
+            };
+            crate::bench_table::run(
+                a.game.as_deref(),
+                bots,
+                u64::from(a.iters.unwrap_or(512).clamp(2, 1 << 20)),
+                a.json,
+            )
+        }
     }
 }
 

@@ -4,6 +4,7 @@ mod attack;
 mod bench;
 mod bench_games;
 mod bench_nats;
+mod bench_table;
 mod commands;
 mod crossplay;
 mod matrix;
