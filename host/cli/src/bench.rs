@@ -49,8 +49,8 @@ pub struct BenchArgs {
     #[arg(value_enum, default_value_t = Suite::Runtime)]
     pub suite: Suite,
     /// Calls per round and variant for `runtime` (default 2,000), steps per game for
-    /// `games` (default 20,000), PPO iterations for `attack` (default 3); more is steadier
-    /// and slower.
+    /// `games` (default 20,000), PPO iterations for `attack` (default 3), episodes per cell
+    /// for `table` (default 512); more is steadier and slower.
     #[arg(long)]
     pub iters: Option<u32>,
     /// Interleaved rounds: for `runtime` (default 100) every round times each variant once;
