@@ -103,7 +103,8 @@ pub struct PpoConfig {
     /// none). A warm start brings its policy but not its critic, which starts fresh: its
     /// first advantages are the untrained critic's errors, and PPO's first updates move the
     /// policy by them. Counted on the learner's own iteration count (a resumed learner is
-    /// past them). At most 10^6. Not written when `None`.
+    /// past them). The observation normaliser, which is not trained, still updates every
+    /// iteration. At most 10^6. Not written when `None`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub critic_warmup: Option<u64>,
     /// The surrogate clip (0.2).
@@ -1027,7 +1028,7 @@ pub struct UpdateSettings {
     pub target_kl: Option<f64>,
     pub lr: f64,
     /// Step the critic only ([`PpoConfig::critic_warmup`]): the actor's gradient is left
-    /// out of the norm clip and its parameters and Adam state are not touched.
+    /// out of the norm clip, and its Adam step (and the log-std floor after it) is skipped.
     pub freeze_actor: bool,
 }
 
