@@ -147,23 +147,13 @@ pub fn run(a: BenchArgs) -> Result<()> {
             a.rounds.unwrap_or(3).clamp(1, 100),
             a.json,
         ),
-        Suite::Table => {
-            let bots = match (&a.p1, &a.p2) {
-                (Some(x), Some(y)) => Some((x.as_str(), y.as_str())),
-                (None, None) => None,
-                _ => {
-                    return Err(anyhow!(
-                        "`patrol bench table` takes --p1 and --p2 together, with --game"
-                    ));
-                }
-            };
-            crate::bench_table::run(
-                a.game.as_deref(),
-                bots,
-                u64::from(a.iters.unwrap_or(512).clamp(2, 1 << 20)),
-                a.json,
-            )
-        }
+        Suite::Table => crate::bench_table::run(
+            a.game.as_deref(),
+            a.p1.as_deref(),
+            a.p2.as_deref(),
+            u64::from(a.iters.unwrap_or(512).clamp(2, 1 << 20)),
+            a.json,
+        ),
     }
 }
 

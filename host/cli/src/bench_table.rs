@@ -15,7 +15,9 @@ use std::path::Path;
 
 use anyhow::{Context, Result, anyhow};
 use patrol_learn::rollout::guest_factory;
+use patrol_learn::stats::Moments;
 use patrol_learn::value::{PairEvaluator, hoeffding_epsilon};
+use patrol_runtime::Limits;
 use serde_json::{Value, json};
 
 /// The committed bot pairs the suite plays without `--game` (paths from the repository's
@@ -28,100 +30,106 @@ const COMMITTED: [(&str, &str); 3] = [
 
 /// The multi-step defaults' `M` (`SolverConfig::multi_step`).
 const TABLE_M: u64 = 32;
+/// The width of an outcome's range (win 1, loss -1), and Hoeffding's failure probability.
+const RANGE: f64 = 2.0;
+const P: f64 = 0.05;
 /// One-sided 95% normal quantile: a difference `z·σ_d/√M` or larger is ordered right.
 const Z95: f64 = 1.6449;
 /// The difference the suggested `M` orders right: a tenth of the value range.
 const RESOLVE: f64 = 0.1;
-
-fn mean(x: &[f64]) -> f64 {
-    x.iter().sum::<f64>() / x.len().max(1) as f64
-}
-
-fn std_dev(x: &[f64]) -> f64 {
-    let m = mean(x);
-    let n = x.len() as f64;
-    (x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt()
-}
 
 /// Episodes per cell `m` order a difference of `delta` with 95% confidence at `sd`.
 fn episodes_to_order(sd: f64, delta: f64) -> u64 {
     ((Z95 * sd / delta).powi(2)).ceil().max(1.0) as u64
 }
 
+/// The cells played: `A`'s row is cells 0, 1, 2 and `B`'s column cells 0, 3, 4.
+const CELLS: [&str; 5] = [
+    "A vs B",
+    "A vs zero-action",
+    "A vs uniform",
+    "zero-action vs B",
+    "uniform vs B",
+];
+const ROW_AND_COLUMN: [[usize; 3]; 2] = [[0, 1, 2], [0, 3, 4]];
+
 /// The cells of one game: `A`'s row and `B`'s column against each other and the guests.
-fn game_report(game_desc: &str, p1: &str, p2: &str, episodes: u64, seed: u64) -> Result<Value> {
+fn game_report(
+    runtime: &patrol_runtime::Runtime,
+    game_desc: &str,
+    p1: &str,
+    p2: &str,
+    episodes: u64,
+    seed: u64,
+) -> Result<Value> {
     let game = patrol_games::load_game(game_desc).map_err(|e| anyhow!("{e}"))?;
-    let runtime = crate::commands::runtime_for(
-        patrol_runtime::Mode::Fuel,
-        rayon::current_num_threads(),
-        crate::commands::default_cache_dir(),
-    )?;
-    let limits = patrol_runtime::Limits::default();
-    let load = |s: &str| crate::commands::load_guest(&runtime, s, limits.clone());
+    let load = |s: &str| crate::commands::load_guest(runtime, s, Limits::default());
     let (a, b) = (load(p1)?, load(p2)?);
-    let guests = ["builtin:constant", "builtin:uniform"];
-    let g = guests.map(|s| load(s).expect("the built-in guests load"));
+    let [zero, uniform] = ["builtin:constant", "builtin:uniform"].map(load);
+    let (zero, uniform) = (zero?, uniform?);
     let spec = game.spec().clone();
-    let side = |i: usize| &spec.players[i];
     let eval = PairEvaluator {
         episodes,
-        reward_range: 2.0,
-        p: 0.05,
+        reward_range: RANGE,
+        p: P,
         chunk: 64,
     };
-    let play = |name: &str, x: &patrol_runtime::Guest, y: &patrol_runtime::Guest| {
-        let (fx, fy) = (guest_factory(x, side(0)), guest_factory(y, side(1)));
-        let returns = eval
+    let seats = [
+        (&a, &b),
+        (&a, &zero),
+        (&a, &uniform),
+        (&zero, &b),
+        (&uniform, &b),
+    ];
+    let mut returns = Vec::new();
+    for (name, (x, y)) in CELLS.iter().zip(seats) {
+        let (fx, fy) = (
+            guest_factory(x, &spec.players[0]),
+            guest_factory(y, &spec.players[1]),
+        );
+        let r = eval
             .returns(game.as_ref(), &fx, &fy, seed)
             .with_context(|| format!("playing {name} on {game_desc}"))?;
-        if let Some(r) = returns.iter().find(|r| !(-1.0..=1.0).contains(*r)) {
+        if let Some(v) = r.iter().find(|v| !(-1.0..=1.0).contains(*v)) {
             return Err(anyhow!(
-                "{game_desc}: player 1 returned {r} in {name}; this suite reads returns as \
+                "{game_desc}: player 1 returned {v} in {name}; this suite reads returns as \
                  win (1), draw (0) and loss (-1) outcomes: give a game whose returns lie in \
                  [-1, 1] (the physics games, Pong, the macro RTS, the ±1 toy games)"
             ));
         }
-        Ok(returns)
-    };
-    let ab = play("A vs B", &a, &b)?;
-    let row = [
-        ab.clone(),
-        play("A vs zero-action", &a, &g[0])?,
-        play("A vs uniform", &a, &g[1])?,
-    ];
-    let col = [
-        ab,
-        play("zero-action vs B", &g[0], &b)?,
-        play("uniform vs B", &g[1], &b)?,
-    ];
-    let names = [
-        ["A vs B", "A vs zero-action", "A vs uniform"],
-        ["A vs B", "zero-action vs B", "uniform vs B"],
-    ];
-    let mut cells = Vec::new();
-    for (i, r) in row.iter().chain(&col[1..]).enumerate() {
-        let name = if i < 3 { names[0][i] } else { names[1][i - 2] };
-        let sd = std_dev(r);
-        cells.push(json!({
-            "cell": name,
-            "mean": mean(r),
-            "episode_std": sd,
-            "std_error_at_m": sd / (TABLE_M as f64).sqrt(),
-        }));
+        returns.push(r);
     }
+    let moments: Vec<Moments> = returns.iter().map(|r| Moments::of(r)).collect();
+    let cells: Vec<Value> = CELLS
+        .iter()
+        .zip(&moments)
+        .map(|(name, m)| {
+            json!({
+                "cell": name,
+                "mean": m.mean(),
+                "episode_std": m.std_dev(),
+                "std_error_at_m": m.std_dev() / (TABLE_M as f64).sqrt(),
+            })
+        })
+        .collect();
     let mut pairs = Vec::new();
     let mut needed = 0u64;
-    for (group, which) in [(&row, 0), (&col, 1)] {
-        for i in 0..3 {
-            for j in i + 1..3 {
-                let d: Vec<f64> = group[i].iter().zip(&group[j]).map(|(x, y)| x - y).collect();
-                let shared = std_dev(&d);
-                let independent = (std_dev(&group[i]).powi(2) + std_dev(&group[j]).powi(2)).sqrt();
-                let m = episodes_to_order(shared, RESOLVE * 2.0);
+    for group in ROW_AND_COLUMN {
+        for (k, &i) in group.iter().enumerate() {
+            for &j in &group[k + 1..] {
+                let d: Vec<f64> = returns[i]
+                    .iter()
+                    .zip(&returns[j])
+                    .map(|(x, y)| x - y)
+                    .collect();
+                let shared = Moments::of(&d).std_dev();
+                let (si, sj) = (moments[i].std_dev(), moments[j].std_dev());
+                let independent = (si * si + sj * sj).sqrt();
+                let m = episodes_to_order(shared, RESOLVE * RANGE);
                 needed = needed.max(m);
                 pairs.push(json!({
-                    "cells": [names[which][i], names[which][j]],
-                    "difference": mean(&group[i]) - mean(&group[j]),
+                    "cells": [CELLS[i], CELLS[j]],
+                    "difference": moments[i].mean() - moments[j].mean(),
                     "difference_std_shared_seeds": shared,
                     "difference_std_independent": independent,
                     // None when the shared seeds leave no spread (JSON null).
@@ -140,24 +148,26 @@ fn game_report(game_desc: &str, p1: &str, p2: &str, episodes: u64, seed: u64) ->
         "episodes_per_cell": episodes,
         "seed": seed,
         "m": TABLE_M,
-        "hoeffding_epsilon_at_m": hoeffding_epsilon(TABLE_M, 2.0, 0.05),
+        "hoeffding_epsilon_at_m": hoeffding_epsilon(TABLE_M, RANGE, P),
         "cells": cells,
         "pairs": pairs,
         "m_to_order_a_tenth_of_the_range": needed,
-        "hoeffding_epsilon_at_that_m": hoeffding_epsilon(needed, 2.0, 0.05),
+        "hoeffding_epsilon_at_that_m": hoeffding_epsilon(needed, RANGE, P),
     }))
 }
 
-/// `patrol bench table`: `episodes` per cell; the committed pairs without `game`.
+/// `patrol bench table`: `episodes` per cell, of `--game`, `--p1` and `--p2` given together,
+/// or of the committed pairs when none is.
 pub fn run(
     game: Option<&str>,
-    bots: Option<(&str, &str)>,
+    p1: Option<&str>,
+    p2: Option<&str>,
     episodes: u64,
     json_only: bool,
 ) -> Result<()> {
-    let jobs: Vec<(String, String, String)> = match (game, bots) {
-        (Some(g), Some((a, b))) => vec![(g.into(), a.into(), b.into())],
-        (None, None) => {
+    let jobs: Vec<(String, String, String)> = match (game, p1, p2) {
+        (Some(g), Some(a), Some(b)) => vec![(g.into(), a.into(), b.into())],
+        (None, None, None) => {
             let mut v = Vec::new();
             for (g, dir) in COMMITTED {
                 let (a, b) = (format!("{dir}/p1.wasm"), format!("{dir}/p2.wasm"));
@@ -179,9 +189,14 @@ pub fn run(
             ));
         }
     };
+    let runtime = crate::commands::runtime_for(
+        patrol_runtime::Mode::Fuel,
+        rayon::current_num_threads(),
+        crate::commands::default_cache_dir(),
+    )?;
     let mut reports = Vec::new();
     for (i, (g, a, b)) in jobs.iter().enumerate() {
-        let r = game_report(g, a, b, episodes, 1_000 + i as u64)?;
+        let r = game_report(&runtime, g, a, b, episodes, 1_000 + i as u64)?;
         if !json_only {
             print_game(&r);
         }

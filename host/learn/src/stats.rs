@@ -38,9 +38,7 @@ pub fn wilson(successes: u64, n: u64) -> Estimate {
 
 /// The mean of `xs` with a normal-approximation 95% interval (sample standard deviation).
 pub fn mean_interval(xs: &[f64]) -> Estimate {
-    let mut m = Moments::default();
-    xs.iter().for_each(|&x| m.add(x));
-    m.interval()
+    Moments::of(xs).interval()
 }
 
 /// A running mean and variance in constant memory: the count, the sum (the mean is
@@ -55,6 +53,13 @@ pub struct Moments {
 }
 
 impl Moments {
+    /// The moments of `xs`, added in order.
+    pub fn of(xs: &[f64]) -> Self {
+        let mut m = Moments::default();
+        xs.iter().for_each(|&x| m.add(x));
+        m
+    }
+
     pub fn add(&mut self, x: f64) {
         self.n += 1;
         self.sum += x;
@@ -65,6 +70,19 @@ impl Moments {
 
     pub fn count(&self) -> u64 {
         self.n
+    }
+
+    /// The mean (`sum / n`; 0 for none).
+    pub fn mean(&self) -> f64 {
+        self.sum / self.n.max(1) as f64
+    }
+
+    /// The sample standard deviation (`n - 1` in the denominator; 0 for fewer than two).
+    pub fn std_dev(&self) -> f64 {
+        match self.n {
+            0 | 1 => 0.0,
+            n => (self.m2 / (n - 1) as f64).sqrt(),
+        }
     }
 
     /// The mean with a normal-approximation 95% interval; a point for one value, the whole
@@ -78,7 +96,7 @@ impl Moments {
                 high: f64::INFINITY,
             };
         }
-        let mean = self.sum / n as f64;
+        let mean = self.mean();
         if n == 1 {
             return Estimate {
                 value: mean,
